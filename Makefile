@@ -1,0 +1,34 @@
+# soilstudy: the two commands a user needs are `make study` and `make test`.
+PY     ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+
+.PHONY: test paper study bench yade lint clean
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+# YADE from Debian's package, installed when it is missing.
+yade:
+	@command -v yade >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q yade; \
+	  else \
+	    echo "YADE is not installed: run 'sudo apt-get install yade' (Debian's package), then retry" >&2; exit 1; \
+	  fi; }
+
+lint: $(STAMP)
+	$(BIN)/ruff check soilstudy tests yade_scripts
+
+test: $(STAMP) yade lint
+	$(BIN)/python -m pytest -q
+
+paper: $(STAMP)
+	$(BIN)/soilstudy paper --out results/paper
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -1,0 +1,3 @@
+from soilstudy.cli import main
+
+raise SystemExit(main())

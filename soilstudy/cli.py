@@ -1,0 +1,237 @@
+"""The ``soilstudy`` command line: parse arguments, call the package, print.
+
+Bad input ends with one line on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from soilstudy import desirability, measured, mohr_coulomb, rsm, screening
+from soilstudy.errors import SoilstudyError
+from soilstudy.tables import Column, header_of, read_table
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2 (argparse's own convention)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def jsonable(obj):
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return jsonable(obj.to_dict() if hasattr(obj, "to_dict") else dataclasses.asdict(obj))
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, pd.Series):
+        return jsonable(obj.to_dict())
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, np.bool_ | bool):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        return None if not math.isfinite(obj) else float(obj)
+    return obj
+
+
+def _emit(args, obj, text: str) -> None:
+    if args.json:
+        print(json.dumps(jsonable(obj), indent=2))
+    else:
+        print(text)
+
+
+def _split(s: str | None) -> list[str]:
+    return [x.strip() for x in s.split(",") if x.strip()] if s else []
+
+
+def _floats(s: str, what: str) -> list[float]:
+    try:
+        return [float(x) for x in _split(s)]
+    except ValueError:
+        raise SoilstudyError(f"{what}: give comma-separated numbers, e.g. 0.45,0.55,0.125") from None
+
+
+def _read_numeric(path: str, columns: list[str]) -> pd.DataFrame:
+    return read_table(path, [Column(c) for c in columns])
+
+
+def cmd_mc_fit(args) -> int:
+    df = measured.load_direct_shear(args.file)
+    fit = mohr_coulomb.fit(df["normal_stress_kPa"], df["shear_stress_kPa"], alpha=args.alpha)
+    _emit(args, fit, fit.summary())
+    return 0
+
+
+def cmd_screen(args) -> int:
+    header = header_of(args.file)
+    factors = _split(args.factors)
+    dummies = _split(args.dummies)
+    if not factors:
+        factors = [c for c in header if c not in (args.response, *dummies)
+                   and c.upper().startswith("X") and c[1:].isdigit()]
+        if not factors:
+            raise SoilstudyError("give --factors (no columns named X1, X2, ... found)")
+    df = _read_numeric(args.file, [args.response, *factors, *dummies])
+    res = screening.screen(df, args.response, factors, dummies, alpha=args.alpha)
+    if args.plot:
+        from soilstudy import plots
+
+        plots.pareto(res, args.plot)
+    _emit(args, res, res.summary())
+    return 0
+
+
+def _space(args, df: pd.DataFrame, factors: list[str]):
+    if args.coded:
+        return rsm.space_from_ranges(factors, [-1.0] * len(factors), [1.0] * len(factors))
+    if args.low or args.high:
+        if not (args.low and args.high):
+            raise SoilstudyError("give both --low and --high (one value per factor)")
+        return rsm.space_from_ranges(factors, _floats(args.low, "--low"), _floats(args.high, "--high"))
+    return rsm.space_from_data(df, factors)
+
+
+def cmd_rsm(args) -> int:
+    factors = _split(args.factors)
+    if not factors:
+        raise SoilstudyError("give --factors A,B,C: the factor columns of the file")
+    cols = [args.response, *factors]
+    schema = [Column(c) for c in cols] + ([Column(args.block, "text")] if args.block else [])
+    df = read_table(args.file, schema)
+    fit = rsm.fit(df, args.response, _space(args, df, factors), order=args.order, block=args.block,
+                  coded=args.coded)
+    _emit(args, fit, fit.summary())
+    return 0
+
+
+def _keyed(values: list[str], what: str) -> dict[str, float]:
+    out = {}
+    for v in values or []:
+        try:
+            k, x = v.split("=", 1)
+            out[k] = float(x)
+        except ValueError:
+            raise SoilstudyError(f"{what} {v!r}: write COL=NUMBER") from None
+    return out
+
+
+def cmd_optimize(args) -> int:
+    factors = _split(args.factors)
+    if not factors:
+        raise SoilstudyError("give --factors A,B,C: the factor columns of the file")
+    if not args.goal:
+        raise SoilstudyError("give at least one --goal, e.g. --goal 'Y=target:28:32.3:36'")
+    goals = [desirability.parse_goal(g) for g in args.goal]
+    weights = _keyed(args.weight, "--weight")
+    imps = _keyed(args.importance, "--importance")
+    for k in [*weights, *imps]:
+        if k not in [g.response for g in goals]:
+            raise SoilstudyError(f"--weight/--importance for {k!r}, which has no --goal")
+    goals = [dataclasses.replace(g, weight=weights.get(g.response, g.weight),
+                                 importance=imps.get(g.response, g.importance)) for g in goals]
+    df = _read_numeric(args.file, [*factors, *[g.response for g in goals]])
+    space = _space(args, df, factors)
+    fits = {g.response: rsm.fit(df, g.response, space, order=args.order, coded=args.coded) for g in goals}
+
+    def to_nat(x):
+        return {f.name: float(f.to_natural(v)) for f, v in zip(space.factors, x, strict=True)}
+
+    opt = desirability.optimize_desirability({r: f.predict_coded for r, f in fits.items()}, goals,
+                                             space.symbols, to_nat, region=args.region, seed=args.seed)
+    obj = {**opt.to_dict(), "goals": [dataclasses.asdict(g) for g in goals],
+           "models": {r: {"r2": f.stats["r2"], "adj_r2": f.stats["adj_r2"], "pred_r2": f.stats["pred_r2"]}
+                      for r, f in fits.items()}}
+    _emit(args, obj, "\n".join([*(g.describe() for g in goals), opt.summary()]))
+    return 0
+
+
+def cmd_paper(args) -> int:
+    from soilstudy import paper, report
+
+    a = paper.analyse(args.paper_dir, args.measured_dir, args.config)
+    path = report.paper_report(a, args.out)
+    if args.json:
+        print(json.dumps(jsonable(a.to_dict()), indent=2))
+    else:
+        width = max(len(i.topic) for i in a.items)
+        for i in a.items:
+            print(f"{i.topic:<{width}}  {i.verdict}")
+        print(f"\nreport: {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="soilstudy", description="DEM soil calibration: lab data, designs, response surfaces")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def add(name, func, help_):
+        sp = sub.add_parser(name, help=help_, description=help_)
+        sp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+        sp.set_defaults(func=func)
+        return sp
+
+    sp = add("mc-fit", cmd_mc_fit, "Mohr-Coulomb envelope of direct-shear data")
+    sp.add_argument("file", help="CSV: normal_stress_kPa and shear_stress_kPa, or ring_coefficient and dial_reading")
+    sp.add_argument("--alpha", type=float, default=0.05)
+
+    sp = add("screen", cmd_screen, "Plackett-Burman (two-level) screening: effects and ANOVA")
+    sp.add_argument("file")
+    sp.add_argument("--response", required=True)
+    sp.add_argument("--factors", help="comma-separated coded factor columns (default: X1, X2, ...)")
+    sp.add_argument("--dummies", help="comma-separated dummy columns pooled as error")
+    sp.add_argument("--alpha", type=float, default=0.05)
+    sp.add_argument("--plot", help="write a Pareto chart to this PNG file")
+
+    for name, func, help_ in (("rsm", cmd_rsm, "Response surface: ANOVA, fit statistics, canonical analysis"),
+                              ("optimize", cmd_optimize, "Derringer desirability optimum of fitted surfaces")):
+        sp = add(name, func, help_)
+        sp.add_argument("file")
+        sp.add_argument("--factors", required=True)
+        sp.add_argument("--order", choices=rsm.ORDERS, default="quadratic")
+        g = sp.add_mutually_exclusive_group()
+        g.add_argument("--coded", action="store_true", help="factor columns are already coded (-1..1)")
+        g.add_argument("--low", help="natural value at coded -1, per factor (default: data minimum)")
+        sp.add_argument("--high", help="natural value at coded +1, per factor (default: data maximum)")
+        if name == "rsm":
+            sp.add_argument("--response", required=True)
+            sp.add_argument("--block", help="block column")
+        else:
+            sp.add_argument("--goal", action="append",
+                            help="COL=target:LOW:TARGET:HIGH, COL=max:LOW:HIGH or COL=min:LOW:HIGH (repeat)")
+            sp.add_argument("--weight", action="append", help="COL=W shape exponent (repeat)")
+            sp.add_argument("--importance", action="append", help="COL=R importance (repeat)")
+            sp.add_argument("--region", choices=("cube", "sphere"), default="cube")
+            sp.add_argument("--seed", type=int, default=0)
+
+    sp = add("paper", cmd_paper, "Reproduce and audit the paper from its own tables")
+    root = Path(__file__).resolve().parent.parent
+    sp.add_argument("--paper-dir", default=str(root / "data" / "paper"))
+    sp.add_argument("--measured-dir", default=str(root / "data" / "measured"))
+    sp.add_argument("--config", default=str(root / "study.toml"))
+    sp.add_argument("--out", default="results/paper")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except SoilstudyError as exc:
+        print(f"soilstudy: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("soilstudy: interrupted", file=sys.stderr)
+        return 130

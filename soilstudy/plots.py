@@ -1,0 +1,110 @@
+"""Figures: Pareto and half-normal charts, Mohr-Coulomb envelopes, response-surface
+contours. Each function draws on a new figure, saves it and returns the path."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy import stats  # noqa: E402
+
+from soilstudy.mohr_coulomb import MohrCoulombFit  # noqa: E402
+from soilstudy.rsm import RSMFit  # noqa: E402
+from soilstudy.screening import ScreeningResult  # noqa: E402
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def pareto(result: ScreeningResult, path: str | Path, labels: dict[str, str] | None = None) -> Path:
+    """Pareto chart of |t| of the effects with the t limit (pooled error) or Lenth's ME and SME."""
+    eff = result.effects.sort_values("sum_sq", ascending=False)
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    df_res = result.anova.loc["Residual", "df"]
+    if df_res > 0:
+        n_runs = result.anova.loc["Total", "df"] + 1
+        se = 2 * np.sqrt(result.anova.loc["Residual", "mean_sq"] / n_runs)  # se of an effect
+        vals = eff["effect"].abs() / se
+        lim = stats.t.ppf(1 - result.alpha / 2, df_res)
+        ax.axvline(lim, color="k", ls="--", lw=1, label=f"t limit {lim:.2f} ({int(df_res)} df)")
+        xlabel = "|t| of effect"
+    else:
+        vals = eff["effect"].abs()
+        ax.axvline(result.lenth.margin_of_error, color="k", ls="--", lw=1, label="Lenth ME")
+        ax.axvline(result.lenth.simultaneous_margin_of_error, color="r", ls=":", lw=1, label="Lenth SME")
+        xlabel = "|effect|"
+    names = [(labels or {}).get(f, f) for f in eff.index]
+    colors = ["tab:orange" if e > 0 else "tab:blue" for e in eff["effect"]]
+    ax.barh(names[::-1], vals.to_numpy()[::-1], color=colors[::-1])
+    ax.set_xlabel(xlabel + "  (orange: positive, blue: negative)")
+    ax.set_title(f"Pareto chart: {result.response}")
+    ax.legend(loc="lower right", fontsize=8)
+    return _save(fig, path)
+
+
+def half_normal(effects: dict[str, float], path: str | Path, title: str = "") -> Path:
+    names = sorted(effects, key=lambda k: abs(effects[k]))
+    a = np.array([abs(effects[k]) for k in names])
+    m = len(a)
+    q = stats.norm.ppf(0.5 + 0.5 * (np.arange(1, m + 1) - 0.5) / m)
+    fig, ax = plt.subplots(figsize=(5, 4))
+    ax.plot(a, q, "o")
+    for x, y, n in zip(a, q, names, strict=True):
+        ax.annotate(n, (x, y), textcoords="offset points", xytext=(4, -3), fontsize=8)
+    ax.set_xlabel("|effect|")
+    ax.set_ylabel("half-normal quantile")
+    ax.set_title(title or "Half-normal plot")
+    return _save(fig, path)
+
+
+def envelopes(fits: dict[str, MohrCoulombFit], path: str | Path) -> Path:
+    """Mohr-Coulomb envelopes with their data, one per named fit (measured, simulated, ...)."""
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    smax = max(max(f.normal_stress_kPa) for f in fits.values()) * 1.1
+    s = np.linspace(0, smax, 50)
+    for (name, f), col in zip(fits.items(), plt.rcParams["axes.prop_cycle"].by_key()["color"], strict=False):
+        ax.plot(f.normal_stress_kPa, f.shear_stress_kPa, "o", color=col, ms=4)
+        ax.plot(s, f.cohesion_kPa + f.slope * s, "-", color=col,
+                label=f"{name}: c = {f.cohesion_kPa:.1f} kPa, phi = {f.friction_angle_deg:.2f} deg")
+    ax.set_xlim(0, smax)
+    ax.set_ylim(0, None)
+    ax.set_xlabel("normal stress (kPa)")
+    ax.set_ylabel("shear stress (kPa)")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def contours(fit: RSMFit, path: str | Path, pairs: Sequence[tuple[int, int]] | None = None,
+             levels: Sequence[float] | None = None, target: float | None = None) -> Path:
+    """Contours of the fitted surface over each pair of factors, the others at their centre."""
+    k = len(fit.letters)
+    pairs = pairs or [(i, j) for i in range(k) for j in range(i + 1, k)]
+    fig, axes = plt.subplots(1, len(pairs), figsize=(4.2 * len(pairs), 3.8), squeeze=False)
+    g = np.linspace(-1, 1, 41)
+    for ax, (i, j) in zip(axes[0], pairs, strict=True):
+        X, Y = np.meshgrid(g, g)
+        pts = np.zeros((X.size, k))
+        pts[:, i] = X.ravel()
+        pts[:, j] = Y.ravel()
+        Z = fit.predict_coded(pts).reshape(X.shape)
+        fi, fj = fit.space.factors[i], fit.space.factors[j]
+        xn, yn = fi.to_natural(X), fj.to_natural(Y)
+        cs = ax.contourf(xn, yn, Z, levels=levels or 12, cmap="viridis")
+        fig.colorbar(cs, ax=ax, shrink=0.85)
+        if target is not None and Z.min() < target < Z.max():
+            ax.contour(xn, yn, Z, levels=[target], colors="w", linewidths=1.5, linestyles="--")
+        ax.set_xlabel(fi.name)
+        ax.set_ylabel(fj.name)
+    fig.suptitle(f"{fit.response}" + (f" (dashed: {target:g})" if target is not None else ""), fontsize=10)
+    return _save(fig, path)

@@ -1,0 +1,192 @@
+"""Two-level screening (Plackett-Burman): effects, ANOVA with pooled dummies, Lenth.
+
+For a two-level orthogonal design in coded units (-1, +1) each factor's effect is
+mean(y at +1) - mean(y at -1), its coefficient half that, and its sum of squares
+N b^2. The ANOVA is the statsmodels OLS fit of the named factors; the dummy columns
+are left out of the model, so their sums of squares pool into the residual, as in
+Design-Expert and in the paper's Tables 4-6. When no residual degree of freedom is
+left (a saturated design), Lenth's (1989) pseudo standard error judges the effects.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+import statsmodels.api as sm
+from scipy import stats
+
+from soilstudy.errors import AnalysisError
+
+
+@dataclass(frozen=True)
+class Lenth:
+    pse: float
+    df: float
+    margin_of_error: float
+    simultaneous_margin_of_error: float
+    alpha: float
+
+
+@dataclass(frozen=True)
+class ScreeningResult:
+    response: str
+    factors: tuple[str, ...]
+    dummies: tuple[str, ...]
+    effects: pd.DataFrame  # by factor: effect, coefficient, sum_sq, contribution_pct, rank
+    anova: pd.DataFrame  # rows Model, factors, Residual, Total; columns sum_sq, df, mean_sq, F, p
+    intercept: float
+    r2: float
+    lenth: Lenth | None  # over all columns, factors and dummies
+    alpha: float
+
+    @property
+    def significant(self) -> list[str]:
+        """Factors significant at ``alpha``: by the ANOVA when it has residual df, else by Lenth's ME."""
+        if np.isfinite(self.anova.loc["Residual", "df"]) and self.anova.loc["Residual", "df"] > 0:
+            return [f for f in self.factors if self.anova.loc[f, "p"] < self.alpha]
+        me = self.lenth.margin_of_error
+        return [f for f in self.factors if abs(self.effects.loc[f, "effect"]) > me]
+
+    def coefficients(self) -> dict[str, float]:
+        return {f: float(self.effects.loc[f, "coefficient"]) for f in self.factors}
+
+    def to_dict(self) -> dict:
+        return {
+            "response": self.response,
+            "factors": list(self.factors),
+            "dummies": list(self.dummies),
+            "intercept": self.intercept,
+            "r2": self.r2,
+            "alpha": self.alpha,
+            "effects": {f: {k: _num(v) for k, v in row.items()} for f, row in self.effects.iterrows()},
+            "anova": anova_rows(self.anova),
+            "significant": self.significant,
+            "lenth": None if self.lenth is None else self.lenth.__dict__,
+        }
+
+    def summary(self) -> str:
+        out = [f"Screening of {self.response}: {len(self.factors)} factors, "
+               f"{len(self.dummies)} dummy columns pooled as error",
+               "", format_anova(self.anova), "",
+               self.effects.to_string(float_format=lambda v: f"{v:.4f}")]
+        if self.lenth:
+            L = self.lenth
+            out.append(f"\nLenth: PSE = {L.pse:.4f}, ME = {L.margin_of_error:.4f}, "
+                       f"SME = {L.simultaneous_margin_of_error:.4f} (d = {L.df:.2f})")
+        out.append(f"\nsignificant at {self.alpha}: {', '.join(self.significant) or 'none'}")
+        return "\n".join(out)
+
+
+def _num(v):
+    if isinstance(v, float | np.floating):
+        return None if not np.isfinite(v) else float(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+def anova_rows(anova: pd.DataFrame) -> list[dict]:
+    return [{"source": src, **{k: _num(row[k]) for k in ("sum_sq", "df", "mean_sq", "F", "p")}}
+            for src, row in anova.iterrows()]
+
+
+def format_anova(anova: pd.DataFrame) -> str:
+    def f(v, fmt):
+        return "" if v is None or not np.isfinite(v) else format(v, fmt)
+
+    lines = [f"{'Source':<14}{'Sum of sq':>12}{'df':>5}{'Mean sq':>12}{'F':>10}{'p':>10}"]
+    for src, r in anova.iterrows():
+        p = r["p"]
+        ptxt = "" if not np.isfinite(p) else ("< 0.0001" if p < 1e-4 else f"{p:.4f}")
+        lines.append(f"{src:<14}{f(r['sum_sq'], '12.4f')}{f(r['df'], '5.0f')}{f(r['mean_sq'], '12.4f')}"
+                     f"{f(r['F'], '10.3f')}{ptxt:>10}")
+    return "\n".join(lines)
+
+
+def lenth(effects: Sequence[float], alpha: float = 0.05) -> Lenth:
+    """Lenth's pseudo standard error of unreplicated two-level effects, with the
+    margin of error (t at 1 - alpha/2, d = m/3 df) and the simultaneous margin of
+    error (t at gamma = (1 + (1 - alpha)^(1/m)) / 2)."""
+    c = np.abs(np.asarray(effects, dtype=float))
+    m = len(c)
+    if m < 3:
+        raise AnalysisError("Lenth's method needs at least 3 effects")
+    s0 = 1.5 * np.median(c)
+    pse = 1.5 * np.median(c[c < 2.5 * s0]) if np.any(c < 2.5 * s0) else s0
+    d = m / 3
+    me = stats.t.ppf(1 - alpha / 2, d) * pse
+    gamma = (1 + (1 - alpha) ** (1 / m)) / 2
+    sme = stats.t.ppf(gamma, d) * pse
+    return Lenth(float(pse), float(d), float(me), float(sme), alpha)
+
+
+def screen(df: pd.DataFrame, response: str, factors: Sequence[str],
+           dummies: Sequence[str] | None = None, alpha: float = 0.05) -> ScreeningResult:
+    """Effects and ANOVA of ``response`` on two-level coded ``factors``.
+
+    ``dummies``: columns of the design that carry no factor; they are not fitted, so
+    their sums of squares form the residual (their names are only checked and
+    recorded; leaving them out of ``factors`` is what pools them). With no residual
+    df, the Lenth analysis replaces F tests.
+    """
+    factors = list(factors)
+    dummies = list(dummies or [])
+    for col in [response, *factors, *dummies]:
+        if col not in df.columns:
+            raise AnalysisError(f"column {col!r} is not in the data; the columns are {', '.join(map(str, df.columns))}")
+    overlap = set(factors) & set(dummies)
+    if overlap:
+        raise AnalysisError(f"{', '.join(sorted(overlap))} cannot be both a factor and a dummy")
+    X = df[factors + dummies].astype(float).to_numpy()
+    y = df[response].astype(float).to_numpy()
+    if not np.all(np.isfinite(y)):
+        raise AnalysisError(f"response {response!r} has missing values; a screening design needs every run")
+    levels = np.unique(X)
+    if not set(levels) <= {-1.0, 1.0}:
+        raise AnalysisError("screening needs coded two-level columns (-1 and +1 only); "
+                            f"found levels {', '.join(f'{v:g}' for v in levels)}")
+    n = len(y)
+    if np.abs(X.T @ X - n * np.eye(X.shape[1])).max() > 1e-9:
+        raise AnalysisError("the two-level columns are not orthogonal (is a run missing or duplicated?); "
+                            "effects would be biased")
+    Xf = X[:, : len(factors)]
+    res = sm.OLS(y, sm.add_constant(Xf)).fit()
+    b = res.params[1:]
+    ss = n * b ** 2
+    sst = float(((y - y.mean()) ** 2).sum())
+    df_res = n - 1 - len(factors)
+    rows = {}
+    ss_model = float(ss.sum())
+    sse = sst - ss_model
+    mse = sse / df_res if df_res > 0 else np.nan
+    rows["Model"] = _anova_row(ss_model, len(factors), mse, df_res)
+    for f, s in zip(factors, ss, strict=True):
+        rows[f] = _anova_row(float(s), 1, mse, df_res)
+    rows["Residual"] = {"sum_sq": sse, "df": df_res, "mean_sq": mse, "F": np.nan, "p": np.nan}
+    rows["Total"] = {"sum_sq": sst, "df": n - 1, "mean_sq": np.nan, "F": np.nan, "p": np.nan}
+    anova = pd.DataFrame(rows).T[["sum_sq", "df", "mean_sq", "F", "p"]].astype(float)
+    eff = pd.DataFrame({"effect": 2 * b, "coefficient": b, "sum_sq": ss,
+                        "contribution_pct": 100 * ss / sst if sst > 0 else np.nan}, index=factors)
+    eff["rank"] = eff["sum_sq"].rank(ascending=False, method="min").astype(int)
+    eff.index.name = "factor"
+    # Lenth over every column (dummies included): the judge when no residual df is left,
+    # and a cross-check of the pooled-error ANOVA otherwise.
+    all_effects = 2 * (X.T @ (y - y.mean())) / n
+    len_res = lenth(all_effects, alpha) if len(all_effects) >= 3 else None
+    if df_res <= 0 and len_res is None:
+        raise AnalysisError("no residual degrees of freedom and too few effects for Lenth's method")
+    return ScreeningResult(response, tuple(factors), tuple(dummies), eff, anova, float(res.params[0]),
+                           float(ss_model / sst) if sst > 0 else np.nan, len_res, alpha)
+
+
+def _anova_row(ss: float, df: int, mse: float, df_res: int) -> dict:
+    ms = ss / df
+    if df_res > 0 and mse > 0:
+        F = ms / mse
+        p = float(stats.f.sf(F, df, df_res))
+    else:
+        F, p = np.nan, np.nan
+    return {"sum_sq": ss, "df": df, "mean_sq": ms, "F": F, "p": p}
