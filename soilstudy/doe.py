@@ -47,7 +47,8 @@ class Factor:
         return (np.asarray(x, dtype=float) - self.center) / self.half_range
 
     def to_natural(self, c):
-        return self.center + np.asarray(c, dtype=float) * self.half_range
+        c = np.asarray(c, dtype=float)  # the ends are exact: a design table shows 0.15, not 0.15000000000000002
+        return np.where(c == -1, self.low, np.where(c == 1, self.high, self.center + c * self.half_range))
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,60 @@
+import numpy as np
+import pandas as pd
+import pytest
+
+from soilstudy import desirability as ds
+from soilstudy.errors import AnalysisError
+
+
+def test_d_functions_by_hand():
+    g = ds.Goal("y", "maximize", 10, 20)
+    assert g.d([5, 10, 15, 20, 25]).tolist() == [0, 0, 0.5, 1, 1]
+    g = ds.Goal("y", "maximize", 10, 20, weight=2)
+    assert g.d(15) == pytest.approx(0.25)
+    g = ds.Goal("y", "minimize", 10, 20)
+    assert g.d([10, 12.5, 20]).tolist() == [1, 0.75, 0]
+    g = ds.Goal("y", "target", 20, 40, target=30)
+    assert g.d([15, 20, 25, 30, 35, 40, 45]).tolist() == [0, 0, 0.5, 1, 0.5, 0, 0]
+    g = ds.Goal("y", "target", 20, 40, target=30, weight=2, weight_upper=0.5)
+    assert g.d(25) == pytest.approx(0.25)
+    assert g.d(35) == pytest.approx(np.sqrt(0.5))
+
+
+def test_overall_weighted_geometric_mean():
+    # (0.5^1 * 0.8^3)^(1/4)
+    assert ds.overall([[0.5], [0.8]], [1, 3])[0] == pytest.approx((0.5 * 0.8 ** 3) ** 0.25)
+    assert ds.overall([[0.0], [1.0]])[0] == 0
+
+
+def test_paper_index_eq8_by_hand():
+    df = pd.DataFrame({"a": [1.0, 2.0, 3.0], "b": [10.0, 30.0, 20.0]})
+    # d_a = 0, .5, 1; d_b = 0, 1, .5; Y = sqrt(d_a d_b)
+    assert ds.paper_index(df, ["a", "b"]).tolist() == pytest.approx([0, np.sqrt(0.5), np.sqrt(0.5)])
+
+
+def test_optimizer_finds_known_target_in_cube_and_sphere():
+    # y1 = 10 + 3 x1, y2 = 5 - 2 x2 + x1 x2: target y1 = 11.5 (x1 = 0.5), y2 = 6 -> x2 = -1/1.5
+    models = {"y1": lambda x: 10 + 3 * x[:, 0], "y2": lambda x: 5 - 2 * x[:, 1] + x[:, 0] * x[:, 1]}
+    goals = [ds.Goal("y1", "target", 7, 13, 11.5), ds.Goal("y2", "target", 2, 8, 6)]
+    opt = ds.optimize_desirability(models, goals, ["x1", "x2"], lambda x: {"x1": x[0], "x2": x[1]})
+    assert opt.D == pytest.approx(1, abs=1e-6)
+    assert opt.coded["x1"] == pytest.approx(0.5, abs=1e-3)
+    assert opt.coded["x2"] == pytest.approx(-1 / 1.5, abs=1e-3)
+    # a target outside the sphere of radius 0.5: the optimum sits on the sphere
+    goals = [ds.Goal("y1", "maximize", 7, 13)]
+    opt = ds.optimize_desirability(models, goals, ["x1", "x2"], lambda x: {"x1": x[0], "x2": x[1]},
+                                   region="sphere", radius=0.5)
+    assert np.hypot(opt.coded["x1"], opt.coded["x2"]) == pytest.approx(0.5, abs=1e-6)
+    assert opt.coded["x1"] == pytest.approx(0.5, abs=1e-3)
+
+
+@pytest.mark.parametrize("text,msg", [
+    ("Y=target:30:20:40", "strictly between"),
+    ("Y=max:5:1", "below"),
+    ("Y=huge:1:2", "unknown kind"),
+    ("Y", "write COL="),
+    ("Y=target:1:2", "LOW:TARGET:HIGH"),
+])
+def test_bad_goals(text, msg):
+    with pytest.raises(AnalysisError, match=msg):
+        ds.parse_goal(text)

@@ -1,0 +1,87 @@
+import numpy as np
+import pytest
+
+from soilstudy import measured, mohr_coulomb
+from soilstudy.errors import AnalysisError
+
+
+def test_three_points_by_hand():
+    # sigma = 100, 200, 300; tau = 80, 130, 185. By hand: mean sigma 200, mean tau 131.667,
+    # Sxy = (-100)(-51.667) + 0 + (100)(53.333) = 10500, Sxx = 20000 -> slope 0.525,
+    # intercept 131.667 - 0.525 * 200 = 26.667; phi = atan(0.525) = 27.699 deg.
+    # Residuals: 80 - 79.167 = 0.833, 130 - 131.667 = -1.667, 185 - 184.167 = 0.833;
+    # s^2 = (0.694 + 2.778 + 0.694) / 1 = 4.1667; se(slope) = sqrt(4.1667 / 20000) = 0.014434.
+    f = mohr_coulomb.fit([100, 200, 300], [80, 130, 185])
+    assert f.slope == pytest.approx(0.525, abs=1e-9)
+    assert f.cohesion_kPa == pytest.approx(26.6667, abs=1e-4)
+    assert f.friction_angle_deg == pytest.approx(27.699, abs=1e-3)
+    assert f.slope_se == pytest.approx(0.014434, rel=1e-4)
+    # 95 % CI of the slope with 1 df: 0.525 +/- 12.706 * 0.014434; phi CI is its arctangent
+    lo, hi = 0.525 - 12.7062 * 0.014434, 0.525 + 12.7062 * 0.014434
+    assert f.friction_angle_ci95[0] == pytest.approx(np.degrees(np.arctan(lo)), abs=1e-2)
+    assert f.friction_angle_ci95[1] == pytest.approx(np.degrees(np.arctan(hi)), abs=1e-2)
+    assert f.lack_of_fit is None  # no replicates
+    assert f.curvature is None  # 3 points: no df left for a quadratic test
+
+
+def test_paper_envelope_from_measured_readings(root):
+    df = measured.load_direct_shear(root / "data/measured/direct_shear.csv")
+    f = mohr_coulomb.fit(df["normal_stress_kPa"], df["shear_stress_kPa"])
+    assert round(f.friction_angle_deg, 2) == 28.13
+    assert round(f.cohesion_kPa, 2) == 32.31
+    assert f.n == 12 and f.n_levels == 4
+    assert f.lack_of_fit is not None and f.lack_of_fit.df_pure_error == 8
+
+
+def test_lack_of_fit_by_hand():
+    # two replicates at 100, 200, 300: pure error SS = 2 * (1^2 + 1^2 + 1^2) = 6 with 3 df;
+    # the means 80, 140, 180 are not on a line: line through means has SSE(means) = 2 * 66.67
+    s = [100, 100, 200, 200, 300, 300]
+    t = [79, 81, 139, 141, 179, 181]
+    f = mohr_coulomb.fit(s, t)
+    lf = f.lack_of_fit
+    assert lf.ss_pure_error == pytest.approx(6.0)
+    assert lf.df_pure_error == 3 and lf.df_lack_of_fit == 1
+    # means 80, 140, 180: slope 0.5, intercept 33.33; deviations 80-83.33, 140-133.33, 180-183.33
+    assert lf.ss_lack_of_fit == pytest.approx(2 * (3.3333 ** 2 + 6.6667 ** 2 + 3.3333 ** 2), rel=1e-4)
+
+
+def _planted(seed, curvature):
+    rng = np.random.default_rng(seed)
+    s = np.repeat([50.0, 100, 200, 300, 400], 3)
+    tau = 20 + 0.6 * s - curvature * s ** 2 + rng.normal(0, 3, s.size)
+    return mohr_coulomb.fit(s, tau)
+
+
+def test_planted_curvature_is_found():
+    # tau = 20 + 0.6 s - 4e-4 s^2: the secant friction angle falls from 30 to 23 deg over 50-400 kPa
+    found = [_planted(seed, 4e-4).curvature.significant for seed in range(50)]
+    assert np.mean(found) > 0.95
+    f = _planted(0, 4e-4)
+    assert f.curvature.quadratic_coef < 0
+    assert f.curvature.power_b < 1  # the curved envelope is concave
+
+
+def test_no_curvature_false_positive_rate():
+    rate = np.mean([_planted(seed, 0.0).curvature.significant for seed in range(400)])
+    # nominal 5 %; binomial sd over 400 trials is 1.1 %
+    assert 0.02 < rate < 0.085
+
+
+def test_cohesionless_ci_covers_zero():
+    rng = np.random.default_rng(3)
+    s = np.repeat([100.0, 200, 300, 400], 3)
+    f = mohr_coulomb.fit(s, s * np.tan(np.radians(30)) + rng.normal(0, 2, s.size))
+    assert f.cohesion_ci95[0] < 0 < f.cohesion_ci95[1]
+    assert f.friction_angle_ci95[0] < 30 < f.friction_angle_ci95[1]
+
+
+@pytest.mark.parametrize("sigma,tau,msg", [
+    ([100, 100, 100], [50, 51, 52], "one normal stress"),
+    ([100, 200], [50, 90], "third test"),
+    ([100, -200, 300], [50, 90, 120], "greater than zero"),
+    ([100, 200, np.nan], [50, 90, 120], "NaN"),
+])
+def test_bad_input(sigma, tau, msg):
+    with pytest.raises(AnalysisError, match=msg):
+        mohr_coulomb.fit(sigma, tau)
