@@ -1,0 +1,312 @@
+"""The Hertz-Mindlin (no slip) contact law and the materials, in one place.
+
+Contact model (the paper's Eqs. 3-7):
+  Ip2_FrictMat_FrictMat_MindlinPhys + Law2_ScGeom_MindlinPhys_Mindlin. Restitution
+  (normal and tangential) and sliding friction are per pair of materials
+  (MatchMaker): soil-soil and soil-steel, not averages.
+
+Rolling friction, with EDEM's meaning (a moment mu_r R Fn opposing the rotation):
+  YADE's elastic-plastic rolling spring (``includeMoment``) with stiffness ``krot`` and
+  plastic limit ``eta * Rmean * Fn``. ``eta`` is one number for all pairs, and on facets
+  ``Rmean`` is computed from twice the sphere radius, so the limit of every contact that
+  involves a wall, box or facet is rewritten to ``rolling_steel * r_sphere`` by
+  :class:`SteelRolling` (every few steps, only the interactions of those bodies).
+  ``krot`` = rolling_stiffness_factor * I_min / dt^2: stiff enough to reach the plastic
+  limit within tens of steps, soft enough to stay stable.
+
+Adhesion (off unless ``contact.adhesion``): this build has no JKR law, only DMT, with
+pull-off 4 pi R* gamma acting while particles overlap. EDEM's JKR pull-off is
+1.5 pi R* gamma_JKR, so ``surface_energy_J_m2`` (the paper's JKR value) is applied as
+gamma_DMT = 0.375 gamma_JKR: equal pull-off force, the closest this build gets.
+
+Scripts run headless under Debian's Python (``/usr/bin/python3 script.py PARAMS RESULT``),
+which opens no socket; ``yade -n -x script.py PARAMS RESULT`` works too but opens
+YADE's console and XML-RPC servers.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+import traceback
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import params  # noqa: E402
+
+YADE_PY = "/usr/lib/x86_64-linux-gnu/yade-double/py"
+JKR_TO_DMT = 0.375
+_BETA_CACHE: dict = {}
+
+
+def boot(threads: int = 1):
+    """Import YADE (under plain Python or inside the yade binary) and return its namespace."""
+    os.environ["OMP_NUM_THREADS"] = str(threads)
+    if "yade" not in sys.modules:
+        sys.path.insert(0, YADE_PY)
+    import yade  # noqa: F401
+    from yade import wrapper
+
+    ns = {k: getattr(wrapper, k) for k in dir(wrapper) if not k.startswith("_")}
+    ns["O"] = wrapper.Omega()
+    return ns
+
+
+def measured_restitution(ns, beta: float, dt_safety: float, speed: float = 1.0, phases: int = 4) -> float:
+    """Mean restitution of head-on impacts of a soil sphere on a wall under YADE's law,
+    with damping ratio ``beta`` at ``dt_safety`` times the Rayleigh step (resets the scene).
+
+    The impacts start at ``phases`` gaps spread over one step of travel: where in a step a
+    contact begins changes e by up to 4 % at safety 0.2, and grains in a test hit at
+    random phases, so the mean is the relevant value.
+    """
+    from yade import utils
+
+    O = ns["O"]
+    r, rho, G, nu = 0.0025, 2650.0, 1e7, 0.35
+    dt = dt_safety * rayleigh_dt(r, rho, G, nu)
+    out = []
+    for j in range(phases):
+        O.reset()
+        m = O.materials.append(ns["FrictMat"](young=young(G, nu), poisson=nu, density=rho, frictionAngle=0.5))
+        w = O.materials.append(ns["FrictMat"](young=young(8e10, 0.28), poisson=0.28, density=7850,
+                                              frictionAngle=0.5))
+        O.bodies.append(utils.wall((0, 0, 0), axis=2, material=w))
+        sid = O.bodies.append(utils.sphere((0, 0, r + (j + 0.5) / phases * speed * dt), r, material=m))
+        O.bodies[sid].state.vel = (0, 0, -speed)
+        O.engines = [ns["ForceResetter"](),
+                     ns["InsertionSortCollider"]([ns["Bo1_Sphere_Aabb"](), ns["Bo1_Wall_Aabb"]()]),
+                     ns["InteractionLoop"]([ns["Ig2_Wall_Sphere_ScGeom"]()],
+                                           [ns["Ip2_FrictMat_FrictMat_MindlinPhys"](betan=beta, betas=beta)],
+                                           [ns["Law2_ScGeom_MindlinPhys_Mindlin"]()]),
+                     ns["NewtonIntegrator"](damping=0.0, gravity=(0, 0, 0))]
+        O.dt = dt
+        for _ in range(100000):
+            O.step()
+            if O.bodies[sid].state.vel[2] > 0 and O.interactions.countReal() == 0:
+                break
+        out.append(O.bodies[sid].state.vel[2] / speed)
+    return sum(out) / len(out)
+
+
+def beta_for_restitution(ns, e: float, dt_safety: float, cache: dict | None = None) -> float:
+    """The damping ratio that gives restitution ``e`` in this build, at this time step.
+
+    YADE's own conversion (``en``, Thornton 2013) misses in this build: with the time step
+    converged, e = 0.3 came out 0.293 and e = 0.6 came out 0.597, and at a practical step
+    the error grows. Bisection on real single-impact runs at the same time-step safety
+    factor removes it; e does not depend on size or stiffness under the Hertz law, and
+    the impact speed (1 m/s) is that of a grain falling 5 cm.
+    """
+    cache = {} if cache is None else cache
+    key = (round(e, 6), dt_safety)
+    if key not in cache:
+        lo, hi = 0.0, 3.0
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            if measured_restitution(ns, mid, dt_safety) > e:
+                lo = mid
+            else:
+                hi = mid
+        cache[key] = 0.5 * (lo + hi)
+    return cache[key]
+
+
+def young(shear_modulus: float, poisson: float) -> float:
+    return 2 * shear_modulus * (1 + poisson)
+
+
+def rayleigh_dt(r_min: float, density: float, shear_modulus: float, poisson: float) -> float:
+    """Rayleigh time step of the smallest particle (the usual DEM critical step)."""
+    return math.pi * r_min * math.sqrt(density / shear_modulus) / (0.1631 * poisson + 0.8766)
+
+
+class Scene:
+    """Materials, engines and bookkeeping shared by the three tests."""
+
+    def __init__(self, ns, doc: dict):
+        self.ns = ns
+        self.O = ns["O"]
+        self.doc = doc
+        m, c = doc["material"], doc["contact"]
+        safety = doc["control"]["timestep_safety"]
+        self.beta = {k: beta_for_restitution(ns, c[k], safety, _BETA_CACHE)
+                     for k in ("restitution_soil", "restitution_soil_tangential", "restitution_steel")}
+        self.O.reset()
+        FrictMat = ns["FrictMat"]
+        self.soil = self.O.materials.append(FrictMat(
+            young=young(m["shear_modulus_Pa"], m["poisson"]), poisson=m["poisson"],
+            density=m["particle_density_kg_m3"], frictionAngle=math.atan(c["friction_soil"]), label="soil"))
+        self.steel = self.O.materials.append(FrictMat(
+            young=young(m["steel_shear_modulus_Pa"], m["steel_poisson"]), poisson=m["steel_poisson"],
+            density=m["steel_density_kg_m3"], frictionAngle=math.atan(c["friction_steel"]), label="steel"))
+        self.r_min = m["psd_diameters_m"][0] / 2
+        self.dt = doc["control"]["timestep_safety"] * rayleigh_dt(
+            self.r_min, m["particle_density_kg_m3"], m["shear_modulus_Pa"], m["poisson"])
+        i_min = 0.4 * (4 / 3 * math.pi * self.r_min ** 3 * m["particle_density_kg_m3"]) * self.r_min ** 2
+        self.krot = c["rolling_stiffness_factor"] * i_min / self.dt ** 2
+        self.wall_ids: list[int] = []
+        self.warnings: list[str] = []
+
+    def pair(self, soil_soil: float, soil_steel: float):
+        s, t = self.soil, self.steel
+        return self.ns["MatchMaker"](matches=((s, s, soil_soil), (s, t, soil_steel), (t, t, soil_steel)))
+
+    def engines(self, extra=(), gravity=(0, 0, -9.81)):
+        ns, c = self.ns, self.doc["contact"]
+        gamma = JKR_TO_DMT * c["surface_energy_J_m2"] if c["adhesion"] else 0.0
+        ip2 = ns["Ip2_FrictMat_FrictMat_MindlinPhys"](
+            betan=self.pair(self.beta["restitution_soil"], self.beta["restitution_steel"]),
+            betas=self.pair(self.beta["restitution_soil_tangential"], self.beta["restitution_steel"]),
+            frictAngle=self.pair(math.atan(c["friction_soil"]), math.atan(c["friction_steel"])),
+            krot=self.krot, eta=c["rolling_soil"], gamma=gamma)
+        self.law = ns["Law2_ScGeom_MindlinPhys_Mindlin"](includeMoment=True, includeAdhesion=bool(c["adhesion"]))
+        self.O.engines = [
+            ns["ForceResetter"](),
+            ns["InsertionSortCollider"]([ns["Bo1_Sphere_Aabb"](), ns["Bo1_Facet_Aabb"](), ns["Bo1_Wall_Aabb"](),
+                                         ns["Bo1_Box_Aabb"]()]),
+            ns["InteractionLoop"](
+                [ns["Ig2_Sphere_Sphere_ScGeom"](), ns["Ig2_Facet_Sphere_ScGeom"](), ns["Ig2_Wall_Sphere_ScGeom"](),
+                 ns["Ig2_Box_Sphere_ScGeom"]()],
+                [ip2], [self.law]),
+            ns["PyRunner"](command="steel_rolling()", iterPeriod=5, label="steelRolling"),
+            *extra,
+            ns["NewtonIntegrator"](damping=0.0, gravity=gravity, label="newton"),
+        ]
+        self.O.dt = self.dt
+        import builtins
+
+        builtins.steel_rolling = self.steel_rolling  # PyRunner commands run in __main__/builtins scope
+
+    def steel_rolling(self):
+        """Rolling limit of every wall/box/facet contact: rolling_steel * r_sphere * Fn."""
+        eta = self.doc["contact"]["rolling_steel"]
+        B = self.O.bodies
+        for wid in self.wall_ids:
+            for i in B[wid].intrs():
+                if not i.isReal:
+                    continue
+                other = i.id2 if i.id1 == wid else i.id1
+                target = eta * B[other].shape.radius
+                if i.phys.maxBendPl != target:
+                    i.phys.maxBendPl = target
+
+    def add_wall_bodies(self, ids):
+        ids = list(ids) if hasattr(ids, "__iter__") else [ids]
+        self.wall_ids.extend(ids)
+        return ids
+
+    def sphere_ids(self):
+        return [b.id for b in self.O.bodies if b is not None and isinstance(b.shape, self.ns["Sphere"])]
+
+    def max_overlap_ratio(self) -> float:
+        worst = 0.0
+        B = self.O.bodies
+        for i in self.O.interactions:
+            if not i.isReal:
+                continue
+            r = min(getattr(B[i.id1].shape, "radius", 1e9), getattr(B[i.id2].shape, "radius", 1e9))
+            worst = max(worst, i.geom.penetrationDepth / r)
+        return worst
+
+
+def script_hash(paths) -> str:
+    h = hashlib.sha256()
+    for p in paths:
+        with open(p, "rb") as fh:
+            h.update(fh.read())
+    return h.hexdigest()[:16]
+
+
+def _atomic_write(path: str, text: str) -> None:
+    tmp = f"{path}.tmp-{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def write_series(path: str, series: dict[str, list]) -> None:
+    cols = list(series)
+    n = max((len(v) for v in series.values()), default=0)
+    tmp = f"{path}.tmp-{os.getpid()}"
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for i in range(n):
+            w.writerow([series[c][i] if i < len(series[c]) else "" for c in cols])
+    os.replace(tmp, path)
+
+
+def _finite(obj) -> bool:
+    if isinstance(obj, float):
+        return math.isfinite(obj)
+    if isinstance(obj, dict):
+        return all(_finite(v) for v in obj.values())
+    if isinstance(obj, list | tuple):
+        return all(_finite(v) for v in obj)
+    return True
+
+
+def main(run, script_file: str) -> None:
+    """Command-line entry of a test script: ``script.py PARAMS.json RESULT.json``.
+
+    ``run(ns, doc)`` returns ``(metrics, series, warnings, extra)``; ``series`` maps a
+    name to a dict of columns, written as RESULT.<name>.csv beside the result.
+    Exit status: 0 ok, 1 failed run (result written), 2 bad parameter document.
+    """
+    if len(sys.argv) != 3:
+        print(f"usage: {os.path.basename(script_file)} PARAMS.json RESULT.json", file=sys.stderr)
+        sys.exit(2)
+    pfile, rfile = sys.argv[1], sys.argv[2]
+    t0 = time.time()
+    result = {"status": "failed", "reason": "", "metrics": {}, "series": {}, "warnings": [], "steps": 0,
+              "sim_time_s": 0.0, "wall_time_s": 0.0, "yade_version": None,
+              "script": os.path.basename(script_file),
+              "script_hash": script_hash([script_file, __file__, params.__file__]), "params": None}
+    try:
+        doc = params.load(pfile)
+    except params.ParameterError as exc:
+        print(f"bad parameter document: {exc}", file=sys.stderr)
+        result["reason"] = f"bad parameter document: {exc}"
+        result["wall_time_s"] = time.time() - t0
+        _atomic_write(rfile, json.dumps(result, indent=2))
+        sys.exit(2)
+    result["params"] = doc
+    code = 1
+    ns = None
+    try:
+        ns = boot(doc["control"]["threads"])
+        import yade.config
+
+        result["yade_version"] = yade.config.version
+        metrics, series, warnings, extra = run(ns, doc)
+        result.update(extra)
+        result["metrics"] = metrics
+        result["warnings"] = warnings
+        base = rfile[:-5] if rfile.endswith(".json") else rfile
+        for name, cols in series.items():
+            path = f"{base}.{name}.csv"
+            write_series(path, cols)
+            result["series"][name] = os.path.basename(path)
+        if not _finite(metrics):
+            result["reason"] = "a metric is NaN or infinite"
+        else:
+            result["status"] = "ok"
+            code = 0
+    except Exception as exc:  # a failed simulation is recorded, not dropped
+        result["reason"] = f"{type(exc).__name__}: {exc}"
+        traceback.print_exc()
+    finally:
+        if ns is not None:
+            result["steps"] = int(ns["O"].iter)
+            result["sim_time_s"] = float(ns["O"].time)
+        result["wall_time_s"] = time.time() - t0
+        _atomic_write(rfile, json.dumps(result, indent=2))
+    sys.exit(code)

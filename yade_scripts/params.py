@@ -1,0 +1,197 @@
+"""The parameter document of one simulation: its schema and its validation.
+
+Pure Python (no YADE): the YADE scripts use it to check the document they are given,
+and ``soilstudy.simulate`` loads this same file to check a document before it starts a
+process, so the keys are identical in both worlds and unknown keys are rejected on
+both sides.
+
+A document is a JSON object::
+
+    {"test": "shear", "fidelity": "smoke", "seed": 1,
+     "material": {...}, "contact": {...}, "geometry": {...}, "control": {...}}
+
+Every key of every section is required; nothing has a hidden default.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+TESTS = ("contact", "repose", "shear", "ridge")
+FIDELITIES = ("smoke", "standard", "fine")
+
+# key: (kind, low, high); bounds are inclusive, None means unbounded
+MATERIAL = {
+    "particle_density_kg_m3": ("float", 100.0, 20000.0),
+    "shear_modulus_Pa": ("float", 1e3, 1e12),
+    "poisson": ("float", 0.0, 0.499),
+    "steel_density_kg_m3": ("float", 100.0, 20000.0),
+    "steel_shear_modulus_Pa": ("float", 1e3, 1e12),
+    "steel_poisson": ("float", 0.0, 0.499),
+    "psd_diameters_m": ("sizes", 1e-5, 1.0),
+    "psd_cumulative": ("fractions", 0.0, 1.0),
+}
+CONTACT = {
+    "restitution_soil": ("float", 0.01, 0.99),
+    "restitution_soil_tangential": ("float", 0.01, 0.99),
+    "friction_soil": ("float", 0.0, 10.0),
+    "rolling_soil": ("float", 0.0, 1.0),
+    "surface_energy_J_m2": ("float", 0.0, 1e4),
+    "adhesion": ("bool", None, None),
+    "restitution_steel": ("float", 0.01, 0.99),
+    "friction_steel": ("float", 0.0, 10.0),
+    "rolling_steel": ("float", 0.0, 1.0),
+    "rolling_stiffness_factor": ("float", 0.0, 1.0),
+}
+GEOMETRY = {
+    "contact": {
+        "sphere_diameter_m": ("float", 1e-4, 1.0),
+        "drop_height_m": ("float", 1e-4, 10.0),
+        "rolling_speed_m_s": ("float", 1e-3, 100.0),
+    },
+    "repose": {
+        "funnel_top_diameter_m": ("float", 0.01, 10.0),
+        "funnel_outlet_diameter_m": ("float", 0.005, 10.0),
+        "funnel_height_m": ("float", 0.01, 10.0),
+        "outlet_height_m": ("float", 0.0, 10.0),
+        "plate_diameter_m": ("float", 0.02, 20.0),
+        "n_particles": ("int", 10, 10_000_000),
+    },
+    "shear": {
+        "box_diameter_m": ("float", 0.005, 2.0),
+        "sample_height_m": ("float", 0.002, 2.0),
+        "normal_stresses_kPa": ("stresses", 0.1, 1e5),
+        "shear_displacement_m": ("float", 1e-5, 1.0),
+        "shear_velocity_m_s": ("float", 1e-7, 10.0),
+        "gap_m": ("float", 0.0, 0.1),
+        "n_particles": ("int", 10, 10_000_000),
+    },
+    "ridge": {
+        "top_width_m": ("float", 0.01, 20.0),
+        "bottom_width_m": ("float", 0.01, 20.0),
+        "height_m": ("float", 0.01, 20.0),
+        "length_m": ("float", 0.01, 50.0),
+        "scraper_length_m": ("float", 0.01, 20.0),
+        "scraper_height_m": ("float", 0.01, 20.0),
+        "scraper_radius_m": ("float", 0.01, 20.0),
+        "scraper_depth_m": ("float", 0.0, 20.0),
+        "scraper_inclination_deg": ("float", 0.0, 90.0),
+        "speed_m_s": ("float", 1e-3, 100.0),
+        "stations": ("int", 1, 100),
+    },
+}
+CONTROL = {
+    "timestep_safety": ("float", 0.01, 1.0),
+    "max_sim_time_s": ("float", 1e-4, 1e4),
+    "settle_speed_m_s": ("float", 0.0, 100.0),
+    "threads": ("int", 1, 64),
+    "vtk_dir": ("str_or_null", None, None),
+    "vtk_period_s": ("float", 1e-6, 1e4),
+}
+SECTIONS = {"material": MATERIAL, "contact": CONTACT, "control": CONTROL}
+
+
+class ParameterError(ValueError):
+    """A parameter document that cannot be run; the message says which key and why."""
+
+
+def _check(section: str, key: str, value, spec) -> None:
+    kind, lo, hi = spec
+    where = f"{section}.{key}"
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise ParameterError(f"{where} must be true or false, not {value!r}")
+        return
+    if kind == "str_or_null":
+        if value is not None and not isinstance(value, str):
+            raise ParameterError(f"{where} must be a path or null")
+        return
+    if kind in ("sizes", "fractions", "stresses"):
+        if not isinstance(value, list) or len(value) < (2 if kind != "stresses" else 1):
+            raise ParameterError(f"{where} must be a list of numbers")
+        for v in value:
+            _check(section, key, v, ("float", lo, hi))
+        if kind != "stresses" and any(b < a for a, b in zip(value, value[1:], strict=False)):
+            raise ParameterError(f"{where} must be ascending")
+        if kind == "fractions" and (value[0] != 0 or value[-1] != 1):
+            raise ParameterError(f"{where} must start at 0 and end at 1")
+        return
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParameterError(f"{where} must be a number, not {value!r}")
+    if kind == "int" and value != int(value):
+        raise ParameterError(f"{where} must be a whole number, not {value!r}")
+    if not math.isfinite(value):
+        raise ParameterError(f"{where} must be finite")
+    if lo is not None and value < lo:
+        raise ParameterError(f"{where} = {value!r} is below its physical minimum {lo!r}")
+    if hi is not None and value > hi:
+        raise ParameterError(f"{where} = {value!r} is above its physical maximum {hi!r}")
+
+
+def _check_section(doc: dict, section: str, schema: dict) -> None:
+    sub = doc.get(section)
+    if not isinstance(sub, dict):
+        raise ParameterError(f"section '{section}' is missing or not an object")
+    unknown = sorted(set(sub) - set(schema))
+    if unknown:
+        raise ParameterError(f"{section}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(schema))}")
+    missing = sorted(set(schema) - set(sub))
+    if missing:
+        raise ParameterError(f"{section}: missing key(s) {', '.join(missing)}")
+    for k, spec in schema.items():
+        _check(section, k, sub[k], spec)
+
+
+def validate(doc) -> dict:
+    """Check a parameter document; return it unchanged or raise :class:`ParameterError`."""
+    if not isinstance(doc, dict):
+        raise ParameterError("the parameter document must be a JSON object")
+    top = {"test", "fidelity", "seed", "material", "contact", "geometry", "control"}
+    unknown = sorted(set(doc) - top)
+    if unknown:
+        raise ParameterError(f"unknown top-level key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(top))}")
+    missing = sorted(top - set(doc))
+    if missing:
+        raise ParameterError(f"missing top-level key(s) {', '.join(missing)}")
+    if doc["test"] not in TESTS:
+        raise ParameterError(f"test must be one of {', '.join(TESTS)}, not {doc['test']!r}")
+    if doc["fidelity"] not in FIDELITIES:
+        raise ParameterError(f"fidelity must be one of {', '.join(FIDELITIES)}, not {doc['fidelity']!r}")
+    _check("top", "seed", doc["seed"], ("int", 0, 2**31 - 1))
+    for section, schema in SECTIONS.items():
+        _check_section(doc, section, schema)
+    _check_section(doc, "geometry", GEOMETRY[doc["test"]])
+    m = doc["material"]
+    if len(m["psd_diameters_m"]) != len(m["psd_cumulative"]):
+        raise ParameterError("material.psd_diameters_m and material.psd_cumulative must have equal length")
+    g = doc["geometry"]
+    t = doc["test"]
+    dmax = m["psd_diameters_m"][-1]
+    if t == "repose":
+        if g["funnel_outlet_diameter_m"] >= g["funnel_top_diameter_m"]:
+            raise ParameterError("geometry: the funnel outlet must be narrower than its top")
+        if g["funnel_outlet_diameter_m"] < 3 * dmax:
+            raise ParameterError(f"geometry: a funnel outlet of {g['funnel_outlet_diameter_m']} m jams with "
+                                 f"particles up to {dmax} m: make it at least 3 particle diameters")
+    if t == "shear":
+        if g["sample_height_m"] < 4 * dmax or g["box_diameter_m"] < 6 * dmax:
+            raise ParameterError(f"geometry: a shear cell {g['box_diameter_m']} m wide and {g['sample_height_m']} m "
+                                 f"high cannot hold particles of {dmax} m (needs 6 and 4 diameters)")
+        if g["shear_displacement_m"] > 0.5 * g["box_diameter_m"]:
+            raise ParameterError("geometry: shear displacement must stay below half the box diameter")
+    if t == "ridge":
+        if g["top_width_m"] >= g["bottom_width_m"]:
+            raise ParameterError("geometry: the ridge top must be narrower than its bottom")
+    return doc
+
+
+def load(path: str) -> dict:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+    except FileNotFoundError:
+        raise ParameterError(f"{path}: parameter document not found") from None
+    except json.JSONDecodeError as exc:
+        raise ParameterError(f"{path}: not valid JSON ({exc})") from None
+    return validate(doc)
