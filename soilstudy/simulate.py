@@ -1,0 +1,309 @@
+"""One design point -> one YADE process -> one validated result.
+
+:func:`build_params` writes the complete parameter document of a run (everything the
+YADE script needs, nothing implicit) from the measured soil, the test's fidelity level,
+a seed and the contact parameters; :func:`run` starts ``/usr/bin/python3
+yade_scripts/<test>.py PARAMS.json RESULT.json`` with a timeout, keeps its log, and
+returns a :class:`SimResult`. A crash, a timeout, a missing or malformed result, or a
+NaN gives ``status == "failed"`` with the reason; nothing hangs and nothing is dropped.
+
+Running YADE under Debian's plain Python opens no listening socket (the ``yade``
+launcher opens a console on TCP 9000 and an XML-RPC server on 21000, on all interfaces).
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib.util
+import json
+import math
+import os
+import signal
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from soilstudy.errors import ParameterError
+from soilstudy.measured import DEFAULT_DIR as MEASURED_DIR
+from soilstudy.measured import load_soil
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPTS = ROOT / "yade_scripts"
+YADE_PYTHON = os.environ.get("SOILSTUDY_YADE_PYTHON", "/usr/bin/python3")
+TESTS = ("contact", "repose", "shear", "ridge")
+
+_spec = importlib.util.spec_from_file_location("soilstudy_yade_params", SCRIPTS / "params.py")
+PARAMS = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(PARAMS)
+
+# Particle solids density: quartz. The sample's bulk density (1655 kg/m3 measured) then
+# fixes its porosity, 1 - 1655/2650 = 0.375; the shear cell is filled with the mass that
+# gives the measured bulk density in the cell's volume.
+PARTICLE_DENSITY = 2650.0
+
+# The paper's steel (Q235, section 4.5.3) and fixed soil-steel values (section 4.2).
+STEEL = {"steel_density_kg_m3": 7850.0, "steel_shear_modulus_Pa": 8.2e10, "steel_poisson": 0.28}
+PAPER_CONTACT = {
+    "restitution_soil": 0.596, "restitution_soil_tangential": 0.596, "friction_soil": 0.725,
+    "rolling_soil": 0.162, "surface_energy_J_m2": 0.0, "adhesion": False,
+    "restitution_steel": 0.60, "friction_steel": 0.38, "rolling_steel": 0.37,
+    "rolling_stiffness_factor": 0.1,
+}
+
+# Fidelity levels. Sizes: the five sieve classes of Table 1 keep their mass fractions,
+# their bounds mapped (log-linearly) onto [d_min, d_max]: a coarse-grained soil whose
+# grading has the measured shape over a span a 2-core machine can afford.
+# G: the particle shear modulus actually simulated (2.89e10 Pa measured; scaled down for
+# a tractable time step, the scaling and its effect are measured by `make bench`).
+FIDELITY = {
+    "contact": {
+        "smoke": {"d": (0.005, 0.005), "G": 1e7, "safety": 0.2,
+                  "geometry": {"sphere_diameter_m": 0.005, "drop_height_m": 0.05, "rolling_speed_m_s": 0.5},
+                  "max_time": 5.0},
+    },
+    "repose": {
+        "smoke": {"d": (0.004, 0.006), "G": 5e6, "safety": 0.25, "max_time": 3.0,
+                  "geometry": {"funnel_top_diameter_m": 0.24, "funnel_outlet_diameter_m": 0.05,
+                               "funnel_height_m": 0.10, "outlet_height_m": 0.04, "plate_diameter_m": 0.30,
+                               "n_particles": 1500}},
+        "standard": {"d": (0.004, 0.006), "G": 1e6, "safety": 0.25, "max_time": 5.0,
+                     "geometry": {"funnel_top_diameter_m": 0.24, "funnel_outlet_diameter_m": 0.05,
+                                  "funnel_height_m": 0.10, "outlet_height_m": 0.06, "plate_diameter_m": 0.40,
+                                  "n_particles": 6000}},
+        "fine": {"d": (0.003, 0.0045), "G": 1e6, "safety": 0.25, "max_time": 6.0,
+                 "geometry": {"funnel_top_diameter_m": 0.24, "funnel_outlet_diameter_m": 0.05,
+                              "funnel_height_m": 0.10, "outlet_height_m": 0.08, "plate_diameter_m": 0.50,
+                              "n_particles": 16000}},
+    },
+    "shear": {
+        "smoke": {"d": (0.0035, 0.005), "G": 5e7, "safety": 0.25, "max_time": 2.0,
+                  "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
+                               "normal_stresses_kPa": [100, 200, 300, 400], "shear_displacement_m": 0.003,
+                               "shear_velocity_m_s": 0.05, "gap_m": 0.0005, "n_particles": 0}},
+        "standard": {"d": (0.002, 0.0035), "G": 5e7, "safety": 0.25, "max_time": 3.0,
+                     "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
+                                  "normal_stresses_kPa": [100, 200, 300, 400], "shear_displacement_m": 0.006,
+                                  "shear_velocity_m_s": 0.03, "gap_m": 0.0005, "n_particles": 0}},
+        "fine": {"d": (0.0015, 0.0025), "G": 5e7, "safety": 0.25, "max_time": 4.0,
+                 "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
+                              "normal_stresses_kPa": [100, 200, 300, 400], "shear_displacement_m": 0.008,
+                              "shear_velocity_m_s": 0.02, "gap_m": 0.0005, "n_particles": 0}},
+    },
+    "ridge": {
+        "smoke": {"d": (0.03, 0.045), "G": 1e6, "safety": 0.25, "max_time": 3.0,
+                  "geometry": {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6, "length_m": 0.4,
+                               "scraper_length_m": 1.4, "scraper_height_m": 0.6, "scraper_radius_m": 0.4,
+                               "scraper_depth_m": 0.3, "scraper_inclination_deg": 45.0,
+                               "speed_m_s": 5 / 3.6, "stations": 5}},
+        "standard": {"d": (0.02, 0.03), "G": 1e6, "safety": 0.25, "max_time": 4.0,
+                     "geometry": {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6, "length_m": 1.2,
+                                  "scraper_length_m": 1.4, "scraper_height_m": 0.6, "scraper_radius_m": 0.4,
+                                  "scraper_depth_m": 0.3, "scraper_inclination_deg": 45.0,
+                                  "speed_m_s": 5 / 3.6, "stations": 5}},
+    },
+}
+for _t in ("contact", "ridge"):
+    FIDELITY[_t].setdefault("standard", FIDELITY[_t]["smoke"])
+    FIDELITY[_t].setdefault("fine", FIDELITY[_t]["standard"])
+
+
+def coarse_psd(d_min: float, d_max: float, measured_dir=MEASURED_DIR) -> tuple[list[float], list[float]]:
+    """Table 1's cumulative mass curve with its class bounds mapped log-linearly onto [d_min, d_max]."""
+    sizes, cum = load_soil(measured_dir).psd_cumulative()
+    if d_min == d_max:
+        return [d_min, d_min * (1 + 1e-9)], [0.0, 1.0]
+    ls = np.log(sizes)
+    mapped = np.exp(np.log(d_min) + (ls - ls[0]) / (ls[-1] - ls[0]) * (np.log(d_max) - np.log(d_min)))
+    return [float(v) for v in mapped], [float(v) for v in cum]
+
+
+def _short_keys() -> dict[str, tuple[str, str]]:
+    """Unique key names across sections, for ``--set KEY=VALUE``; ambiguous ones need 'section.key'."""
+    seen: dict[str, list[tuple[str, str]]] = {}
+    sections = {**PARAMS.SECTIONS, "geometry": {k: v for g in PARAMS.GEOMETRY.values() for k, v in g.items()}}
+    for sec, schema in sections.items():
+        for k in schema:
+            seen.setdefault(k, []).append((sec, k))
+    return {k: v[0] for k, v in seen.items() if len(v) == 1}
+
+
+ALIASES = {"friction": "friction_soil", "rolling": "rolling_soil", "restitution": "restitution_soil"}
+
+
+def apply_overrides(doc: dict, overrides: dict) -> dict:
+    doc = copy.deepcopy(doc)
+    short = _short_keys()
+    for key, value in overrides.items():
+        key = ALIASES.get(key, key)
+        if "." in key:
+            sec, k = key.split(".", 1)
+        elif key in short:
+            sec, k = short[key]
+        else:
+            raise ParameterError(f"unknown parameter {key!r}; use section.key for one of: "
+                                 + ", ".join(sorted(set(short) | set(ALIASES))))
+        if sec in ("test", "fidelity", "seed"):
+            doc[sec] = value
+            continue
+        if sec not in doc or not isinstance(doc[sec], dict) or k not in doc[sec]:
+            raise ParameterError(f"unknown parameter {sec}.{k}")
+        doc[sec][k] = value
+    return doc
+
+
+def build_params(test: str, fidelity: str = "smoke", seed: int = 0, contact: dict | None = None,
+                 overrides: dict | None = None, measured_dir=MEASURED_DIR) -> dict:
+    """The complete parameter document of one run; validated."""
+    if test not in TESTS:
+        raise ParameterError(f"test must be one of {', '.join(TESTS)}, not {test!r}")
+    if fidelity not in FIDELITY[test]:
+        raise ParameterError(f"fidelity must be one of {', '.join(FIDELITY[test])}, not {fidelity!r}")
+    f = FIDELITY[test][fidelity]
+    soil = load_soil(measured_dir)
+    sizes, cum = coarse_psd(*f["d"], measured_dir=measured_dir)
+    unknown = set(contact or {}) - set(PAPER_CONTACT)
+    if unknown:
+        raise ParameterError(f"unknown contact parameter(s) {', '.join(sorted(unknown))}; "
+                             f"allowed: {', '.join(sorted(PAPER_CONTACT))}")
+    doc = {
+        "test": test, "fidelity": fidelity, "seed": int(seed),
+        "material": {"particle_density_kg_m3": PARTICLE_DENSITY, "shear_modulus_Pa": f["G"],
+                     "poisson": soil.poisson_ratio, **STEEL, "psd_diameters_m": sizes, "psd_cumulative": cum},
+        "contact": {**PAPER_CONTACT, **(contact or {})},
+        "geometry": copy.deepcopy(f["geometry"]),
+        "control": {"timestep_safety": f["safety"], "max_sim_time_s": f["max_time"], "settle_speed_m_s": 0.005,
+                    "threads": 1, "vtk_dir": None, "vtk_period_s": 0.05},
+    }
+    if test == "shear":
+        doc["geometry"]["n_particles"] = 0  # 0: the cell is filled to the measured bulk density
+    doc = apply_overrides(doc, overrides or {})
+    return validate(doc)
+
+
+def validate(doc: dict) -> dict:
+    try:
+        return PARAMS.validate(doc)
+    except PARAMS.ParameterError as exc:
+        raise ParameterError(str(exc)) from None
+
+
+def params_hash(doc: dict) -> str:
+    import hashlib
+
+    from soilstudy import __version__
+
+    text = json.dumps(doc, sort_keys=True) + script_version(doc["test"]) + __version__
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def script_version(test: str) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in (f"{_script_name(test)}.py", "contact.py", "params.py"):
+        h.update((SCRIPTS / name).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _script_name(test: str) -> str:
+    return "contact_check" if test == "contact" else test
+
+
+@dataclass
+class SimResult:
+    status: str
+    reason: str
+    metrics: dict
+    warnings: list
+    params: dict
+    wall_time_s: float
+    steps: int = 0
+    sim_time_s: float = 0.0
+    yade_version: str | None = None
+    script_hash: str | None = None
+    series: dict = field(default_factory=dict)
+    run_dir: str | None = None
+    log: str | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def _failed(reason: str, doc: dict, t0: float, run_dir: Path, log: Path) -> SimResult:
+    return SimResult("failed", reason, {}, [], doc, time.time() - t0, run_dir=str(run_dir), log=str(log))
+
+
+def _finite(obj) -> bool:
+    if isinstance(obj, float):
+        return math.isfinite(obj)
+    if isinstance(obj, dict):
+        return all(_finite(v) for v in obj.values())
+    if isinstance(obj, list):
+        return all(_finite(v) for v in obj)
+    return True
+
+
+def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: int = 0,
+        timeout: float = 3600.0, run_dir: str | Path | None = None, contact: dict | None = None) -> SimResult:
+    """Run one simulation in its own YADE process and return its validated result.
+
+    ``params`` is a complete document (validated here, before any process starts), or
+    None to build one from ``test``, ``fidelity``, ``seed`` and ``contact``.
+    """
+    doc = validate(params) if params is not None else build_params(test, fidelity, seed, contact)
+    if doc["test"] != test:
+        raise ParameterError(f"the document is for test {doc['test']!r}, not {test!r}")
+    run_dir = Path(run_dir) if run_dir else Path(tempfile.mkdtemp(prefix=f"soilstudy-{test}-"))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    pfile, rfile, log = run_dir / "params.json", run_dir / "result.json", run_dir / "yade.log"
+    pfile.write_text(json.dumps(doc, indent=2))
+    if rfile.exists():
+        rfile.unlink()
+    t0 = time.time()
+    if not Path(YADE_PYTHON).exists():
+        return _failed(f"{YADE_PYTHON} not found: install Debian's yade package", doc, t0, run_dir, log)
+    env = {**os.environ, "OMP_NUM_THREADS": str(doc["control"]["threads"]), "PYTHONNOUSERSITE": "1"}
+    env.pop("PYTHONPATH", None)
+    cmd = [YADE_PYTHON, str(SCRIPTS / f"{_script_name(test)}.py"), str(pfile), str(rfile)]
+    with open(log, "w") as lf:
+        proc = subprocess.Popen(cmd, stdout=lf, stderr=subprocess.STDOUT, env=env, cwd=run_dir,
+                                start_new_session=True)
+        try:
+            code = proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            return _failed(f"timeout after {timeout:g} s", doc, t0, run_dir, log)
+        except BaseException:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            raise
+    if not rfile.exists():
+        tail = log.read_text(errors="replace").strip().splitlines()[-1:] if log.exists() else []
+        why = f"exit status {code}" if code >= 0 else f"killed by signal {-code}"
+        return _failed(f"YADE process ended ({why}) without a result; last log line: "
+                       f"{tail[0] if tail else '(empty)'}", doc, t0, run_dir, log)
+    try:
+        r = json.loads(rfile.read_text())
+    except json.JSONDecodeError as exc:
+        return _failed(f"malformed result file ({exc})", doc, t0, run_dir, log)
+    status, reason = r.get("status", "failed"), r.get("reason", "")
+    if status == "ok" and not _finite(r.get("metrics", {})):
+        status, reason = "failed", "a metric is NaN or infinite"
+    if status == "ok" and code != 0:
+        status, reason = "failed", f"result says ok but the process exited with status {code}"
+    known = {"status", "reason", "metrics", "warnings", "params", "wall_time_s", "steps", "sim_time_s",
+             "yade_version", "script_hash", "series", "script"}
+    return SimResult(status, reason, r.get("metrics", {}), r.get("warnings", []), doc, r.get("wall_time_s", 0.0),
+                     r.get("steps", 0), r.get("sim_time_s", 0.0), r.get("yade_version"), r.get("script_hash"),
+                     {k: str(run_dir / v) for k, v in r.get("series", {}).items()}, str(run_dir), str(log),
+                     {k: v for k, v in r.items() if k not in known})

@@ -1,0 +1,193 @@
+"""Funnel angle of repose (the paper's section 3.3.1).
+
+A funnel (facet cone: top and outlet diameters from the document) above a steel plate;
+the particles are generated above the funnel, fall through it and pile up on the plate.
+The run stops when the funnel is empty and the fastest grain on the plate moves slower
+than ``settle_speed_m_s`` (translational speed: the rolling springs keep the total
+kinetic energy from decaying), or at ``max_sim_time_s``.
+
+The angle is measured on the heap's surface, not from one height: in each of 8
+azimuthal sectors the surface height is the highest grain top in each radial bin, and a
+straight line is fitted to the flank between 15 % of the heap height (at least two grain
+diameters, above the toe's loose monolayer) and 75 % (below the apex, which the outlet shapes). The
+result is the mean over sectors with its standard error, the left/right difference
+(x > 0 against x < 0, the two flanks of a photograph) and the largest difference
+between opposite sectors.
+
+Usage: /usr/bin/python3 repose.py PARAMS.json RESULT.json
+"""
+
+import math
+import os
+import random
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import contact  # noqa: E402
+
+SECTORS = 8
+FLANK = (0.15, 0.75)
+
+
+def _fit_line(rs, zs):
+    n = len(rs)
+    if n < 3:
+        return None
+    mr, mz = sum(rs) / n, sum(zs) / n
+    sxx = sum((r - mr) ** 2 for r in rs)
+    if sxx == 0:
+        return None
+    b = sum((r - mr) * (z - mz) for r, z in zip(rs, zs, strict=True)) / sxx
+    return math.degrees(math.atan(-b)), mz - b * mr
+
+
+def surface_profile(grains, phi_lo, phi_hi, bin_w):
+    """Highest grain top in each radial bin of the sector [phi_lo, phi_hi)."""
+    top = {}
+    for x, y, z, rad in grains:
+        phi = math.atan2(y, x) % (2 * math.pi)
+        if not phi_lo <= phi < phi_hi:
+            continue
+        k = int(math.hypot(x, y) / bin_w)
+        top[k] = max(top.get(k, 0.0), z + rad)
+    ks = sorted(top)
+    return [(k + 0.5) * bin_w for k in ks], [top[k] for k in ks]
+
+
+def flank_angle(rs, zs, height, d_max):
+    # above the toe's loose monolayer (two grains) and below the apex, which the outlet shapes
+    # only outside the sector's crest: inside it the falling stream digs a crater
+    lo, hi = max(FLANK[0] * height, 2 * d_max), FLANK[1] * height
+    if not zs:
+        return None
+    r_crest = rs[zs.index(max(zs))]
+    sel = [(r, z) for r, z in zip(rs, zs, strict=True) if lo <= z <= hi and r > r_crest]
+    fit = _fit_line([r for r, _ in sel], [z for _, z in sel])
+    return None if fit is None else fit[0]
+
+
+def run(ns, doc):
+    from yade import geom, pack, utils
+
+    g, c = doc["geometry"], doc["control"]
+    sc = contact.Scene(ns, doc)
+    O = sc.O
+    R_top, R_out = g["funnel_top_diameter_m"] / 2, g["funnel_outlet_diameter_m"] / 2
+    z_out = g["outlet_height_m"]
+    z_top = z_out + g["funnel_height_m"]
+    funnel = geom.facetCone((0, 0, z_out + g["funnel_height_m"] / 2), R_top, R_out, g["funnel_height_m"],
+                            wallMask=4, segmentsNumber=32, material=sc.steel, color=(0.6, 0.6, 0.6))
+    sc.add_wall_bodies(O.bodies.append(funnel))
+    half = g["plate_diameter_m"] / 2
+    plate = utils.box((0, 0, -0.005), (half, half, 0.005), fixed=True, material=sc.steel)
+    sc.add_wall_bodies(O.bodies.append(plate))
+    m = doc["material"]
+    d_mean = 0.5 * (m["psd_diameters_m"][0] + m["psd_diameters_m"][-1])
+    v_mean = math.pi / 6 * d_mean ** 3
+    n = g["n_particles"]
+    side = 0.75 * R_top
+    # a column above the funnel, 30 % solid: tall enough to hold n grains
+    h_col = n * v_mean / (0.30 * (2 * side) ** 2)
+    sp = pack.SpherePack()
+    sp.makeCloud((-side, -side, z_top + 0.01), (side, side, z_top + 0.01 + h_col), num=n,
+                 psdSizes=m["psd_diameters_m"], psdCumm=m["psd_cumulative"], distributeMass=True,
+                 seed=doc["seed"] + 1, porosity=0.7)
+    grains = [(center, rad) for center, rad in sp]
+    random.Random(doc["seed"]).shuffle(grains)
+    ids = O.bodies.append([utils.sphere(center, rad, material=sc.soil) for center, rad in grains])
+    if len(ids) < 0.95 * n:
+        sc.warnings.append(f"only {len(ids)} of {n} particles could be generated")
+    state = {"lost": 0, "settled": False, "t_empty": None}
+    dt_check = 0.02
+
+    def check():
+        B = O.bodies
+        vmax, in_funnel = 0.0, 0
+        for b in list(B):
+            if b is None or not isinstance(b.shape, ns["Sphere"]):
+                continue
+            p = b.state.pos
+            if p[2] < -0.05:
+                B.erase(b.id)
+                state["lost"] += 1
+                continue
+            if p[2] > z_out - 0.5 * d_mean:
+                in_funnel += 1
+            vmax = max(vmax, b.state.vel.norm())
+        if in_funnel == 0 and state["t_empty"] is None:
+            state["t_empty"] = O.time
+        if in_funnel == 0 and vmax < c["settle_speed_m_s"]:
+            state["settled"] = True
+            O.pause()
+        if O.time >= c["max_sim_time_s"]:
+            O.pause()
+
+    import builtins
+
+    builtins.repose_check = check
+    extra = [ns["PyRunner"](command="repose_check()", iterPeriod=max(1, int(dt_check / sc.dt)))]
+    if c["vtk_dir"]:
+        os.makedirs(c["vtk_dir"], exist_ok=True)
+        extra.append(ns["VTKRecorder"](fileName=os.path.join(c["vtk_dir"], "repose-"),
+                                       recorders=["spheres", "facets", "velocity"], multiblock=True,
+                                       iterPeriod=max(1, int(c["vtk_period_s"] / sc.dt))))
+    sc.engines(extra)
+    O.run()
+    O.wait()
+    # the heap: grains on the plate and below the outlet (grains left in a jammed funnel are not heap)
+    on_plate = [(b.state.pos[0], b.state.pos[1], b.state.pos[2], b.shape.radius) for b in O.bodies
+                if b is not None and isinstance(b.shape, ns["Sphere"]) and -0.02 < b.state.pos[2] < z_out]
+    in_funnel = sum(1 for b in O.bodies if b is not None and isinstance(b.shape, ns["Sphere"])
+                    and b.state.pos[2] >= z_out)
+    height = max(z + r for _, _, z, r in on_plate) if on_plate else 0.0
+    bin_w = d_mean
+    angles, profiles = [], {}
+    for s in range(SECTORS):
+        lo, hi = 2 * math.pi * s / SECTORS, 2 * math.pi * (s + 1) / SECTORS
+        rs, zs = surface_profile(on_plate, lo, hi, bin_w)
+        profiles[f"sector{s}_r_m"], profiles[f"sector{s}_z_m"] = rs, zs
+        angles.append(flank_angle(rs, zs, height, m["psd_diameters_m"][-1]))
+    good = [a for a in angles if a is not None]
+    if len(good) < SECTORS // 2:
+        raise RuntimeError(f"the heap has no measurable flank in {SECTORS - len(good)} of {SECTORS} sectors "
+                           f"(height {height * 1000:.1f} mm)")
+    mean = sum(good) / len(good)
+    sd = math.sqrt(sum((a - mean) ** 2 for a in good) / (len(good) - 1)) if len(good) > 1 else float("nan")
+    halves = []
+    for right in (True, False):  # the two flanks of a side view along y
+        sel = [grain for grain in on_plate if (grain[0] > 0) == right]
+        rs, zs = surface_profile(sel, 0.0, 2 * math.pi, bin_w)
+        halves.append(flank_angle(rs, zs, height, m["psd_diameters_m"][-1]))
+    opposite = [abs(angles[s] - angles[s + SECTORS // 2]) for s in range(SECTORS // 2)
+                if angles[s] is not None and angles[s + SECTORS // 2] is not None]
+    warnings = list(sc.warnings)
+    if not state["settled"]:
+        warnings.append(f"not settled: stopped at max_sim_time_s = {c['max_sim_time_s']} s")
+    if in_funnel:
+        warnings.append(f"funnel not empty: {in_funnel} particles left above the outlet (jammed?)")
+    if state["lost"]:
+        warnings.append(f"particles lost: {state['lost']} fell off the plate")
+    ov = sc.max_overlap_ratio()
+    if ov > 0.01:
+        warnings.append(f"overlap above 1 % of radius: largest {100 * ov:.2f} %")
+    if height < 10 * d_mean:
+        warnings.append(f"heap only {height / d_mean:.1f} particle diameters high: the angle depends on the grains")
+    metrics = {
+        "repose_angle_deg": mean, "repose_angle_se_deg": sd / math.sqrt(len(good)),
+        "repose_angle_sd_sectors_deg": sd, "sectors_measured": len(good),
+        "left_right_deg": (halves[0] - halves[1]) if None not in halves else float("nan"),
+        "opposite_sector_max_diff_deg": max(opposite) if opposite else float("nan"),
+        "heap_height_m": height, "heap_height_diameters": height / d_mean,
+        "particles": len(on_plate), "particles_lost": state["lost"], "particles_in_funnel": in_funnel,
+        "discharge_time_s": state["t_empty"] if state["t_empty"] is not None else float("nan"),
+        "max_overlap_ratio": ov, "timestep_s": sc.dt,
+    }
+    if None in halves:
+        metrics.pop("left_right_deg")
+        warnings.append("left/right flanks could not both be fitted")
+    metrics["sector_angles_deg"] = [a if a is not None else -1.0 for a in angles]
+    return metrics, {"profile": profiles}, warnings, {}
+
+
+if __name__ == "__main__":
+    contact.main(run, __file__)
