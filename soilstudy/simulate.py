@@ -82,8 +82,8 @@ FIDELITY = {
     "shear": {
         "smoke": {"d": (0.0035, 0.005), "G": 5e7, "safety": 0.25, "max_time": 2.0,
                   "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
-                               "normal_stresses_kPa": [100, 200, 300, 400], "shear_displacement_m": 0.003,
-                               "shear_velocity_m_s": 0.05, "gap_m": 0.0005, "n_particles": 0}},
+                               "normal_stresses_kPa": [100, 250, 400], "shear_displacement_m": 0.0025,
+                               "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "n_particles": 0}},
         "standard": {"d": (0.002, 0.0035), "G": 5e7, "safety": 0.25, "max_time": 3.0,
                      "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
                                   "normal_stresses_kPa": [100, 200, 300, 400], "shear_displacement_m": 0.006,
@@ -118,6 +118,7 @@ def coarse_psd(d_min: float, d_max: float, measured_dir=MEASURED_DIR) -> tuple[l
         return [d_min, d_min * (1 + 1e-9)], [0.0, 1.0]
     ls = np.log(sizes)
     mapped = np.exp(np.log(d_min) + (ls - ls[0]) / (ls[-1] - ls[0]) * (np.log(d_max) - np.log(d_min)))
+    mapped[0], mapped[-1] = d_min, d_max  # exact ends (no 0.005000000000000002)
     return [float(v) for v in mapped], [float(v) for v in cum]
 
 
@@ -171,7 +172,8 @@ def build_params(test: str, fidelity: str = "smoke", seed: int = 0, contact: dic
                              f"allowed: {', '.join(sorted(PAPER_CONTACT))}")
     doc = {
         "test": test, "fidelity": fidelity, "seed": int(seed),
-        "material": {"particle_density_kg_m3": PARTICLE_DENSITY, "shear_modulus_Pa": f["G"],
+        "material": {"particle_density_kg_m3": PARTICLE_DENSITY, "bulk_density_kg_m3": soil.bulk_density_kg_m3,
+                     "shear_modulus_Pa": f["G"],
                      "poisson": soil.poisson_ratio, **STEEL, "psd_diameters_m": sizes, "psd_cumulative": cum},
         "contact": {**PAPER_CONTACT, **(contact or {})},
         "geometry": copy.deepcopy(f["geometry"]),
@@ -180,6 +182,7 @@ def build_params(test: str, fidelity: str = "smoke", seed: int = 0, contact: dic
     }
     if test == "shear":
         doc["geometry"]["n_particles"] = 0  # 0: the cell is filled to the measured bulk density
+        doc["geometry"]["gap_m"] = 0.9 * sizes[0]  # wide enough that no grain jams in it, too narrow to escape
     doc = apply_overrides(doc, overrides or {})
     return validate(doc)
 

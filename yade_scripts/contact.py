@@ -204,15 +204,19 @@ class Scene:
     def sphere_ids(self):
         return [b.id for b in self.O.bodies if b is not None and isinstance(b.shape, self.ns["Sphere"])]
 
-    def max_overlap_ratio(self) -> float:
-        worst = 0.0
+    def overlap_ratios(self) -> tuple[float, float]:
+        """Largest and mean overlap of the real contacts, relative to the smaller radius."""
+        worst, total, n = 0.0, 0.0, 0
         B = self.O.bodies
         for i in self.O.interactions:
             if not i.isReal:
                 continue
             r = min(getattr(B[i.id1].shape, "radius", 1e9), getattr(B[i.id2].shape, "radius", 1e9))
-            worst = max(worst, i.geom.penetrationDepth / r)
-        return worst
+            ratio = i.geom.penetrationDepth / r
+            worst = max(worst, ratio)
+            total += ratio
+            n += 1
+        return worst, (total / n if n else 0.0)
 
 
 def script_hash(paths) -> str:

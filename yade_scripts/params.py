@@ -24,6 +24,7 @@ FIDELITIES = ("smoke", "standard", "fine")
 # key: (kind, low, high); bounds are inclusive, None means unbounded
 MATERIAL = {
     "particle_density_kg_m3": ("float", 100.0, 20000.0),
+    "bulk_density_kg_m3": ("float", 100.0, 20000.0),
     "shear_modulus_Pa": ("float", 1e3, 1e12),
     "poisson": ("float", 0.0, 0.499),
     "steel_density_kg_m3": ("float", 100.0, 20000.0),
@@ -65,7 +66,7 @@ GEOMETRY = {
         "shear_displacement_m": ("float", 1e-5, 1.0),
         "shear_velocity_m_s": ("float", 1e-7, 10.0),
         "gap_m": ("float", 0.0, 0.1),
-        "n_particles": ("int", 10, 10_000_000),
+        "n_particles": ("int", 0, 10_000_000),  # 0: fill to the measured bulk density
     },
     "ridge": {
         "top_width_m": ("float", 0.01, 20.0),

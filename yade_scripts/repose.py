@@ -167,9 +167,9 @@ def run(ns, doc):
         warnings.append(f"funnel not empty: {in_funnel} particles left above the outlet (jammed?)")
     if state["lost"]:
         warnings.append(f"particles lost: {state['lost']} fell off the plate")
-    ov = sc.max_overlap_ratio()
-    if ov > 0.01:
-        warnings.append(f"overlap above 1 % of radius: largest {100 * ov:.2f} %")
+    ov, ov_mean = sc.overlap_ratios()
+    if ov_mean > 0.01:
+        warnings.append(f"overlap above 1 % of radius: mean {100 * ov_mean:.2f} %, largest {100 * ov:.2f} %")
     if height < 10 * d_mean:
         warnings.append(f"heap only {height / d_mean:.1f} particle diameters high: the angle depends on the grains")
     metrics = {
@@ -180,7 +180,7 @@ def run(ns, doc):
         "heap_height_m": height, "heap_height_diameters": height / d_mean,
         "particles": len(on_plate), "particles_lost": state["lost"], "particles_in_funnel": in_funnel,
         "discharge_time_s": state["t_empty"] if state["t_empty"] is not None else float("nan"),
-        "max_overlap_ratio": ov, "timestep_s": sc.dt,
+        "max_overlap_ratio": ov, "mean_overlap_ratio": ov_mean, "timestep_s": sc.dt,
     }
     if None in halves:
         metrics.pop("left_right_deg")

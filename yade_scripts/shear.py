@@ -1,0 +1,205 @@
+"""Direct shear of a split ring under constant vertical load (the paper's section 2.2).
+
+The cell: a lower ring (fixed) and an upper ring (moving) of facets, ``box_diameter_m``
+across, with a ``gap_m`` between them at mid-height of the sample, a fixed bottom and a
+free top platen. Not YADE's KinemCNLEngine, which is a simple-shear box.
+
+1. Filling: grains are rained into the ring without friction (the dense state of a
+   compacted specimen), trimmed at the ring height (``sample_height_m``), and given the
+   particle density at which the specimen has the measured bulk density
+   (rho_p = bulk density / solid fraction); then their real friction is switched on. This packing
+   is kept in memory and every vertical stress starts from it.
+2. Consolidation: the platen, free to move vertically, carries sigma x area
+   (a ForceEngine); it has settled when its speed is below 1 % of the shear speed.
+3. Shearing: the upper ring and the platen move horizontally at ``shear_velocity_m_s``;
+   shear stress (the horizontal reaction of the lower half, over the nominal area),
+   normal stress (the contact force on the platen over the area) and the platen's
+   vertical displacement are recorded against the horizontal displacement.
+
+The result per stress: the peak shear stress, or the stress at the end of the stated
+displacement when the stress is still rising (flagged); the inertial number
+I = (v / 10 d50) d50 sqrt(rho_p / sigma), the shear band taken as ten grains thick.
+
+Usage: /usr/bin/python3 shear.py PARAMS.json RESULT.json
+"""
+
+import math
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import contact  # noqa: E402
+
+
+def advance(O, n):
+    for _ in range(n):
+        O.step()
+
+
+def run(ns, doc):
+    from yade import geom, pack, utils
+
+    g, c, m = doc["geometry"], doc["control"], doc["material"]
+    sc = contact.Scene(ns, doc)
+    O = sc.O
+    R, H, gap = g["box_diameter_m"] / 2, g["sample_height_m"], g["gap_m"]
+    area = math.pi * R * R
+    d = m["psd_diameters_m"]
+    d50 = 0.5 * (d[0] + d[-1])
+    z_split = H / 2
+    h_fill = 4.0 * H
+    lower = geom.facetCylinder((0, 0, z_split / 2), R, z_split, wallMask=4, segmentsNumber=40,
+                               material=sc.steel, color=(0.5, 0.5, 0.5))
+    upper = geom.facetCylinder((0, 0, z_split + gap + (h_fill - z_split - gap) / 2), R, h_fill - z_split - gap,
+                               wallMask=4, segmentsNumber=40, material=sc.steel, color=(0.7, 0.7, 0.7))
+    lower_ids = sc.add_wall_bodies(O.bodies.append(lower))
+    upper_ids = sc.add_wall_bodies(O.bodies.append(upper))
+    base_id = sc.add_wall_bodies(O.bodies.append(utils.wall((0, 0, 0), axis=2, material=sc.steel)))[0]
+    # fill: 15 % more grains than a sample of solid fraction 0.62 needs, rained in without
+    # friction, then trimmed at the ring height like a specimen cut into its ring
+    rho = m["particle_density_kg_m3"]
+    v_need = 0.62 * area * H * 1.15
+    sp = pack.SpherePack()
+    side = R * 0.99
+    sp.makeCloud((-side, -side, 0.3 * d[-1]), (side, side, h_fill * 0.98), num=-1, psdSizes=d,
+                 psdCumm=m["psd_cumulative"], distributeMass=True, seed=doc["seed"] + 1, porosity=0.6)
+    grains = [(cen, rad) for cen, rad in sp if math.hypot(cen[0], cen[1]) < R - rad * 1.05]
+    grains.sort(key=lambda gr: gr[0][2])  # the lowest first: a short fall (sizes do not depend on height)
+    chosen, vol = [], 0.0
+    for cen, rad in grains:
+        if vol >= v_need or (g["n_particles"] > 0 and len(chosen) >= g["n_particles"]):
+            break
+        chosen.append((cen, rad))
+        vol += 4 / 3 * math.pi * rad ** 3
+    if g["n_particles"] == 0 and vol < 0.98 * v_need:
+        raise RuntimeError(f"the fill region holds only {vol:.3e} of {v_need:.3e} m3 of grains")
+    ids = O.bodies.append([utils.sphere(cen, rad, material=sc.soil) for cen, rad in chosen])
+    sc.engines()
+    ip2 = O.engines[2].physDispatcher.functors[0]
+    ip2_friction = ip2.frictAngle
+    ip2.frictAngle = sc.pair(0.0, 0.0)  # frictionless filling: a dense sample
+    newton = O.engines[-1]
+    newton.gravity = (0, 0, -10 * 9.81)  # filling under 10 g: the same packing, sooner
+    t0 = O.time
+    while True:
+        advance(O, 100)
+        vmax = max(O.bodies[i].state.vel.norm() for i in ids)
+        if (O.time - t0 > 0.01 and vmax < 0.05) or O.time - t0 > 0.5:
+            break
+    newton.gravity = (0, 0, -9.81)
+    if g["n_particles"] == 0:
+        for i in list(ids):
+            b = O.bodies[i]
+            if b.state.pos[2] > H:
+                O.bodies.erase(i)
+        ids = [i for i in ids if O.bodies[i] is not None]
+        advance(O, 200)
+    vol = sum(4 / 3 * math.pi * O.bodies[i].shape.radius ** 3 for i in ids)
+    solid_fraction = vol / (area * H)
+    # particle density such that the specimen has the measured bulk density
+    rho_p = m["bulk_density_kg_m3"] / solid_fraction if g["n_particles"] == 0 else rho
+    for i in ids:
+        b = O.bodies[i]
+        r = b.shape.radius
+        b.state.mass = rho_p * 4 / 3 * math.pi * r ** 3
+        b.state.inertia = (0.4 * b.state.mass * r * r,) * 3
+    mass = rho_p * vol
+    ip2.frictAngle = ip2_friction
+    tan_ss, tan_st = doc["contact"]["friction_soil"], doc["contact"]["friction_steel"]
+    spheres = set(ids)
+    for i in O.interactions:
+        if i.isReal:
+            both = i.id1 in spheres and i.id2 in spheres
+            i.phys.tangensOfFrictionAngle = tan_ss if both else tan_st
+    z_top = max(O.bodies[i].state.pos[2] + O.bodies[i].shape.radius for i in ids)
+    platen = utils.wall((0, 0, z_top + 0.1 * d[0]), axis=2, sense=-1, material=sc.steel)
+    pid = O.bodies.append(platen)
+    sc.add_wall_bodies([pid])
+    pb = O.bodies[pid]
+    pb.dynamic = True
+    pb.state.mass = mass
+    pb.state.inertia = (1, 1, 1)
+    pb.state.blockedDOFs = "xyXYZ"
+    force_engine = ns["ForceEngine"](ids=[pid], force=(0, 0, 0), label="platenLoad")
+    O.engines = O.engines[:-1] + [force_engine, O.engines[-1]]
+    O.saveTmp("filled")
+    filled_height = z_top
+    v = g["shear_velocity_m_s"]
+    sample_every = max(1, int(g["shear_displacement_m"] / v / sc.dt / 400))
+    results, series, warnings = [], {}, list(sc.warnings)
+    for sigma_kPa in g["normal_stresses_kPa"]:
+        O.loadTmp("filled")
+        pb = O.bodies[pid]
+        fe = [e for e in O.engines if isinstance(e, ns["ForceEngine"])][0]
+        F = sigma_kPa * 1e3 * area
+        fe.force = (0, 0, -(F - pb.state.mass * 9.81))
+        # consolidation
+        t0 = O.time
+        while True:
+            advance(O, 200)
+            if O.time - t0 > 0.01 and abs(O.bodies[pid].state.vel[2]) < 0.01 * v:
+                break
+            if O.time - t0 > 0.5:
+                warnings.append(f"{sigma_kPa:g} kPa: consolidation did not settle in 0.5 s")
+                break
+        z0 = O.bodies[pid].state.pos[2]
+        for fid in upper_ids:
+            O.bodies[fid].state.vel = (v, 0, 0)
+        O.bodies[pid].state.vel = (v, 0, O.bodies[pid].state.vel[2])
+        xs, taus, sigs, dzs = [], [], [], []
+        t_shear = O.time
+        n_steps = int(g["shear_displacement_m"] / v / sc.dt)
+        done = 0
+        while done < n_steps and O.time - t_shear < c["max_sim_time_s"]:
+            advance(O, sample_every)
+            done += sample_every
+            fx = sum(O.forces.f(fid)[0] for fid in lower_ids) + O.forces.f(base_id)[0]
+            fz = sum(i.phys.normalForce[2] + i.phys.shearForce[2] for i in O.bodies[pid].intrs() if i.isReal)
+            fz = abs(fz)
+            xs.append(v * (O.time - t_shear))
+            taus.append(abs(fx) / area / 1e3)
+            sigs.append(fz / area / 1e3)
+            dzs.append(O.bodies[pid].state.pos[2] - z0)
+        for fid in upper_ids:
+            O.bodies[fid].state.vel = (0, 0, 0)
+        k_peak = max(range(len(taus)), key=lambda k: taus[k])
+        # smoothed peak: the mean over the 5 % of the record around the maximum
+        w = max(1, len(taus) // 40)
+        lo, hi = max(0, k_peak - w), min(len(taus), k_peak + w + 1)
+        peak = sum(taus[lo:hi]) / (hi - lo)
+        rising = k_peak >= len(taus) - w - 1
+        tail = sigs[len(sigs) // 2:]
+        sig_mean = sum(tail) / len(tail)
+        inertial = (v / (10 * d50)) * d50 * math.sqrt(rho / (sigma_kPa * 1e3))
+        if rising:
+            warnings.append(f"{sigma_kPa:g} kPa: no peak within {g['shear_displacement_m'] * 1e3:g} mm; "
+                            "the stress at the end of the displacement is reported")
+        if inertial > 1e-3:
+            warnings.append(f"{sigma_kPa:g} kPa: not quasi-static, inertial number {inertial:.2e} > 1e-3")
+        if abs(sig_mean / sigma_kPa - 1) > 0.05:
+            warnings.append(f"{sigma_kPa:g} kPa: the platen held {sig_mean:.1f} kPa on average")
+        ov, ov_mean = sc.overlap_ratios()
+        if ov_mean > 0.01:
+            warnings.append(f"{sigma_kPa:g} kPa: overlap above 1 % of radius: mean {100 * ov_mean:.2f} %, "
+                            f"largest {100 * ov:.2f} %")
+        results.append({"normal_stress_kPa": sigma_kPa, "peak_shear_stress_kPa": peak,
+                        "displacement_at_peak_m": xs[k_peak], "peak_found": not rising,
+                        "mean_normal_stress_kPa": sig_mean, "dilation_at_end_m": dzs[-1],
+                        "inertial_number": inertial, "max_overlap_ratio": ov,
+                        "mean_overlap_ratio": ov_mean})
+        series[f"load{int(sigma_kPa)}"] = {"displacement_m": xs, "shear_stress_kPa": taus,
+                                           "normal_stress_kPa": sigs, "vertical_displacement_m": dzs}
+    metrics = {
+        "loads": results, "particles": len(ids), "sample_mass_kg": mass, "solid_fraction": solid_fraction,
+        "particle_density_kg_m3": rho_p, "bulk_density_kg_m3": mass / (area * H),
+        "filled_height_m": filled_height, "timestep_s": sc.dt,
+        "normal_stress_kPa": [r["normal_stress_kPa"] for r in results],
+        "peak_shear_stress_kPa": [r["peak_shear_stress_kPa"] for r in results],
+    }
+    if not 1000 < rho_p < 5000:
+        warnings.append(f"reaching the measured bulk density needs a particle density of {rho_p:.0f} kg/m3")
+    return metrics, series, warnings, {}
+
+
+if __name__ == "__main__":
+    contact.main(run, __file__)
