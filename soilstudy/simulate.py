@@ -94,8 +94,8 @@ FIDELITY = {
                               "shear_velocity_m_s": 0.02, "gap_m": 0.0005, "n_particles": 0}},
     },
     "ridge": {
-        "smoke": {"d": (0.03, 0.045), "G": 1e6, "safety": 0.25, "max_time": 3.0,
-                  "geometry": {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6, "length_m": 0.4,
+        "smoke": {"d": (0.05, 0.07), "G": 1e6, "safety": 0.25, "max_time": 3.0,
+                  "geometry": {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6, "length_m": 0.3,
                                "scraper_length_m": 1.4, "scraper_height_m": 0.6, "scraper_radius_m": 0.4,
                                "scraper_depth_m": 0.3, "scraper_inclination_deg": 45.0,
                                "speed_m_s": 5 / 3.6, "stations": 5}},
