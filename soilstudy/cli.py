@@ -172,6 +172,49 @@ def cmd_paper(args) -> int:
     return 0
 
 
+def _parse_set(items: list[str] | None) -> dict:
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise SoilstudyError(f"--set {item!r}: write KEY=VALUE, e.g. friction=0.7")
+        k, v = item.split("=", 1)
+        try:
+            out[k.strip()] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k.strip()] = v
+    return out
+
+
+def cmd_simulate(args) -> int:
+    from soilstudy import simulate
+
+    overrides = _parse_set(args.set)
+    if args.vtk:
+        overrides["control.vtk_dir"] = str(Path(args.vtk).resolve())
+    doc = simulate.build_params(args.test, args.fidelity, args.seed, overrides=overrides)
+    res = simulate.run(args.test, doc, timeout=args.timeout, run_dir=args.out)
+    if args.plot and res.ok:
+        from soilstudy import plots
+
+        for p in plots.simulation_figures(res, Path(res.run_dir)):
+            print(f"figure: {p}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(jsonable(res.to_dict()), indent=2))
+    else:
+        print(f"{args.test} ({args.fidelity}, seed {args.seed}): {res.status}"
+              + (f" - {res.reason}" if res.reason else ""))
+        for k, v in res.metrics.items():
+            if isinstance(v, float | int):
+                print(f"  {k:<34} {v:.6g}")
+            elif isinstance(v, list) and v and all(isinstance(x, float | int) for x in v):
+                print(f"  {k:<34} " + ", ".join(f"{x:.4g}" for x in v))
+        for w in res.warnings:
+            print(f"  warning: {w}")
+        print(f"  steps {res.steps}, simulated {res.sim_time_s:.3f} s, wall {res.wall_time_s:.1f} s; run folder "
+              f"{res.run_dir}")
+    return 0 if res.ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="soilstudy", description="DEM soil calibration: lab data, designs, response surfaces")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -214,6 +257,17 @@ def build_parser() -> argparse.ArgumentParser:
             sp.add_argument("--importance", action="append", help="COL=R importance (repeat)")
             sp.add_argument("--region", choices=("cube", "sphere"), default="cube")
             sp.add_argument("--seed", type=int, default=0)
+
+    sp = add("simulate", cmd_simulate, "Run one YADE simulation (headless, no listening socket)")
+    sp.add_argument("test", choices=("repose", "shear", "ridge", "contact"))
+    sp.add_argument("--fidelity", choices=("smoke", "standard", "fine"), default="smoke")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a parameter, e.g. friction=0.7 or material.shear_modulus_Pa=1e8 (repeat)")
+    sp.add_argument("--vtk", metavar="DIR", help="write ParaView files to DIR")
+    sp.add_argument("--out", help="run folder (default: a new temporary folder)")
+    sp.add_argument("--timeout", type=float, default=3600.0)
+    sp.add_argument("--plot", action="store_true", help="draw the test's figures into the run folder")
 
     sp = add("paper", cmd_paper, "Reproduce and audit the paper from its own tables")
     root = Path(__file__).resolve().parent.parent

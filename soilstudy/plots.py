@@ -108,3 +108,73 @@ def contours(fit: RSMFit, path: str | Path, pairs: Sequence[tuple[int, int]] | N
         ax.set_ylabel(fj.name)
     fig.suptitle(f"{fit.response}" + (f" (dashed: {target:g})" if target is not None else ""), fontsize=10)
     return _save(fig, path)
+
+
+def _read_series(path) -> dict[str, np.ndarray]:
+    import pandas as pd
+
+    df = pd.read_csv(path)
+    return {c: pd.to_numeric(df[c], errors="coerce").to_numpy() for c in df.columns}
+
+
+def heap_profile(series_csv, metrics: dict, path) -> Path:
+    """Surface profiles of the heap's sectors, with the mean flank angle drawn from the toe."""
+    s = _read_series(series_csv)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    k = 0
+    while f"sector{k}_r_m" in s:
+        r, z = s[f"sector{k}_r_m"], s[f"sector{k}_z_m"]
+        ok = np.isfinite(r)
+        ax.plot(r[ok] * 1000, z[ok] * 1000, ".-", lw=0.8, ms=3, label=f"sector {k}" if k < 8 else None)
+        k += 1
+    th = np.radians(metrics["repose_angle_deg"])
+    h = metrics["heap_height_m"] * 1000
+    r0 = h / np.tan(th)
+    ax.plot([0, r0], [h, 0], "k--", lw=1.5, label=f"mean flank {metrics['repose_angle_deg']:.1f} deg")
+    ax.set_xlabel("distance from the axis (mm)")
+    ax.set_ylabel("surface height (mm)")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=6, ncol=3)
+    return _save(fig, path)
+
+
+def shear_curves(series: dict[str, str], path) -> Path:
+    """Shear stress and vertical displacement against horizontal displacement, per load."""
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
+    for name, csv_path in sorted(series.items(), key=lambda kv: int(kv[0].replace("load", ""))):
+        s = _read_series(csv_path)
+        x = s["displacement_m"] * 1000
+        a1.plot(x, s["shear_stress_kPa"], label=f"{name.replace('load', '')} kPa")
+        if "apparatus_shear_stress_kPa" in s:
+            a1.plot(x, s["apparatus_shear_stress_kPa"], ":", color=a1.lines[-1].get_color(), lw=0.8)
+        a2.plot(x, s["vertical_displacement_m"] * 1000)
+    a1.set_ylabel("shear stress (kPa)\n(dotted: ring reaction)")
+    a2.set_ylabel("vertical displacement (mm)\n(+ dilation)")
+    a2.set_xlabel("horizontal displacement (mm)")
+    a1.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def ridge_section(series_csv, path) -> Path:
+    s = _read_series(series_csv)
+    fig, ax = plt.subplots(figsize=(6, 3))
+    ax.step(s["y_m"], s["z_before_m"], where="mid", label="before the scraper")
+    ax.step(s["y_m"], s["z_after_m"], where="mid", label="after")
+    ax.set_xlabel("across the ridge (m)")
+    ax.set_ylabel("height (m)")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def simulation_figures(res, out_dir) -> list[Path]:
+    out_dir = Path(out_dir)
+    test = res.params["test"]
+    if test == "repose" and "profile" in res.series:
+        return [heap_profile(res.series["profile"], res.metrics, out_dir / "heap_profile.png")]
+    if test == "shear":
+        return [shear_curves({k: v for k, v in res.series.items() if k.startswith("load")},
+                             out_dir / "shear_curves.png")]
+    if test == "ridge" and "section" in res.series:
+        return [ridge_section(res.series["section"], out_dir / "ridge_section.png")]
+    return []

@@ -145,6 +145,11 @@ class Scene:
         self.steel = self.O.materials.append(FrictMat(
             young=young(m["steel_shear_modulus_Pa"], m["steel_poisson"]), poisson=m["steel_poisson"],
             density=m["steel_density_kg_m3"], frictionAngle=math.atan(c["friction_steel"]), label="steel"))
+        # the shear cell's rings: polished steel, no friction (side friction would load the
+        # shear plane with more than the platen's stress as the sample dilates)
+        self.smooth = self.O.materials.append(FrictMat(
+            young=young(m["steel_shear_modulus_Pa"], m["steel_poisson"]), poisson=m["steel_poisson"],
+            density=m["steel_density_kg_m3"], frictionAngle=0.0, label="smooth_steel"))
         self.r_min = m["psd_diameters_m"][0] / 2
         self.dt = doc["control"]["timestep_safety"] * rayleigh_dt(
             self.r_min, m["particle_density_kg_m3"], m["shear_modulus_Pa"], m["poisson"])
@@ -153,9 +158,11 @@ class Scene:
         self.wall_ids: list[int] = []
         self.warnings: list[str] = []
 
-    def pair(self, soil_soil: float, soil_steel: float):
-        s, t = self.soil, self.steel
-        return self.ns["MatchMaker"](matches=((s, s, soil_soil), (s, t, soil_steel), (t, t, soil_steel)))
+    def pair(self, soil_soil: float, soil_steel: float, soil_smooth: float | None = None):
+        s, t, u = self.soil, self.steel, self.smooth
+        smooth = soil_steel if soil_smooth is None else soil_smooth
+        return self.ns["MatchMaker"](matches=((s, s, soil_soil), (s, t, soil_steel), (t, t, soil_steel),
+                                              (s, u, smooth), (t, u, smooth), (u, u, smooth)))
 
     def engines(self, extra=(), gravity=(0, 0, -9.81)):
         ns, c = self.ns, self.doc["contact"]
@@ -163,7 +170,7 @@ class Scene:
         ip2 = ns["Ip2_FrictMat_FrictMat_MindlinPhys"](
             betan=self.pair(self.beta["restitution_soil"], self.beta["restitution_steel"]),
             betas=self.pair(self.beta["restitution_soil_tangential"], self.beta["restitution_steel"]),
-            frictAngle=self.pair(math.atan(c["friction_soil"]), math.atan(c["friction_steel"])),
+            frictAngle=self.pair(math.atan(c["friction_soil"]), math.atan(c["friction_steel"]), 0.0),
             krot=self.krot, eta=c["rolling_soil"], gamma=gamma)
         self.law = ns["Law2_ScGeom_MindlinPhys_Mindlin"](includeMoment=True, includeAdhesion=bool(c["adhesion"]))
         self.O.engines = [
@@ -184,10 +191,11 @@ class Scene:
         builtins.steel_rolling = self.steel_rolling  # PyRunner commands run in __main__/builtins scope
 
     def steel_rolling(self):
-        """Rolling limit of every wall/box/facet contact: rolling_steel * r_sphere * Fn."""
-        eta = self.doc["contact"]["rolling_steel"]
+        """Rolling limit of every wall/box/facet contact: rolling_steel * r_sphere * Fn (none on smooth steel)."""
+        eta_steel = self.doc["contact"]["rolling_steel"]
         B = self.O.bodies
         for wid in self.wall_ids:
+            eta = 0.0 if B[wid].material.id == self.smooth else eta_steel
             for i in B[wid].intrs():
                 if not i.isReal:
                     continue

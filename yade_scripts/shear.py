@@ -12,7 +12,10 @@ free top platen. Not YADE's KinemCNLEngine, which is a simple-shear box.
 2. Consolidation: the platen, free to move vertically, carries sigma x area
    (a ForceEngine); it has settled when its speed is below 1 % of the shear speed.
 3. Shearing: the upper ring and the platen move horizontally at ``shear_velocity_m_s``;
-   shear stress (the horizontal reaction of the lower half, over the nominal area),
+   shear stress (the horizontal force that the grains below the shear plane exert on
+   the grains above it, over the nominal area; the apparatus' own measure, the
+   horizontal reaction of the lower ring and base, is recorded beside it: with grains
+   this coarse it includes the ring edge pushing grains, which lab-sized grains escape),
    normal stress (the contact force on the platen over the area) and the platen's
    vertical displacement are recorded against the horizontal displacement.
 
@@ -29,6 +32,15 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import contact  # noqa: E402
+
+
+def peak_of(taus):
+    """Peak of a shear record: the mean over the 5 % of the record around its maximum, and
+    whether the maximum is at the end (the stress still rising)."""
+    k_peak = max(range(len(taus)), key=lambda k: taus[k])
+    w = max(1, len(taus) // 40)
+    lo, hi = max(0, k_peak - w), min(len(taus), k_peak + w + 1)
+    return sum(taus[lo:hi]) / (hi - lo), k_peak, k_peak >= len(taus) - w - 1
 
 
 def advance(O, n):
@@ -49,9 +61,9 @@ def run(ns, doc):
     z_split = H / 2
     h_fill = 4.0 * H
     lower = geom.facetCylinder((0, 0, z_split / 2), R, z_split, wallMask=4, segmentsNumber=40,
-                               material=sc.steel, color=(0.5, 0.5, 0.5))
+                               material=sc.smooth, color=(0.5, 0.5, 0.5))
     upper = geom.facetCylinder((0, 0, z_split + gap + (h_fill - z_split - gap) / 2), R, h_fill - z_split - gap,
-                               wallMask=4, segmentsNumber=40, material=sc.steel, color=(0.7, 0.7, 0.7))
+                               wallMask=4, segmentsNumber=40, material=sc.smooth, color=(0.7, 0.7, 0.7))
     lower_ids = sc.add_wall_bodies(O.bodies.append(lower))
     upper_ids = sc.add_wall_bodies(O.bodies.append(upper))
     base_id = sc.add_wall_bodies(O.bodies.append(utils.wall((0, 0, 0), axis=2, material=sc.steel)))[0]
@@ -77,7 +89,7 @@ def run(ns, doc):
     sc.engines()
     ip2 = O.engines[2].physDispatcher.functors[0]
     ip2_friction = ip2.frictAngle
-    ip2.frictAngle = sc.pair(0.0, 0.0)  # frictionless filling: a dense sample
+    ip2.frictAngle = sc.pair(0.0, 0.0, 0.0)  # frictionless filling: a dense sample
     newton = O.engines[-1]
     newton.gravity = (0, 0, -10 * 9.81)  # filling under 10 g: the same packing, sooner
     t0 = O.time
@@ -110,7 +122,8 @@ def run(ns, doc):
     for i in O.interactions:
         if i.isReal:
             both = i.id1 in spheres and i.id2 in spheres
-            i.phys.tangensOfFrictionAngle = tan_ss if both else tan_st
+            smooth = any(O.bodies[k].material.id == sc.smooth for k in (i.id1, i.id2))
+            i.phys.tangensOfFrictionAngle = tan_ss if both else (0.0 if smooth else tan_st)
     z_top = max(O.bodies[i].state.pos[2] + O.bodies[i].shape.radius for i in ids)
     platen = utils.wall((0, 0, z_top + 0.1 * d[0]), axis=2, sense=-1, material=sc.steel)
     pid = O.bodies.append(platen)
@@ -146,7 +159,8 @@ def run(ns, doc):
         for fid in upper_ids:
             O.bodies[fid].state.vel = (v, 0, 0)
         O.bodies[pid].state.vel = (v, 0, O.bodies[pid].state.vel[2])
-        xs, taus, sigs, dzs = [], [], [], []
+        xs, taus, taus_plane, sigs, sigs_plane, dzs = [], [], [], [], [], []
+        z_plane = z_split + gap / 2
         t_shear = O.time
         n_steps = int(g["shear_displacement_m"] / v / sc.dt)
         done = 0
@@ -154,22 +168,33 @@ def run(ns, doc):
             advance(O, sample_every)
             done += sample_every
             fx = sum(O.forces.f(fid)[0] for fid in lower_ids) + O.forces.f(base_id)[0]
+            fx_plane = fz_plane = 0.0  # grain-grain contacts whose branch vector crosses the shear plane
+            for i in O.interactions:
+                if not i.isReal or i.id1 not in spheres or i.id2 not in spheres:
+                    continue
+                z1, z2 = O.bodies[i.id1].state.pos[2], O.bodies[i.id2].state.pos[2]
+                if (z1 < z_plane) != (z2 < z_plane):
+                    # YADE applies -(Fn + Fs) to id1 and +(Fn + Fs) to id2; this sums the force
+                    # of the lower grain on the upper one
+                    fxi = i.phys.normalForce[0] + i.phys.shearForce[0]
+                    fzi = i.phys.normalForce[2] + i.phys.shearForce[2]
+                    fx_plane += fxi if z2 >= z_plane else -fxi
+                    fz_plane += fzi if z2 >= z_plane else -fzi
             fz = sum(i.phys.normalForce[2] + i.phys.shearForce[2] for i in O.bodies[pid].intrs() if i.isReal)
             fz = abs(fz)
             xs.append(v * (O.time - t_shear))
             taus.append(abs(fx) / area / 1e3)
+            taus_plane.append(-fx_plane / area / 1e3)
+            sigs_plane.append(fz_plane / area / 1e3)
             sigs.append(fz / area / 1e3)
             dzs.append(O.bodies[pid].state.pos[2] - z0)
         for fid in upper_ids:
             O.bodies[fid].state.vel = (0, 0, 0)
-        k_peak = max(range(len(taus)), key=lambda k: taus[k])
-        # smoothed peak: the mean over the 5 % of the record around the maximum
-        w = max(1, len(taus) // 40)
-        lo, hi = max(0, k_peak - w), min(len(taus), k_peak + w + 1)
-        peak = sum(taus[lo:hi]) / (hi - lo)
-        rising = k_peak >= len(taus) - w - 1
+        peak, k_peak, rising = peak_of(taus_plane)
+        peak_app, _, rising_app = peak_of(taus)
         tail = sigs[len(sigs) // 2:]
         sig_mean = sum(tail) / len(tail)
+        sig_plane = sum(sigs_plane[len(sigs_plane) // 2:]) / len(tail)
         inertial = (v / (10 * d50)) * d50 * math.sqrt(rho / (sigma_kPa * 1e3))
         if rising:
             warnings.append(f"{sigma_kPa:g} kPa: no peak within {g['shear_displacement_m'] * 1e3:g} mm; "
@@ -183,18 +208,22 @@ def run(ns, doc):
             warnings.append(f"{sigma_kPa:g} kPa: overlap above 1 % of radius: mean {100 * ov_mean:.2f} %, "
                             f"largest {100 * ov:.2f} %")
         results.append({"normal_stress_kPa": sigma_kPa, "peak_shear_stress_kPa": peak,
+                        "apparatus_peak_shear_stress_kPa": peak_app, "apparatus_peak_found": not rising_app,
                         "displacement_at_peak_m": xs[k_peak], "peak_found": not rising,
-                        "mean_normal_stress_kPa": sig_mean, "dilation_at_end_m": dzs[-1],
+                        "mean_normal_stress_kPa": sig_mean, "plane_normal_stress_kPa": sig_plane, "dilation_at_end_m": dzs[-1],
                         "inertial_number": inertial, "max_overlap_ratio": ov,
                         "mean_overlap_ratio": ov_mean})
-        series[f"load{int(sigma_kPa)}"] = {"displacement_m": xs, "shear_stress_kPa": taus,
-                                           "normal_stress_kPa": sigs, "vertical_displacement_m": dzs}
+        series[f"load{int(sigma_kPa)}"] = {"displacement_m": xs, "shear_stress_kPa": taus_plane,
+                                           "apparatus_shear_stress_kPa": taus,
+                                           "normal_stress_kPa": sigs, "plane_normal_stress_kPa": sigs_plane,
+                                           "vertical_displacement_m": dzs}
     metrics = {
         "loads": results, "particles": len(ids), "sample_mass_kg": mass, "solid_fraction": solid_fraction,
         "particle_density_kg_m3": rho_p, "bulk_density_kg_m3": mass / (area * H),
         "filled_height_m": filled_height, "timestep_s": sc.dt,
         "normal_stress_kPa": [r["normal_stress_kPa"] for r in results],
         "peak_shear_stress_kPa": [r["peak_shear_stress_kPa"] for r in results],
+        "apparatus_peak_shear_stress_kPa": [r["apparatus_peak_shear_stress_kPa"] for r in results],
     }
     if not 1000 < rho_p < 5000:
         warnings.append(f"reaching the measured bulk density needs a particle density of {rho_p:.0f} kg/m3")

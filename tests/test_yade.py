@@ -1,0 +1,218 @@
+"""Real YADE simulations at the smoke level (Debian's yade package)."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from soilstudy import mohr_coulomb, simulate
+from soilstudy.errors import ParameterError
+
+pytestmark = [pytest.mark.yade,
+              pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
+                                 reason="Debian's yade package is not installed (make test installs it)")]
+
+
+def _run(test, seed=1, contact=None, overrides=None, tmp=None):
+    doc = simulate.build_params(test, "smoke", seed, contact=contact, overrides=overrides)
+    res = simulate.run(test, doc, timeout=900, run_dir=tmp)
+    assert res.ok, f"{test} failed: {res.reason} (log {res.log})"
+    return res
+
+
+def _parallel(jobs):
+    with ThreadPoolExecutor(max_workers=2) as ex:
+        return list(ex.map(lambda kw: _run(**kw), jobs))
+
+
+def test_contact_law_on_every_wall_kind():
+    res = _run("contact", contact={"restitution_steel": 0.6, "rolling_steel": 0.37})
+    m = res.metrics
+    for kind in ("wall", "box", "facet"):
+        # rebound to e^2 of the drop height (mean over 8 contact phases)
+        assert m[f"rebound_ratio_{kind}"] == pytest.approx(0.36, rel=0.02), kind
+        # rolling on the body decelerates at 5 mu_r g / 7
+        assert m[f"rolling_decel_{kind}"] == pytest.approx(5 * 0.37 * 9.81 / 7, rel=0.02), kind
+
+
+def test_same_seed_same_result_other_seed_other_packing(tmp_path):
+    a, b, c = _parallel([dict(test="ridge", seed=3, tmp=tmp_path / "a"), dict(test="ridge", seed=3, tmp=tmp_path / "b"),
+                         dict(test="ridge", seed=4, tmp=tmp_path / "c")])
+    assert a.metrics == b.metrics  # to the last digit
+    assert a.metrics["heights_before_m"] != c.metrics["heights_before_m"]
+    assert (tmp_path / "a" / "result.section.csv").read_text() == (tmp_path / "b" / "result.section.csv").read_text()
+
+
+def test_repose_rises_with_sliding_and_rolling_friction():
+    low_mu, high_mu, low_mur, high_mur = _parallel([
+        dict(test="repose", contact={"friction_soil": 0.1, "rolling_soil": 0.05}),
+        dict(test="repose", contact={"friction_soil": 0.9, "rolling_soil": 0.05}),
+        dict(test="repose", contact={"friction_soil": 0.7, "rolling_soil": 0.01}),
+        dict(test="repose", contact={"friction_soil": 0.7, "rolling_soil": 0.5}),
+    ])
+    a = {k: r.metrics["repose_angle_deg"] for k, r in
+         zip(("low_mu", "high_mu", "low_mur", "high_mur"), (low_mu, high_mu, low_mur, high_mur), strict=True)}
+    se = {k: r.metrics["repose_angle_se_deg"] for k, r in
+          zip(("low_mu", "high_mu", "low_mur", "high_mur"), (low_mu, high_mu, low_mur, high_mur), strict=True)}
+    assert a["high_mu"] - a["low_mu"] > 2 * np.hypot(se["high_mu"], se["low_mu"]), (a, se)
+    assert a["high_mur"] - a["low_mur"] > 2 * np.hypot(se["high_mur"], se["low_mur"]), (a, se)
+
+
+def test_shear_peak_rises_with_vertical_stress():
+    res = _run("shear")
+    loads = res.metrics["loads"]
+    peaks = [ld["peak_shear_stress_kPa"] for ld in loads]
+    assert [ld["normal_stress_kPa"] for ld in loads] == [100, 250, 400]
+    assert all(b > a for a, b in zip(peaks, peaks[1:], strict=False))
+    for ld in loads:  # the platen held the vertical stress
+        assert ld["mean_normal_stress_kPa"] == pytest.approx(ld["normal_stress_kPa"], rel=0.02)
+    assert res.metrics["bulk_density_kg_m3"] == pytest.approx(1655, rel=1e-6)
+    fit = mohr_coulomb.fit([ld["normal_stress_kPa"] for ld in loads], peaks)
+    assert 10 < fit.friction_angle_deg < 60
+
+
+@pytest.mark.xfail(strict=True, reason="the smoke-level shear cell gives a cohesionless material an apparent "
+                   "cohesion of about 50 kPa (soft coarse grains, 2.5 mm of shear): see issue notes")
+def test_cohesionless_intercept_is_zero_and_adhesion_raises_it():
+    plain, sticky = _parallel([dict(test="shear"),
+                               dict(test="shear", contact={"adhesion": True, "surface_energy_J_m2": 20.0})])
+
+    def fit(r):
+        return mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"])
+
+    f0, f1 = fit(plain), fit(sticky)
+    assert f0.cohesion_ci95[0] <= 0 <= f0.cohesion_ci95[1], f0.summary()
+    assert f1.cohesion_kPa > f0.cohesion_kPa
+
+
+@pytest.mark.parametrize("edit,msg", [
+    (lambda d: d["contact"].pop("friction_soil"), "missing key"),
+    (lambda d: d["contact"].update(glue=1), "unknown key"),
+    (lambda d: d["contact"].update(friction_soil=-0.1), "below its physical minimum"),
+    (lambda d: d["contact"].update(restitution_soil=1.2), "above its physical maximum"),
+    (lambda d: d["geometry"].update(funnel_outlet_diameter_m=0.3), "narrower than its top"),
+    (lambda d: d["geometry"].update(funnel_outlet_diameter_m=0.01), "jams"),
+    (lambda d: d.update(seed="x"), "must be a number"),
+])
+def test_bad_parameter_documents_fail_before_yade(tmp_path, edit, msg):
+    doc = simulate.build_params("repose", "smoke", 1)
+    edit(doc)
+    t0 = time.time()
+    with pytest.raises(ParameterError, match=msg):
+        simulate.run("repose", doc, run_dir=tmp_path)
+    assert not (tmp_path / "yade.log").exists()  # no process was started
+    assert time.time() - t0 < 2
+
+
+def test_script_rejects_bad_document_itself(tmp_path):
+    doc = simulate.build_params("shear", "smoke", 1)
+    doc["contact"]["glue"] = 1
+    p = tmp_path / "p.json"
+    p.write_text(json.dumps(doc))
+    r = subprocess.run([simulate.YADE_PYTHON, str(simulate.SCRIPTS / "shear.py"), str(p), str(tmp_path / "r.json")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert "unknown key" in r.stderr
+    assert json.loads((tmp_path / "r.json").read_text())["status"] == "failed"
+
+
+def _kill_when_running(marker: str, after: float):
+    """Kill -9 the process whose command line contains ``marker`` once it has run ``after`` seconds."""
+    t0 = time.time()
+    while time.time() - t0 < 60:
+        for pid in os.listdir("/proc"):
+            if not pid.isdigit():
+                continue
+            try:
+                cmd = open(f"/proc/{pid}/cmdline", "rb").read().decode(errors="replace")
+            except OSError:
+                continue
+            if marker in cmd and "repose.py" in cmd:
+                time.sleep(after)
+                os.kill(int(pid), 9)
+                return True
+        time.sleep(0.1)
+    return False
+
+
+def test_crash_and_timeout_are_recorded(tmp_path):
+    doc = simulate.build_params("shear", "smoke", 1)
+    res = simulate.run("shear", doc, timeout=3, run_dir=tmp_path / "t")
+    assert res.status == "failed" and "timeout" in res.reason
+    # a crash: the YADE process killed from outside in the middle of its run
+    doc = simulate.build_params("repose", "smoke", 1)
+    with ThreadPoolExecutor(max_workers=1) as ex:
+        killer = ex.submit(_kill_when_running, str(tmp_path / "c"), 2.0)
+        res = simulate.run("repose", doc, timeout=300, run_dir=tmp_path / "c")
+        assert killer.result()
+    assert res.status == "failed" and "signal 9" in res.reason
+    assert not (tmp_path / "c" / "result.json").exists()  # nothing half-written passes for a result
+
+
+def _listening_inodes() -> set[str]:
+    out = set()
+    for f in ("/proc/net/tcp", "/proc/net/tcp6"):
+        if os.path.exists(f):
+            for line in open(f).read().splitlines()[1:]:
+                parts = line.split()
+                if parts[3] == "0A":  # LISTEN
+                    out.add(parts[9])
+    return out
+
+
+def _sockets_of(pid: int) -> set[str]:
+    inodes = set()
+    try:
+        for fd in os.listdir(f"/proc/{pid}/fd"):
+            try:
+                target = os.readlink(f"/proc/{pid}/fd/{fd}")
+            except OSError:
+                continue
+            if target.startswith("socket:["):
+                inodes.add(target[8:-1])
+    except FileNotFoundError:
+        pass
+    return inodes
+
+
+def _watch(cmd, seconds) -> tuple[set, int]:
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    seen = set()
+    t0 = time.time()
+    while time.time() - t0 < seconds and proc.poll() is None:
+        seen |= _sockets_of(proc.pid) & _listening_inodes()
+        time.sleep(0.2)
+    proc.kill()
+    proc.wait()
+    return seen, proc.pid
+
+
+def test_simulation_opens_no_listening_socket(tmp_path):
+    doc = simulate.build_params("repose", "smoke", 1)
+    p = tmp_path / "p.json"
+    p.write_text(json.dumps(doc))
+    seen, _ = _watch([simulate.YADE_PYTHON, str(simulate.SCRIPTS / "repose.py"), str(p), str(tmp_path / "r.json")], 8)
+    assert seen == set()
+    # control: the detector does see the sockets that the yade launcher opens
+    script = tmp_path / "sleep.py"
+    script.write_text("import time\ntime.sleep(30)\n")
+    seen, _ = _watch(["yade", "-n", "-x", str(script)], 8)
+    assert seen, "the socket detector saw nothing from `yade -n -x`, which opens ports 9000 and 21000"
+
+
+def test_cli_simulate_runs_and_reports(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "soilstudy", "simulate", "contact", "--json", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["status"] == "ok" and d["yade_version"].startswith("2023")
+    r = subprocess.run([sys.executable, "-m", "soilstudy", "simulate", "repose", "--set", "friction=-1"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "friction_soil" in r.stderr
