@@ -32,3 +32,6 @@ paper: $(STAMP)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache
+
+bench: $(STAMP) yade
+	$(BIN)/python bench/bench.py $(BENCH_ARGS)

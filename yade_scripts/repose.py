@@ -2,13 +2,14 @@
 
 A funnel (facet cone: top and outlet diameters from the document) above a steel plate;
 the particles are generated above the funnel, fall through it and pile up on the plate.
-The run stops when the funnel is empty and the fastest grain on the plate moves slower
-than ``settle_speed_m_s`` (translational speed: the rolling springs keep the total
+The run stops when the fastest grain moves slower than ``settle_speed_m_s`` (the
+funnel empty, or its outflow stopped by the heap reaching the outlet, as in the fixed-funnel
+method) (translational speed: the rolling springs keep the total
 kinetic energy from decaying), or at ``max_sim_time_s``.
 
 The angle is measured on the heap's surface, not from one height: in each of 8
 azimuthal sectors the surface height is the highest grain top in each radial bin, and a
-straight line is fitted to the flank between 15 % of the heap height (at least two grain
+straight line is fitted to the flank between 15 % of the heap height (at least 1.5 grain
 diameters, above the toe's loose monolayer) and 75 % (below the apex, which the outlet shapes). The
 result is the mean over sectors with its standard error, the left/right difference
 (x > 0 against x < 0, the two flanks of a photograph) and the largest difference
@@ -55,9 +56,9 @@ def surface_profile(grains, phi_lo, phi_hi, bin_w):
 
 
 def flank_angle(rs, zs, height, d_max):
-    # above the toe's loose monolayer (two grains) and below the apex, which the outlet shapes
+    # above the toe's loose monolayer and below the apex, which the outlet shapes
     # only outside the sector's crest: inside it the falling stream digs a crater
-    lo, hi = max(FLANK[0] * height, 2 * d_max), FLANK[1] * height
+    lo, hi = max(FLANK[0] * height, 1.5 * d_max), FLANK[1] * height
     if not zs:
         return None
     r_crest = rs[zs.index(max(zs))]
@@ -116,7 +117,9 @@ def run(ns, doc):
             vmax = max(vmax, b.state.vel.norm())
         if in_funnel == 0 and state["t_empty"] is None:
             state["t_empty"] = O.time
-        if in_funnel == 0 and vmax < c["settle_speed_m_s"]:
+        # settled: every grain slow, the funnel empty or stopped by the heap reaching its outlet
+        # (the end of the fixed-funnel method)
+        if vmax < c["settle_speed_m_s"] and O.time > 0.2:
             state["settled"] = True
             O.pause()
         if O.time >= c["max_sim_time_s"]:
@@ -164,7 +167,7 @@ def run(ns, doc):
     if not state["settled"]:
         warnings.append(f"not settled: stopped at max_sim_time_s = {c['max_sim_time_s']} s")
     if in_funnel:
-        warnings.append(f"funnel not empty: {in_funnel} particles left above the outlet (jammed?)")
+        warnings.append(f"{in_funnel} particles left in the funnel: the heap reached the outlet, or the funnel jammed")
     if state["lost"]:
         warnings.append(f"particles lost: {state['lost']} fell off the plate")
     ov, ov_mean = sc.overlap_ratios()
@@ -176,12 +179,15 @@ def run(ns, doc):
         "repose_angle_deg": mean, "repose_angle_se_deg": sd / math.sqrt(len(good)),
         "repose_angle_sd_sectors_deg": sd, "sectors_measured": len(good),
         "left_right_deg": (halves[0] - halves[1]) if None not in halves else float("nan"),
-        "opposite_sector_max_diff_deg": max(opposite) if opposite else float("nan"),
+        "opposite_sector_max_diff_deg": max(opposite) if opposite else None,
         "heap_height_m": height, "heap_height_diameters": height / d_mean,
         "particles": len(on_plate), "particles_lost": state["lost"], "particles_in_funnel": in_funnel,
-        "discharge_time_s": state["t_empty"] if state["t_empty"] is not None else float("nan"),
+        **({"discharge_time_s": state["t_empty"]} if state["t_empty"] is not None else {}),
         "max_overlap_ratio": ov, "mean_overlap_ratio": ov_mean, "timestep_s": sc.dt,
     }
+    if metrics["opposite_sector_max_diff_deg"] is None:
+        metrics.pop("opposite_sector_max_diff_deg")
+        warnings.append("no pair of opposite sectors could both be fitted")
     if None in halves:
         metrics.pop("left_right_deg")
         warnings.append("left/right flanks could not both be fitted")
