@@ -8,41 +8,20 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import sys
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from soilstudy import desirability, measured, mohr_coulomb, rsm, screening
 from soilstudy.errors import SoilstudyError
+from soilstudy.jsonio import jsonable
 from soilstudy.tables import Column, header_of, read_table
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2 (argparse's own convention)
         self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def jsonable(obj):
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return jsonable(obj.to_dict() if hasattr(obj, "to_dict") else dataclasses.asdict(obj))
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, pd.Series):
-        return jsonable(obj.to_dict())
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, np.bool_ | bool):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        return None if not math.isfinite(obj) else float(obj)
-    return obj
 
 
 def _emit(args, obj, text: str) -> None:
@@ -215,6 +194,23 @@ def cmd_simulate(args) -> int:
     return 0 if res.ok else 1
 
 
+def cmd_study(args) -> int:
+    from soilstudy import study
+
+    cfg = study.load_config(args.config, fidelity=args.fidelity, name=args.name)
+    if args.check:
+        print(f"{args.config}: ok ({len(cfg.space.factors)} factors, fidelity {cfg.fidelity}, "
+              f"results in results/{cfg.name})")
+        return 0
+    res = study.run_study(cfg, args.out, scheduler=args.scheduler)
+    if args.json:
+        print((Path(res.folder) / "summary.json").read_text())
+    else:
+        print(f"report: {Path(res.folder) / 'report.md'}")
+        print(res.optimum.summary())
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="soilstudy", description="DEM soil calibration: lab data, designs, response surfaces")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -268,6 +264,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", help="run folder (default: a new temporary folder)")
     sp.add_argument("--timeout", type=float, default=3600.0)
     sp.add_argument("--plot", action="store_true", help="draw the test's figures into the run folder")
+
+    sp = add("study", cmd_study, "Run the whole calibration study (resumable)")
+    sp.add_argument("--config", default=str(Path(__file__).resolve().parent.parent / "study.toml"))
+    sp.add_argument("--fidelity", choices=("smoke", "standard", "fine"))
+    sp.add_argument("--name", help="study name (results/<name>/); default from the config")
+    sp.add_argument("--out", help="study folder (default results/<name>)")
+    sp.add_argument("--scheduler", help="address of a Dask distributed scheduler (default: local processes)")
+    sp.add_argument("--check", action="store_true", help="check the config and the data, run nothing")
 
     sp = add("paper", cmd_paper, "Reproduce and audit the paper from its own tables")
     root = Path(__file__).resolve().parent.parent

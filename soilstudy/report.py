@@ -98,3 +98,136 @@ def paper_report(a: PaperAnalysis, out: str | Path) -> Path:
     (out / "audit.json").write_text(json.dumps([asdict(i) for i in a.items], indent=2, default=str),
                                     encoding="utf-8")
     return out / "report.md"
+
+
+def _anova_block(anova) -> list[str]:
+    return ["```", format_anova(anova), "```"]
+
+
+def study_report(res) -> Path:
+    """Write results/<study>/report.md, report.html, summary.json and the CSVs behind every table."""
+
+    cfg, out = res.cfg, Path(res.folder)
+    fig = out / "figures"
+    fig.mkdir(parents=True, exist_ok=True)
+    for name, table in res.tables.items():
+        table.to_csv(out / f"{name}.csv", index=False)
+    tg = {k: v.value for k, v in cfg.targets.items()}
+    L = [f"# Calibration study `{cfg.name}` ({cfg.fidelity} fidelity)", "",
+         f"Config `{cfg.path.name}`, measured data `{cfg.measured_dir}`. Simulations: {res.runner_stats['executed']} run, "
+         f"{res.runner_stats['reused']} reused from earlier starts; YADE time {res.runner_stats['yade_wall_s'] / 60:.1f} min, "
+         f"study wall time {res.runner_stats['study_wall_s'] / 60:.1f} min.", "",
+         "## Targets (from the lab data)", "", "| response | value | se | 95 % CI | goal limits |", "|---|---|---|---|---|"]
+    for r, t in cfg.targets.items():
+        lo, hi = cfg.goals[r]
+        L.append(f"| {r} | {t.value:.2f} | {t.se:.2f} | {t.ci95[0]:.2f} to {t.ci95[1]:.2f} | {lo:g} to {hi:g} |")
+    if res.missing or res.notes:
+        L += ["", "## Missing points and notes", ""] + [f"- missing: {m}" for m in res.missing] + \
+             [f"- {n}" for n in res.notes]
+    L += ["", "## 1. Plackett-Burman screening", "", md_table(res.tables["plackett_burman"].round(4)), ""]
+    for r, s in res.screening.items():
+        p = plots.pareto(s, fig / f"pareto_{r}.png")
+        L += [f"### {r}", ""] + _anova_block(s.anova) + ["", f"![Pareto]({p.relative_to(out)})", ""]
+    L += [f"Carried forward (p < {cfg.alpha} for any response): **{', '.join(res.significant)}**; the others fixed at "
+          + ", ".join(f"{k} = {v:g}" for k, v in cfg.fixed.items() if k not in res.significant) + ".", ""]
+    if "path" in res.tables:
+        L += _path_and_surface(res, out, fig, tg)
+    L += ["", "## Time", "", "| stage | wall time (min) |", "|---|---|"] + \
+         [f"| {k} | {v / 60:.1f} |" for k, v in res.timings.items()]
+    return _write_study(res, out, L)
+
+
+def _path_and_surface(res, out, fig, tg) -> list[str]:
+    from soilstudy import measured, mohr_coulomb
+
+    cfg = res.cfg
+    L = ["## 2. Path towards the targets", "",
+          "Steepest descent of the squared distance to the targets (each response's error in units of its goal "
+          "half-width), from the screening centre; the step with the smallest distance is the centre of the surface.",
+          "", md_table(res.tables["path"].round(4)), "", f"Chosen: step {res.path_choice}.", ""]
+    if "surface" not in res.tables:
+        return L
+    L += ["## 3. Response surfaces", "", "Factors and ranges: " + ", ".join(
+              f"{f.name} [{f.low:.4g}, {f.high:.4g}]" for f in res.surface_space.factors) + ".", "",
+          md_table(res.tables["surface"].round(4)), ""]
+    for r, f in res.fits.items():
+        L += [f"### {r}", "", "```", f.summary(), "```", ""]
+        try:
+            p = plots.contours(f, fig / f"contour_{r}.png", target=tg.get(r))
+            L += [f"![contours]({p.relative_to(out)})", ""]
+        except Exception as exc:  # a figure must not lose the report
+            L += [f"(contour figure failed: {exc})", ""]
+    o = res.optimum
+    L += ["## 4. Optimum by desirability", "", "Two-sided target goals at the measured values:", "", "```", o.summary(), "```",
+          "", "For comparison, the paper's larger-is-better index (its Eq. 8) maximised on the same runs:", "", "```",
+          res.paper_optimum.summary(), "```", ""]
+    if "confirmation" not in res.tables:
+        return L
+    L += ["## 5. Confirmation", "",
+          "| response | simulated mean | sd | n | target | relative error | model prediction (95 % PI) |",
+          "|---|---|---|---|---|---|---|"]
+    for r, c in res.confirmation.items():
+        mean = "-" if c["mean"] is None else f"{c['mean']:.2f}"
+        sd = "-" if c["sd"] is None else f"{c['sd']:.2f}"
+        err = "-" if c["relative_error_pct"] is None else f"{c['relative_error_pct']:.1f} %"
+        L.append(f"| {r} | {mean} | {sd} | {c['n']} | {c['target']:.2f} | {err} | {c['predicted']:.2f} "
+                 f"({c['pi_lower']:.2f} to {c['pi_upper']:.2f}) |")
+    shear = measured.load_direct_shear(cfg.measured_dir / "direct_shear.csv")
+    fits = {"measured": mohr_coulomb.fit(shear["normal_stress_kPa"], shear["shear_stress_kPa"])}
+    ctab = res.tables["confirmation"]
+    conf_runs = sorted((out / "runs").glob("shear-*"))
+    for d in conf_runs[-cfg.confirm_seeds:]:
+        try:
+            rj = json.loads((d / "result.json").read_text())
+            if rj["status"] == "ok" and rj["params"]["seed"] in set(ctab["seed"]):
+                fits[f"simulated (seed {rj['params']['seed']})"] = mohr_coulomb.fit(
+                    rj["metrics"]["normal_stress_kPa"], rj["metrics"]["peak_shear_stress_kPa"])
+        except (OSError, KeyError, ValueError):
+            continue
+    p = plots.envelopes(fits, fig / "envelopes.png")
+    L += ["", f"![envelopes]({p.relative_to(out)})", ""]
+    if res.ridge:
+        rd = res.ridge
+        L += ["## 6. Verification: ridge and scraper", ""]
+        if rd["status"] == "ok":
+            L += [f"Moulded {rd['height_moulded_m']:.3f} m; before the scraper {rd['height_before_m']:.3f} m; after "
+                  f"{rd['height_after_m']:.3f} m; measured after {rd['measured_m']:.3f} m: error "
+                  f"{rd['relative_error_pct']:.1f} %.", ""] + [f"- warning: {w}" for w in rd["warnings"]]
+            sec = Path(rd["run_dir"]) / "result.section.csv"
+            if sec.exists():
+                p = plots.ridge_section(sec, fig / "ridge_section.png")
+                L += ["", f"![ridge]({p.relative_to(out)})"]
+        else:
+            L += [f"The ridge run failed: {rd['reason']}"]
+    return L
+
+
+def _write_study(res, out: Path, L: list[str]) -> Path:
+    cfg = res.cfg
+    o = res.optimum
+    text = "\n".join(L) + "\n"
+    (out / "report.md").write_text(text, encoding="utf-8")
+    try:
+        import markdown
+
+        html = markdown.markdown(text, extensions=["tables", "fenced_code"])
+    except ImportError:
+        import html as _h
+
+        html = f"<pre>{_h.escape(text)}</pre>"
+    (out / "report.html").write_text(f"<!doctype html><meta charset='utf-8'><title>{cfg.name}</title>{html}",
+                                     encoding="utf-8")
+    summary = {
+        "study": cfg.name, "fidelity": cfg.fidelity,
+        "targets": {k: v.value for k, v in cfg.targets.items()},
+        "significant": res.significant, "path_choice": res.path_choice,
+        "optimum": o.natural if o else None, "desirability": o.D if o else None,
+        "predictions": o.predictions if o else None,
+        "paper_index_optimum": res.paper_optimum.natural if res.paper_optimum else None,
+        "confirmation": res.confirmation, "ridge": {k: v for k, v in res.ridge.items() if k != "warnings"},
+        "missing": res.missing, "notes": res.notes, "timings_s": res.timings, "runs": res.runner_stats,
+    }
+    from soilstudy.jsonio import jsonable
+
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
+    return out / "report.md"

@@ -124,13 +124,15 @@ def lenth(effects: Sequence[float], alpha: float = 0.05) -> Lenth:
 
 
 def screen(df: pd.DataFrame, response: str, factors: Sequence[str],
-           dummies: Sequence[str] | None = None, alpha: float = 0.05) -> ScreeningResult:
+           dummies: Sequence[str] | None = None, alpha: float = 0.05,
+           require_orthogonal: bool = True) -> ScreeningResult:
     """Effects and ANOVA of ``response`` on two-level coded ``factors``.
 
     ``dummies``: columns of the design that carry no factor; they are not fitted, so
     their sums of squares form the residual (their names are only checked and
     recorded; leaving them out of ``factors`` is what pools them). With no residual
-    df, the Lenth analysis replaces F tests.
+    df, the Lenth analysis replaces F tests. ``require_orthogonal=False`` accepts a design
+    with runs missing: each factor's sum of squares is then its partial (Type III) one.
     """
     factors = list(factors)
     dummies = list(dummies or [])
@@ -149,17 +151,22 @@ def screen(df: pd.DataFrame, response: str, factors: Sequence[str],
         raise AnalysisError("screening needs coded two-level columns (-1 and +1 only); "
                             f"found levels {', '.join(f'{v:g}' for v in levels)}")
     n = len(y)
-    if np.abs(X.T @ X - n * np.eye(X.shape[1])).max() > 1e-9:
+    orthogonal = np.abs(X.T @ X - n * np.eye(X.shape[1])).max() <= 1e-9
+    if require_orthogonal and not orthogonal:
         raise AnalysisError("the two-level columns are not orthogonal (is a run missing or duplicated?); "
                             "effects would be biased")
     Xf = X[:, : len(factors)]
     res = sm.OLS(y, sm.add_constant(Xf)).fit()
     b = res.params[1:]
-    ss = n * b ** 2
     sst = float(((y - y.mean()) ** 2).sum())
     df_res = n - 1 - len(factors)
+    if orthogonal:
+        ss = n * b ** 2
+        ss_model = float(ss.sum())
+    else:
+        ss = np.asarray(res.tvalues[1:]) ** 2 * res.scale if df_res > 0 else n * b ** 2
+        ss_model = float(sst - res.ssr)
     rows = {}
-    ss_model = float(ss.sum())
     sse = sst - ss_model
     mse = sse / df_res if df_res > 0 else np.nan
     rows["Model"] = _anova_row(ss_model, len(factors), mse, df_res)
@@ -174,7 +181,7 @@ def screen(df: pd.DataFrame, response: str, factors: Sequence[str],
     eff.index.name = "factor"
     # Lenth over every column (dummies included): the judge when no residual df is left,
     # and a cross-check of the pooled-error ANOVA otherwise.
-    all_effects = 2 * (X.T @ (y - y.mean())) / n
+    all_effects = 2 * (X.T @ (y - y.mean())) / n if orthogonal else 2 * np.asarray(b)
     len_res = lenth(all_effects, alpha) if len(all_effects) >= 3 else None
     if df_res <= 0 and len_res is None:
         raise AnalysisError("no residual degrees of freedom and too few effects for Lenth's method")

@@ -295,10 +295,22 @@ def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: in
         why = f"exit status {code}" if code >= 0 else f"killed by signal {-code}"
         return _failed(f"YADE process ended ({why}) without a result; last log line: "
                        f"{tail[0] if tail else '(empty)'}", doc, t0, run_dir, log)
+    return load_result(run_dir, doc, code)
+
+
+def load_result(run_dir: str | Path, doc: dict | None = None, code: int = 0) -> SimResult:
+    """The result stored in a run folder (``result.json`` beside ``params.json``)."""
+    run_dir = Path(run_dir)
+    rfile, log = run_dir / "result.json", run_dir / "yade.log"
+    if doc is None:
+        doc = json.loads((run_dir / "params.json").read_text())
     try:
         r = json.loads(rfile.read_text())
+    except FileNotFoundError:
+        return SimResult("failed", "no result file", {}, [], doc, 0.0, run_dir=str(run_dir), log=str(log))
     except json.JSONDecodeError as exc:
-        return _failed(f"malformed result file ({exc})", doc, t0, run_dir, log)
+        return SimResult("failed", f"malformed result file ({exc})", {}, [], doc, 0.0, run_dir=str(run_dir),
+                         log=str(log))
     status, reason = r.get("status", "failed"), r.get("reason", "")
     if status == "ok" and not _finite(r.get("metrics", {})):
         status, reason = "failed", "a metric is NaN or infinite"

@@ -1,0 +1,571 @@
+"""The calibration study: targets -> screening -> path -> surface -> optimum -> confirmation
+-> verification, every simulation stored under the study folder and reused.
+
+Each design point is two simulations (the funnel and the shear cell); its responses are
+the repose angle and the friction angle and cohesion of the Mohr-Coulomb fit across
+the vertical loads. A run is stored in ``runs/<test>-<hash>/``, the hash taken over its
+complete parameter document (script version, fidelity and seed included), so that a
+second start, or a start after an interruption, reruns only what is missing. The
+result file is written atomically by the YADE script: a run folder without one is
+simply run again. A failed run is retried once with another seed; a point that fails
+twice is reported missing, and the analysis goes on without it.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from soilstudy import desirability, doe, measured, mohr_coulomb, rsm, screening, simulate
+from soilstudy.errors import ConfigError, SoilstudyError
+
+ROOT = Path(__file__).resolve().parent.parent
+RESPONSES = ("repose_angle_deg", "friction_angle_deg", "cohesion_kPa")
+# factor name -> contact key of the parameter document
+CONTACT_KEY = {"restitution_soil": "restitution_soil", "friction_soil": "friction_soil",
+               "rolling_soil": "rolling_soil", "surface_energy": "surface_energy_J_m2",
+               "restitution_steel": "restitution_steel", "friction_steel": "friction_steel",
+               "rolling_steel": "rolling_steel"}
+# physical limits a path may not cross
+LIMITS = {"restitution_soil": (0.05, 0.95), "restitution_steel": (0.05, 0.95), "friction_soil": (0.0, 5.0),
+          "friction_steel": (0.0, 5.0), "rolling_soil": (0.0, 1.0), "rolling_steel": (0.0, 1.0),
+          "surface_energy": (0.0, 1e4)}
+SECTIONS = {
+    "factors": None,
+    "study": {"name", "fidelity", "measured_dir", "workers", "timeout_s", "seed", "stop_after"},
+    "screening": {"factors", "alpha", "fixed"},
+    "path": {"steps", "step"},
+    "surface": {"centre_points", "region"},
+    "goals": set(RESPONSES),
+    "confirmation": {"seeds", "ridge"},
+    "overrides": {"repose", "shear", "ridge"},  # optional: parameter overrides per test
+}
+OPTIONAL = {"overrides"}
+STAGES = ("screening", "path", "surface", "confirmation", "ridge")
+
+
+@dataclass
+class StudyConfig:
+    path: Path
+    name: str
+    fidelity: str
+    measured_dir: Path
+    workers: int
+    timeout_s: float
+    seed: int
+    space: doe.FactorSpace
+    screen_factors: list[str]
+    alpha: float
+    fixed: dict[str, float]
+    path_steps: int
+    path_step: float
+    centre_points: int
+    region: str
+    goals: dict[str, tuple[float, float]]
+    confirm_seeds: int
+    ridge: bool
+    overrides: dict = field(default_factory=dict)
+    stop_after: str = "ridge"
+    targets: dict = field(default_factory=dict)
+
+
+def _need(table, key, where, kind=(int, float)):
+    if key not in table:
+        raise ConfigError(f"{where}: '{key}' is missing")
+    v = table[key]
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    if not isinstance(v, kinds) or (isinstance(v, bool) and bool not in kinds):
+        raise ConfigError(f"{where}: {key} = {v!r} should be {' or '.join(k.__name__ for k in kinds)}")
+    return v
+
+
+def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = None,
+                name: str | None = None) -> StudyConfig:
+    """Read and check a study config. Fails on the first problem, before any simulation."""
+    path = Path(path)
+    raw = doe.load_toml(path)
+    unknown = set(raw) - set(SECTIONS)
+    if unknown:
+        raise ConfigError(f"{path}: unknown section(s) {', '.join(sorted(unknown))}; "
+                          f"allowed: {', '.join(SECTIONS)}")
+    for sec, keys in SECTIONS.items():
+        if sec not in raw and sec in OPTIONAL:
+            continue
+        if sec not in raw:
+            raise ConfigError(f"{path}: section [{sec}] is missing")
+        if keys is not None:
+            extra = set(raw[sec]) - keys
+            if extra:
+                raise ConfigError(f"{path}: [{sec}] has unknown key(s) {', '.join(sorted(extra))}; "
+                                  f"allowed: {', '.join(sorted(keys))}")
+    space = doe.factor_space_from_mapping(raw["factors"], str(path))
+    for f in space.factors:
+        if f.name not in CONTACT_KEY:
+            raise ConfigError(f"{path}: factor {f.name!r} is not a contact parameter; use one of "
+                              + ", ".join(CONTACT_KEY))
+        lo, hi = LIMITS[f.name]
+        if f.low < lo or f.high > hi:
+            raise ConfigError(f"{path}: factor {f.name!r} range [{f.low}, {f.high}] leaves its physical "
+                              f"limits [{lo}, {hi}]")
+    st, sc, pa, su, go, co = (raw[k] for k in ("study", "screening", "path", "surface", "goals", "confirmation"))
+    fid = fidelity or _need(st, "fidelity", f"{path} [study]", str)
+    if fid not in simulate.PARAMS.FIDELITIES:
+        raise ConfigError(f"{path}: fidelity {fid!r} is not one of smoke, standard, fine")
+    mdir = Path(_need(st, "measured_dir", f"{path} [study]", str))
+    mdir = mdir if mdir.is_absolute() else (path.parent / mdir)
+    for fname in ("soil.csv", "particle_size.csv", "direct_shear.csv", "repose.csv", "ridge.csv"):
+        if not (mdir / fname).exists():
+            raise ConfigError(f"{path}: measured data file {mdir / fname} is missing")
+    factors = _need(sc, "factors", f"{path} [screening]", list)
+    for f in factors:
+        space[f]
+    fixed = _need(sc, "fixed", f"{path} [screening]", dict)
+    for k, v in fixed.items():
+        if k not in CONTACT_KEY:
+            raise ConfigError(f"{path}: [screening] fixed value for unknown parameter {k!r}")
+        lo, hi = LIMITS[k]
+        if not isinstance(v, int | float) or not lo <= v <= hi:
+            raise ConfigError(f"{path}: [screening] fixed {k} = {v!r} is outside [{lo}, {hi}]")
+    missing_fixed = [f for f in factors if f not in fixed]
+    if missing_fixed:
+        raise ConfigError(f"{path}: [screening] fixed needs a value for every screened factor (used when it "
+                          f"is not carried forward); missing: {', '.join(missing_fixed)}")
+    alpha = _need(sc, "alpha", f"{path} [screening]")
+    if not 0 < alpha < 0.5:
+        raise ConfigError(f"{path}: [screening] alpha must lie between 0 and 0.5")
+    goals = {}
+    physics = {"repose_angle_deg": (0, 90), "friction_angle_deg": (0, 90), "cohesion_kPa": (0, 1e4)}
+    for r in RESPONSES:
+        g = go[r]
+        unknown = set(g) - {"low", "high"}
+        if unknown or "low" not in g or "high" not in g:
+            raise ConfigError(f"{path}: [goals] {r} needs exactly low and high")
+        lo, hi = float(g["low"]), float(g["high"])
+        plo, phi = physics[r]
+        if not plo <= lo < hi <= phi:
+            raise ConfigError(f"{path}: [goals] {r} limits [{lo}, {hi}] must satisfy {plo} <= low < high <= {phi}")
+        goals[r] = (lo, hi)
+    cfg = StudyConfig(
+        path=path, name=name or _need(st, "name", f"{path} [study]", str), fidelity=fid, measured_dir=mdir,
+        workers=int(_need(st, "workers", f"{path} [study]", int)), timeout_s=float(_need(st, "timeout_s", f"{path} [study]")),
+        seed=int(_need(st, "seed", f"{path} [study]", int)), space=space, screen_factors=list(factors), alpha=float(alpha),
+        fixed={k: float(v) for k, v in fixed.items()}, path_steps=int(_need(pa, "steps", f"{path} [path]", int)),
+        path_step=float(_need(pa, "step", f"{path} [path]")),
+        centre_points=int(_need(su, "centre_points", f"{path} [surface]", int)),
+        region=_need(su, "region", f"{path} [surface]", str), goals=goals,
+        confirm_seeds=int(_need(co, "seeds", f"{path} [confirmation]", int)),
+        ridge=bool(_need(co, "ridge", f"{path} [confirmation]", bool)))
+    if cfg.workers < 1 or cfg.path_steps < 1 or cfg.centre_points < 1 or cfg.confirm_seeds < 1:
+        raise ConfigError(f"{path}: workers, path steps, centre points and confirmation seeds must be at least 1")
+    if cfg.region not in ("cube", "sphere"):
+        raise ConfigError(f"{path}: [surface] region must be 'cube' or 'sphere'")
+    if not 0 < cfg.path_step <= 2:
+        raise ConfigError(f"{path}: [path] step must lie in (0, 2] coded units")
+    cfg.stop_after = st.get("stop_after", "ridge")
+    if cfg.stop_after not in STAGES:
+        raise ConfigError(f"{path}: [study] stop_after must be one of {', '.join(STAGES)}")
+    cfg.overrides = {t: dict(v) for t, v in raw.get("overrides", {}).items()}
+    for t, ov in cfg.overrides.items():
+        try:  # every override must name a real parameter with a valid value
+            simulate.build_params(t, fid, cfg.seed, overrides=ov, measured_dir=mdir)
+        except SoilstudyError as exc:
+            raise ConfigError(f"{path}: [overrides] {t}: {exc}") from None
+    cfg.targets = measured.targets(mdir)  # loads and checks the lab data now
+    for r, t in cfg.targets.items():
+        lo, hi = goals[r]
+        if not lo < t.value < hi:
+            raise ConfigError(f"{path}: the measured {r} ({t.value:.2f}) lies outside its goal limits [{lo}, {hi}]")
+    return cfg
+
+
+# ------------------------------------------------------------------------------------ runs
+
+@dataclass
+class Point:
+    """One design point: contact parameters (natural units) and a seed."""
+
+    label: str
+    contact: dict
+    seed: int
+
+
+@dataclass
+class PointResult:
+    point: Point
+    responses: dict  # response -> value (NaN when missing)
+    runs: dict  # test -> SimResult
+    missing: list  # reasons
+    attempts: int = 1
+
+
+class Progress:
+    def __init__(self, folder: Path, stream=sys.stderr):
+        self.folder, self.stream, self.t0 = folder, stream, time.time()
+        self.stage, self.done, self.total, self.failed, self.durations = "", 0, 0, 0, []
+
+    def start(self, stage: str, total: int):
+        self.stage, self.done, self.total = stage, 0, total
+        self.show()
+
+    def tick(self, seconds: float, ok: bool):
+        self.done += 1
+        self.failed += 0 if ok else 1
+        self.durations.append(seconds)
+        self.show()
+
+    def show(self):
+        elapsed = time.time() - self.t0
+        left = (self.total - self.done) * (np.mean(self.durations) if self.durations else float("nan"))
+        msg = (f"[{self.stage}] {self.done}/{self.total} runs, {self.failed} failed, "
+               f"elapsed {elapsed / 60:.1f} min, stage time left ~{left / 60:.1f} min (serial estimate)")
+        print(msg, file=self.stream, flush=True)
+        (self.folder / "progress.json").write_text(json.dumps(
+            {"stage": self.stage, "done": self.done, "total": self.total, "failed": self.failed,
+             "elapsed_s": elapsed, "stage_left_s": left}))
+
+
+class Runner:
+    """Runs simulations (cached by parameter hash) on local processes or a Dask cluster."""
+
+    def __init__(self, cfg: StudyConfig, folder: Path, scheduler: str | None = None, client=None):
+        self.cfg, self.folder = cfg, folder
+        self.runs_dir = folder / "runs"
+        self.runs_dir.mkdir(parents=True, exist_ok=True)
+        self.client = client
+        if scheduler and client is None:
+            from distributed import Client
+
+            self.client = Client(scheduler)
+        self.progress = Progress(folder)
+        self.reused = 0
+        self.executed = 0
+        self.yade_seconds = 0.0
+
+    def doc(self, test: str, contact: dict, seed: int) -> dict:
+        c = dict(contact)
+        if "restitution_soil" in c:
+            c["restitution_soil_tangential"] = c["restitution_soil"]
+        if c.get("surface_energy_J_m2", 0) > 0:
+            c["adhesion"] = True
+        return simulate.build_params(test, self.cfg.fidelity, seed, contact=c, measured_dir=self.cfg.measured_dir,
+                                     overrides=self.cfg.overrides.get(test))
+
+    def _run_dir(self, doc) -> Path:
+        return self.runs_dir / f"{doc['test']}-{simulate.params_hash(doc)}"
+
+    def cached(self, doc) -> simulate.SimResult | None:
+        d = self._run_dir(doc)
+        if (d / "result.json").exists():
+            return simulate.load_result(d, doc)
+        return None
+
+    def _execute(self, docs: list[dict]) -> list[simulate.SimResult]:
+        out: list = [None] * len(docs)
+        todo = []
+        for k, doc in enumerate(docs):
+            hit = self.cached(doc)
+            if hit is not None:
+                out[k] = hit
+                self.reused += 1
+                self.progress.tick(0.0, hit.ok)
+            else:
+                todo.append(k)
+
+        def one(k):
+            doc = docs[k]
+            return simulate.run(doc["test"], doc, timeout=self.cfg.timeout_s, run_dir=self._run_dir(doc))
+
+        if self.client is not None:
+            futs = {k: self.client.submit(simulate.run, docs[k]["test"], docs[k], timeout=self.cfg.timeout_s,
+                                          run_dir=str(self._run_dir(docs[k])), pure=False) for k in todo}
+            for k, f in futs.items():
+                out[k] = f.result()
+                self._account(out[k])
+        else:
+            with ThreadPoolExecutor(self.cfg.workers) as ex:
+                for k, res in zip(todo, ex.map(one, todo), strict=True):
+                    out[k] = res
+                    self._account(res)
+        return out
+
+    def _account(self, res):
+        self.executed += 1
+        self.yade_seconds += res.wall_time_s
+        self.progress.tick(res.wall_time_s, res.ok)
+
+    def evaluate(self, stage: str, points: Sequence[Point], tests=("repose", "shear")) -> list[PointResult]:
+        """Responses of each point; a failed run is retried once with another seed."""
+        self.progress.start(stage, len(points) * len(tests))
+        docs = [self.doc(t, p.contact, p.seed) for p in points for t in tests]
+        results = self._execute(docs)
+        by_point = [dict(zip(tests, results[i * len(tests):(i + 1) * len(tests)], strict=True))
+                    for i in range(len(points))]
+        retry = [(i, t) for i, runs in enumerate(by_point) for t, r in runs.items() if not r.ok]
+        attempts = {i: 1 for i in range(len(points))}
+        if retry:
+            self.progress.start(f"{stage} (retries)", len(retry))
+            rdocs = [self.doc(t, points[i].contact, points[i].seed + 100_000) for i, t in retry]
+            for (i, t), r in zip(retry, self._execute(rdocs), strict=True):
+                by_point[i][f"{t}_first_failure"] = by_point[i][t]
+                by_point[i][t] = r
+                attempts[i] = 2
+        return [self._responses(p, runs, attempts[i]) for i, (p, runs) in enumerate(zip(points, by_point, strict=True))]
+
+    def _responses(self, point: Point, runs: dict, attempts: int) -> PointResult:
+        resp = {r: float("nan") for r in RESPONSES}
+        missing = []
+        rep = runs.get("repose")
+        if rep is not None:
+            if rep.ok:
+                resp["repose_angle_deg"] = rep.metrics["repose_angle_deg"]
+            else:
+                missing.append(f"repose: {rep.reason}")
+        sh = runs.get("shear")
+        if sh is not None:
+            if sh.ok:
+                fit = mohr_coulomb.fit(sh.metrics["normal_stress_kPa"], sh.metrics["peak_shear_stress_kPa"])
+                resp["friction_angle_deg"] = fit.friction_angle_deg
+                resp["cohesion_kPa"] = fit.cohesion_kPa
+            else:
+                missing.append(f"shear: {sh.reason}")
+        return PointResult(point, resp, runs, missing, attempts)
+
+
+# ------------------------------------------------------------------------------------ stages
+
+def _contact(cfg: StudyConfig, natural: dict) -> dict:
+    c = {CONTACT_KEY[k]: float(v) for k, v in cfg.fixed.items()}
+    c.update({CONTACT_KEY[k]: float(v) for k, v in natural.items()})
+    return c
+
+
+def _frame(design: pd.DataFrame, results: list[PointResult]) -> pd.DataFrame:
+    df = design.copy()
+    for r in RESPONSES:
+        df[r] = [pr.responses[r] for pr in results]
+    df["missing"] = ["; ".join(pr.missing) for pr in results]
+    df["seed"] = [pr.point.seed for pr in results]
+    return df
+
+
+def _distance(cfg: StudyConfig, y: dict) -> float:
+    """Distance to the targets: each response's error in units of its goal half-width."""
+    tot = 0.0
+    for r in RESPONSES:
+        lo, hi = cfg.goals[r]
+        tot += ((y[r] - cfg.targets[r].value) / ((hi - lo) / 2)) ** 2
+    return math.sqrt(tot)
+
+
+@dataclass
+class StudyResult:
+    cfg: StudyConfig
+    folder: Path
+    tables: dict = field(default_factory=dict)
+    screening: dict = field(default_factory=dict)
+    significant: list = field(default_factory=list)
+    path_choice: int | None = None
+    surface_space: doe.FactorSpace | None = None
+    fits: dict = field(default_factory=dict)
+    optimum: desirability.Optimum | None = None
+    paper_optimum: desirability.Optimum | None = None
+    confirmation: dict = field(default_factory=dict)
+    ridge: dict = field(default_factory=dict)
+    missing: list = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+    runner_stats: dict = field(default_factory=dict)
+
+
+def run_study(cfg: StudyConfig, folder: str | Path | None = None, scheduler: str | None = None, client=None,
+              log: Callable[[str], None] | None = None) -> StudyResult:
+    folder = Path(folder or ROOT / "results" / cfg.name)
+    folder.mkdir(parents=True, exist_ok=True)
+    lock = open(folder / ".lock", "w")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise SoilstudyError(f"another study is writing to {folder}; wait for it or choose another name") from None
+    lock.write(str(os.getpid()))
+    lock.flush()
+    try:
+        return _run(cfg, folder, Runner(cfg, folder, scheduler, client))
+    finally:
+        fcntl.flock(lock, fcntl.LOCK_UN)
+        lock.close()
+
+
+def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
+    res = StudyResult(cfg, folder)
+    seed = [cfg.seed]
+
+    def next_seed():
+        seed[0] += 1
+        return seed[0]
+
+    def stage(name):
+        res.timings[name] = time.time()
+
+    # 1. screening
+    stage("screening")
+    sspace = cfg.space.subset(cfg.screen_factors)
+    design = doe.plackett_burman(sspace, seed=cfg.seed)
+    points = [Point(f"PB{int(r.std_order)}", _contact(cfg, {f.name: r[f.name] for f in sspace.factors}), next_seed())
+              for _, r in design.iterrows()]
+    pb = _frame(design, runner.evaluate("screening", points))
+    res.tables["plackett_burman"] = pb
+    dummies = [c for c in design.columns if c.startswith("X") and c not in sspace.symbols]
+    complete = pb.dropna(subset=list(RESPONSES))
+    if len(complete) < len(pb):
+        res.missing += [f"Plackett-Burman run {int(r.std_order)}: {r.missing}" for _, r in pb.iterrows() if r.missing]
+        res.notes.append(f"{len(pb) - len(complete)} screening run(s) missing: the design is no longer orthogonal, "
+                         "so the effects come from least squares on the remaining runs")
+    for r in RESPONSES:
+        res.screening[r] = screening.screen(complete, r, sspace.symbols, dummies, alpha=cfg.alpha,
+                                            require_orthogonal=len(complete) == len(pb))
+    sig = sorted({f for s in res.screening.values() for f in s.significant}, key=sspace.symbols.index)
+    if not sig:
+        best = max(sspace.symbols, key=lambda f: max(s.effects.loc[f, "contribution_pct"] for s in res.screening.values()))
+        res.notes.append(f"no factor significant at alpha = {cfg.alpha}; the largest contributor {best} is carried forward")
+        sig = [best]
+    res.significant = [sspace[s].name for s in sig]
+    if cfg.stop_after == "screening":
+        return _finish(res, runner)
+    # 2. path
+    stage("path")
+    grad = np.zeros(len(sig))
+    for r in RESPONSES:
+        s = res.screening[r]
+        lo, hi = cfg.goals[r]
+        scale = ((hi - lo) / 2) ** 2
+        b = np.array([s.effects.loc[f, "coefficient"] for f in sig])
+        grad += (s.intercept - cfg.targets[r].value) / scale * b
+    if not grad.any():
+        grad[0] = 1e-9
+    path = doe.steepest_path({f: -g for f, g in zip(sig, grad, strict=True)}, sspace, step=cfg.path_step,
+                             n_steps=cfg.path_steps, limits={n: LIMITS[n] for n in res.significant})
+    if len(path) < 2:
+        res.notes.append("the path left the physical limits at its first step: the screening centre is used")
+    ppoints = [Point(f"path{int(r.step)}", _contact(cfg, {n: r[n] for n in res.significant}), next_seed())
+               for _, r in path.iterrows()]
+    pres = _frame(path, runner.evaluate("path", ppoints))
+    pres["distance"] = [(_distance(cfg, row) if row[list(RESPONSES)].notna().all() else np.nan)
+                        for _, row in pres.iterrows()]
+    res.tables["path"] = pres
+    if pres["distance"].notna().any():
+        res.path_choice = int(pres["distance"].idxmin())
+    else:
+        res.path_choice = 0
+        res.notes.append("every path point failed; the surface is centred on the screening centre")
+    centre = {n: float(pres.loc[res.path_choice, n]) for n in res.significant}
+    if cfg.stop_after == "path":
+        return _finish(res, runner)
+    # 3. surface around the chosen step: +/- one path increment (a quarter of the screening
+    # range for a factor the path does not move)
+    delta = path.attrs.get("delta_coded", {})
+    fs = []
+    for n, s in zip(res.significant, sig, strict=True):
+        f = sspace[n]
+        half = abs(delta.get(s, 0.0)) * f.half_range or 0.25 * f.half_range
+        lo, hi = LIMITS[n]
+        low, high = max(centre[n] - half, lo), min(centre[n] + half, hi)
+        fs.append(doe.Factor(n, s, low, high, f.unit, f.description))
+    sspace2 = doe.FactorSpace(tuple(fs))
+    res.surface_space = sspace2
+    stage("surface")
+    k = len(fs)
+    if k >= 3:
+        sdesign = doe.box_behnken(sspace2, center=cfg.centre_points, seed=cfg.seed)
+    elif k == 2:
+        sdesign = doe.central_composite(sspace2, center=(cfg.centre_points, 0), face="faced", seed=cfg.seed)
+    else:
+        levels = [-1.0, 0.0, 1.0] + [0.0] * (cfg.centre_points - 1)
+        coded = pd.DataFrame({fs[0].symbol: levels})
+        sdesign = pd.concat([coded, sspace2.natural(coded)], axis=1)
+        sdesign.insert(0, "std_order", range(1, len(sdesign) + 1))
+    spoints = [Point(f"RS{i + 1}", _contact(cfg, {n: r[n] for n in sspace2.names}), next_seed())
+               for i, (_, r) in enumerate(sdesign.iterrows())]
+    sres = _frame(sdesign, runner.evaluate("surface", spoints))
+    res.tables["surface"] = sres
+    scomplete = sres.dropna(subset=list(RESPONSES))
+    if len(scomplete) < len(sres):
+        res.missing += [f"surface run {i + 1}: {r.missing}" for i, (_, r) in enumerate(sres.iterrows()) if r.missing]
+    order = "quadratic" if k >= 2 else "quadratic"
+    for r in RESPONSES:
+        try:
+            res.fits[r] = rsm.fit(scomplete, r, sspace2, order=order)
+        except SoilstudyError as exc:
+            res.notes.append(f"{r}: no quadratic model ({exc}); a linear one is used")
+            res.fits[r] = rsm.fit(scomplete, r, sspace2, order="linear")
+    goals = [desirability.Goal(r, "target", *cfg.goals[r], target=cfg.targets[r].value) for r in RESPONSES]
+
+    def to_nat(x):
+        return {f.name: float(f.to_natural(v)) for f, v in zip(sspace2.factors, x, strict=True)}
+
+    res.optimum = desirability.optimize_desirability({r: f.predict_coded for r, f in res.fits.items()}, goals,
+                                                     sspace2.symbols, to_nat, region=cfg.region, seed=cfg.seed)
+    # the paper's larger-is-better index, for comparison
+    idx = desirability.paper_index(scomplete, RESPONSES)
+    idx_fit = rsm.fit(scomplete.assign(evaluation_index=idx.to_numpy()), "evaluation_index", sspace2, order=order)
+    res.fits["evaluation_index"] = idx_fit
+    res.paper_optimum = desirability.optimize_desirability(
+        {"evaluation_index": idx_fit.predict_coded}, [desirability.Goal("evaluation_index", "maximize", 0, 1)],
+        sspace2.symbols, to_nat, region=cfg.region, seed=cfg.seed)
+    if cfg.stop_after == "surface":
+        return _finish(res, runner)
+    # 4. confirmation
+    stage("confirmation")
+    opt_contact = _contact(cfg, res.optimum.natural)
+    cpoints = [Point(f"confirm{j + 1}", opt_contact, next_seed()) for j in range(cfg.confirm_seeds)]
+    cres = runner.evaluate("confirmation", cpoints)
+    ctab = pd.DataFrame([{**pr.responses, "seed": pr.point.seed, "missing": "; ".join(pr.missing)} for pr in cres])
+    res.tables["confirmation"] = ctab
+    x_opt = np.array([[res.optimum.coded[s] for s in sspace2.symbols]])
+    for r in RESPONSES:
+        vals = ctab[r].dropna()
+        pi = res.fits[r].prediction_interval(x_opt).iloc[0]
+        t = cfg.targets[r].value
+        res.confirmation[r] = {
+            "mean": float(vals.mean()) if len(vals) else None,
+            "sd": float(vals.std(ddof=1)) if len(vals) > 1 else None, "n": int(len(vals)),
+            "target": t, "relative_error_pct": float(100 * abs(vals.mean() - t) / abs(t)) if len(vals) and t else None,
+            "predicted": float(pi["mean"]), "pi_lower": float(pi["pi_lower"]), "pi_upper": float(pi["pi_upper"]),
+        }
+    # 5. verification on the ridge
+    if cfg.ridge and cfg.stop_after == "ridge":
+        stage("ridge")
+        runner.progress.start("ridge", 1)
+        rdoc = runner.doc("ridge", opt_contact, next_seed())
+        rr = runner._execute([rdoc])[0]
+        ridge_data = measured.load_ridge(cfg.measured_dir)
+        res.ridge = {"status": rr.status, "reason": rr.reason, "measured_m": ridge_data["remaining_height"],
+                     **({k: rr.metrics[k] for k in ("height_moulded_m", "height_before_m", "height_after_m")}
+                        if rr.ok else {}), "warnings": rr.warnings, "run_dir": rr.run_dir}
+        if rr.ok:
+            res.ridge["relative_error_pct"] = 100 * abs(rr.metrics["height_after_m"] - ridge_data["remaining_height"]) \
+                / ridge_data["remaining_height"]
+    return _finish(res, runner)
+
+
+def _finish(res: StudyResult, runner: Runner) -> StudyResult:
+    t_end = time.time()
+    names = list(res.timings)
+    res.timings = {n: (res.timings[names[i + 1]] if i + 1 < len(names) else t_end) - res.timings[n]
+                   for i, n in enumerate(names)}
+    res.runner_stats = {"reused": runner.reused, "executed": runner.executed, "yade_wall_s": runner.yade_seconds,
+                        "study_wall_s": sum(res.timings.values())}
+    from soilstudy import report
+
+    report.study_report(res)
+    return res
