@@ -30,6 +30,11 @@ test: $(STAMP) yade lint
 paper: $(STAMP)
 	$(BIN)/soilstudy paper --out results/paper
 
+# make study [FIDELITY=smoke|standard|fine]: the whole calibration, resumable
+FIDELITY ?=
+study: $(STAMP) yade
+	$(BIN)/soilstudy study $(if $(FIDELITY),--fidelity $(FIDELITY) --name $(FIDELITY))
+
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache
 

@@ -20,7 +20,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -287,16 +287,19 @@ class Runner:
             return simulate.run(doc["test"], doc, timeout=self.cfg.timeout_s, run_dir=self._run_dir(doc))
 
         if self.client is not None:
-            futs = {k: self.client.submit(simulate.run, docs[k]["test"], docs[k], timeout=self.cfg.timeout_s,
-                                          run_dir=str(self._run_dir(docs[k])), pure=False) for k in todo}
-            for k, f in futs.items():
-                out[k] = f.result()
-                self._account(out[k])
+            from distributed import as_completed as dask_completed
+
+            futs = {self.client.submit(simulate.run, docs[k]["test"], docs[k], timeout=self.cfg.timeout_s,
+                                       run_dir=str(self._run_dir(docs[k])), pure=False): k for k in todo}
+            for f in dask_completed(list(futs)):
+                out[futs[f]] = f.result()
+                self._account(out[futs[f]])
         else:
             with ThreadPoolExecutor(self.cfg.workers) as ex:
-                for k, res in zip(todo, ex.map(one, todo), strict=True):
-                    out[k] = res
-                    self._account(res)
+                futs = {ex.submit(one, k): k for k in todo}
+                for f in as_completed(futs):
+                    out[futs[f]] = f.result()
+                    self._account(out[futs[f]])
         return out
 
     def _account(self, res):

@@ -1,0 +1,175 @@
+"""The study pipeline: config checks (fast), and the whole chain, resume, failure and Dask
+with real YADE runs at smoke fidelity on a small study (tests/data/tiny_study.toml)."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from soilstudy import simulate, study
+from soilstudy.errors import ConfigError, SoilstudyError
+
+HERE = Path(__file__).resolve().parent
+TINY = HERE / "data" / "tiny_study.toml"
+yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
+                          reason="Debian's yade package is not installed (make test installs it)")
+
+
+def _variant(tmp_path, edit, name="cfg.toml"):
+    text = TINY.read_text().replace('measured_dir = "../../data/measured"',
+                                    f'measured_dir = "{(HERE.parent / "data" / "measured").as_posix()}"')
+    text = edit(text)
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("edit,msg", [
+    (lambda t: t.replace("[path]\n", "[path]\ncolour = 1\n"), "unknown key"),
+    (lambda t: t + "\n[extras]\nx = 1\n", "unknown section"),
+    (lambda t: t.replace("low = 0.3\nhigh = 0.7", "low = 0.7\nhigh = 0.3"), "must be below"),
+    (lambda t: t.replace("repose_angle_deg = { low = 10.0, high = 50.0 }",
+                         "repose_angle_deg = { low = 10.0, high = 95.0 }"), "low < high <= 90"),
+    (lambda t: t.replace("repose_angle_deg = { low = 10.0, high = 50.0 }",
+                         "repose_angle_deg = { low = 40.0, high = 50.0 }"), "outside its goal limits"),
+    (lambda t: t.replace('measured_dir = "', 'measured_dir = "/nonexistent'), "is missing"),
+    (lambda t: t.replace("n_particles = 900", "n_particles = -5"), "overrides"),
+    (lambda t: t.replace("n_particles = 900", "particle_count = 900"), "unknown parameter"),
+    (lambda t: t.replace("high = 0.9", "high = 7.0"), "physical limits"),
+    (lambda t: t.replace('fidelity = "smoke"', 'fidelity = "ultra"'), "fidelity"),
+])
+def test_bad_config_fails_before_any_run(tmp_path, edit, msg):
+    p = _variant(tmp_path, edit)
+    t0 = time.time()
+    with pytest.raises(ConfigError, match=msg):
+        study.load_config(p)
+    assert time.time() - t0 < 5
+    assert not (tmp_path / "runs").exists()
+
+
+def test_cli_bad_config_exits_2(tmp_path):
+    p = _variant(tmp_path, lambda t: t.replace("[path]\n", "[path]\ncolour = 1\n"))
+    r = subprocess.run([sys.executable, "-m", "soilstudy", "study", "--config", str(p), "--out", str(tmp_path / "s")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "unknown key" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_lock_refuses_a_second_study(tmp_path):
+    import fcntl
+
+    cfg = study.load_config(_variant(tmp_path, lambda t: t))
+    folder = tmp_path / "s"
+    folder.mkdir()
+    with open(folder / ".lock", "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(SoilstudyError, match="another study"):
+            study.run_study(cfg, folder)
+
+
+@pytest.fixture(scope="module")
+def chain(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("chain")
+    cfg_path = _variant(folder, lambda t: t)
+    cfg = study.load_config(cfg_path)
+    res = study.run_study(cfg, folder / "study")
+    return cfg_path, folder / "study", res
+
+
+@yade
+def test_whole_chain_at_smoke(chain):
+    _, folder, res = chain
+    s = json.loads((folder / "summary.json").read_text())
+    assert (folder / "report.md").exists() and (folder / "report.html").exists()
+    for name in ("plackett_burman", "path", "surface", "confirmation"):
+        assert (folder / f"{name}.csv").exists()
+    assert len(res.tables["plackett_burman"]) == 8
+    assert 1 <= len(s["significant"]) <= 3
+    assert 0 <= s["desirability"] <= 1
+    for f in res.surface_space.factors:  # the optimum lies in the surface's region
+        assert f.low - 1e-9 <= s["optimum"][f.name] <= f.high + 1e-9
+    for r in study.RESPONSES:
+        c = s["confirmation"][r]
+        assert c["n"] == 1 and c["mean"] is not None
+    assert 0 < s["confirmation"]["repose_angle_deg"]["mean"] < 90
+    assert s["ridge"]["status"] == "ok" and 0 < s["ridge"]["height_after_m"] < 1
+    text = (folder / "report.md").read_text()
+    for heading in ("Plackett-Burman", "Path", "Response surfaces", "Optimum", "Confirmation", "ridge"):
+        assert heading in text
+
+
+@yade
+def test_rerun_reuses_every_finished_point(chain):
+    cfg_path, folder, first = chain
+    before = {p: p.stat().st_mtime for p in (folder / "runs").glob("*/result.json")}
+    res = study.run_study(study.load_config(cfg_path), folder)
+    assert res.runner_stats["executed"] == 0
+    assert res.runner_stats["reused"] == first.runner_stats["executed"] + first.runner_stats["reused"]
+    assert {p: p.stat().st_mtime for p in (folder / "runs").glob("*/result.json")} == before
+    assert res.optimum.natural == first.optimum.natural
+
+
+def _screening_cfg(tmp_path, name):
+    return _variant(tmp_path, lambda t: t.replace("seed = 11\n", 'seed = 11\nstop_after = "screening"\n'), name)
+
+
+@yade
+def test_interrupted_study_resumes_without_rerunning(tmp_path):
+    cfg = _screening_cfg(tmp_path, "screen.toml")
+    folder = tmp_path / "s"
+    proc = subprocess.Popen([sys.executable, "-m", "soilstudy", "study", "--config", str(cfg), "--out", str(folder)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    t0 = time.time()
+    while time.time() - t0 < 600:
+        done = list((folder / "runs").glob("*/result.json")) if (folder / "runs").exists() else []
+        if len(done) >= 4:
+            break
+        time.sleep(0.5)
+    os.killpg(proc.pid, signal.SIGKILL)  # like a power cut: the study and its YADE processes die at once
+    proc.wait()
+    finished = {p: p.stat().st_mtime for p in (folder / "runs").glob("*/result.json")}
+    assert 4 <= len(finished) < 16
+    for p in finished:  # nothing half-written passes for a result
+        assert json.loads(p.read_text())["status"] in ("ok", "failed")
+    res = study.run_study(study.load_config(cfg), folder)
+    assert res.runner_stats["reused"] == len(finished)
+    assert res.runner_stats["executed"] == 16 - len(finished)
+    for p, m in finished.items():
+        assert p.stat().st_mtime == m
+
+
+@yade
+def test_failed_point_is_retried_recorded_and_reported(tmp_path):
+    # a surface energy this large makes the adhesive grains explode: a real failure of the run
+    cfg = _variant(tmp_path, lambda t: t.replace("seed = 11\n", 'seed = 11\nstop_after = "screening"\n')
+                   .replace("[study]", "[factors.surface_energy]\nsymbol = \"X4\"\nlow = 0.0\nhigh = 5000.0\n\n[study]")
+                   .replace('factors = ["restitution_soil", "friction_soil", "rolling_soil"]',
+                            'factors = ["restitution_soil", "friction_soil", "rolling_soil", "surface_energy"]')
+                   .replace("rolling_soil = 0.1 }", "rolling_soil = 0.1, surface_energy = 0.0 }"), "fail.toml")
+    res = study.run_study(study.load_config(cfg), tmp_path / "s")
+    text = (tmp_path / "s" / "report.md").read_text()
+    assert res.missing, "no point failed: the test did not exercise the failure path"
+    assert "missing" in text
+    failed_dirs = [p for p in (tmp_path / "s" / "runs").glob("*/result.json")
+                   if json.loads(p.read_text())["status"] == "failed"]
+    assert len(failed_dirs) >= 2  # the first attempt and its retry, both kept
+    assert res.screening["repose_angle_deg"].anova.loc["Total", "df"] < 7  # the analysis went on without them
+
+
+@yade
+def test_dask_gives_the_same_results_as_local(tmp_path):
+    from distributed import Client, LocalCluster
+
+    cfg = study.load_config(_screening_cfg(tmp_path, "screen.toml"))
+    local = study.run_study(cfg, tmp_path / "local")
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
+            Client(cl) as client:
+        dask = study.run_study(cfg, tmp_path / "dask", client=client)
+    assert dask.runner_stats["executed"] == 16
+    cols = list(study.RESPONSES)
+    assert local.tables["plackett_burman"][cols].equals(dask.tables["plackett_burman"][cols])
