@@ -93,3 +93,17 @@ def test_bad_ridge(tmp_path, root):
     p.write_text(p.read_text().replace("remaining_height,0.5695", "remaining_height,5.695"))
     with pytest.raises(DataError, match="not above the ridge height"):
         measured.load_ridge(d)
+
+
+@pytest.mark.parametrize("edit,msg", [
+    (("2.0,4.0,9.53", "4.0,2.0,9.53"), "must be below upper_mm"),
+    (("2.0,4.0,9.53", "2.0,4.0,19.53"), "adds up to"),
+    (("0.25,1.0,36.24", "0.25,1.0,-36.24"), "must not be negative"),
+])
+def test_bad_particle_sizes(tmp_path, root, edit, msg):
+    d = tmp_path / "m"
+    shutil.copytree(root / "data/measured", d)
+    p = d / "particle_size.csv"
+    p.write_text(p.read_text().replace(*edit))
+    with pytest.raises(DataError, match=msg):
+        measured.load_soil(d)

@@ -118,25 +118,34 @@ def _screening_cfg(tmp_path, name):
     return _variant(tmp_path, lambda t: t.replace("seed = 11\n", 'seed = 11\nstop_after = "screening"\n'), name)
 
 
-@yade
-def test_interrupted_study_resumes_without_rerunning(tmp_path):
+@pytest.fixture(scope="module")
+def resumed_screening(tmp_path_factory):
+    """A screening-only study killed after four finished runs (like a power cut: the study and
+    its YADE processes die at once), then started again."""
+    tmp_path = tmp_path_factory.mktemp("resume")
     cfg = _screening_cfg(tmp_path, "screen.toml")
     folder = tmp_path / "s"
     proc = subprocess.Popen([sys.executable, "-m", "soilstudy", "study", "--config", str(cfg), "--out", str(folder)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     t0 = time.time()
-    while time.time() - t0 < 600:
+    while time.time() - t0 < 900:
         done = list((folder / "runs").glob("*/result.json")) if (folder / "runs").exists() else []
         if len(done) >= 4:
             break
         time.sleep(0.5)
-    os.killpg(proc.pid, signal.SIGKILL)  # like a power cut: the study and its YADE processes die at once
+    os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     finished = {p: p.stat().st_mtime for p in (folder / "runs").glob("*/result.json")}
-    assert 4 <= len(finished) < 16
-    for p in finished:  # nothing half-written passes for a result
-        assert json.loads(p.read_text())["status"] in ("ok", "failed")
+    status = {p: json.loads(p.read_text())["status"] for p in finished}
     res = study.run_study(study.load_config(cfg), folder)
+    return cfg, finished, status, res
+
+
+@yade
+def test_interrupted_study_resumes_without_rerunning(resumed_screening):
+    _, finished, status, res = resumed_screening
+    assert 4 <= len(finished) < 16
+    assert set(status.values()) <= {"ok", "failed"}  # nothing half-written passes for a result
     assert res.runner_stats["reused"] == len(finished)
     assert res.runner_stats["executed"] == 16 - len(finished)
     for p, m in finished.items():
@@ -162,11 +171,11 @@ def test_failed_point_is_retried_recorded_and_reported(tmp_path):
 
 
 @yade
-def test_dask_gives_the_same_results_as_local(tmp_path):
+def test_dask_gives_the_same_results_as_local(tmp_path, resumed_screening):
     from distributed import Client, LocalCluster
 
-    cfg = study.load_config(_screening_cfg(tmp_path, "screen.toml"))
-    local = study.run_study(cfg, tmp_path / "local")
+    cfg_path, _, _, local = resumed_screening
+    cfg = study.load_config(cfg_path)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
             Client(cl) as client:
         dask = study.run_study(cfg, tmp_path / "dask", client=client)

@@ -173,6 +173,13 @@ class Scene:
             frictAngle=self.pair(math.atan(c["friction_soil"]), math.atan(c["friction_steel"]), 0.0),
             krot=self.krot, eta=c["rolling_soil"], gamma=gamma)
         self.law = ns["Law2_ScGeom_MindlinPhys_Mindlin"](includeMoment=True, includeAdhesion=bool(c["adhesion"]))
+        ctl = self.doc["control"]
+        if ctl["vtk_dir"]:  # ParaView files; the interaction recorder of this build needs multiblock
+            os.makedirs(ctl["vtk_dir"], exist_ok=True)
+            extra = [*extra, ns["VTKRecorder"](fileName=os.path.join(ctl["vtk_dir"], f"{self.doc['test']}-"),
+                                               recorders=["spheres", "facets", "boxes", "velocity", "intr"],
+                                               multiblock=True,
+                                               iterPeriod=max(1, int(ctl["vtk_period_s"] / self.dt)))]
         self.O.engines = [
             ns["ForceResetter"](),
             ns["InsertionSortCollider"]([ns["Bo1_Sphere_Aabb"](), ns["Bo1_Facet_Aabb"](), ns["Bo1_Wall_Aabb"](),

@@ -129,11 +129,6 @@ def run(ns, doc):
 
     builtins.repose_check = check
     extra = [ns["PyRunner"](command="repose_check()", iterPeriod=max(1, int(dt_check / sc.dt)))]
-    if c["vtk_dir"]:
-        os.makedirs(c["vtk_dir"], exist_ok=True)
-        extra.append(ns["VTKRecorder"](fileName=os.path.join(c["vtk_dir"], "repose-"),
-                                       recorders=["spheres", "facets", "velocity"], multiblock=True,
-                                       iterPeriod=max(1, int(c["vtk_period_s"] / sc.dt))))
     sc.engines(extra)
     O.run()
     O.wait()
