@@ -234,6 +234,12 @@ class Scene:
         return worst, (total / n if n else 0.0)
 
 
+def advance(O, n: int) -> None:
+    """n steps, synchronously: ``O.run(n, True)`` polls every 0.1 s, far slower in short chunks."""
+    for _ in range(n):
+        O.step()
+
+
 def script_hash(paths) -> str:
     h = hashlib.sha256()
     for p in paths:

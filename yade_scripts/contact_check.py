@@ -38,11 +38,6 @@ def _plane(ns, sc, kind, x0, size):
     return sc.add_wall_bodies(sc.O.bodies.append([f1, f2]))
 
 
-def _advance(O, n):
-    for _ in range(n):  # O.run(n, True) polls every 0.1 s: far slower than stepping a tiny scene
-        O.step()
-
-
 def run(ns, doc):
     from yade import utils
 
@@ -68,7 +63,7 @@ def run(ns, doc):
             bounced, peak, t_end = False, 0.0, 4 * math.sqrt(2 * h / G)
             zs, ts = [], []
             while O.time < t_end:
-                _advance(O, 5)
+                contact.advance(O, 5)
                 z = O.bodies[sid].state.pos[2] - r
                 vz = O.bodies[sid].state.vel[2]
                 zs.append(z)
@@ -96,12 +91,12 @@ def run(ns, doc):
         b.state.angVel = (0, v0 / r, 0)
         sc.engines()
         O = sc.O
-        _advance(O, 200)  # contact established, spring loaded
+        contact.advance(O, 200)  # contact established, spring loaded
         decel_expected = 5 * mu_r * G / 7
         t_stop = v0 / decel_expected if decel_expected > 0 else 1.0
         ts, vs = [], []
         while O.time < 0.6 * t_stop and O.bodies[sid].state.pos[0] < 0.9 * size:
-            _advance(O, 50)
+            contact.advance(O, 50)
             ts.append(O.time)
             vs.append(O.bodies[sid].state.vel[0])
         n = len(ts)

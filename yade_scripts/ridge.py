@@ -28,11 +28,6 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import contact  # noqa: E402
 
 
-def advance(O, n):
-    for _ in range(n):
-        O.step()
-
-
 def _inside_trapezoid(y, z, top, bottom, height, margin):
     if z < margin or z > height - margin:
         return False
@@ -147,7 +142,7 @@ def run(ns, doc):
     sc.engines()
     t0 = O.time
     while True:
-        advance(O, 100)
+        contact.advance(O, 100)
         vmax = max((b.state.vel.norm() for b in O.bodies if b is not None and b.isClump), default=0.0)
         if (O.time - t0 > 0.3 and vmax < 0.05) or O.time - t0 > c["max_sim_time_s"] / 2:
             break
@@ -163,11 +158,11 @@ def run(ns, doc):
     for i in mould_ids:
         O.bodies.erase(i)
     sc.wall_ids = [i for i in sc.wall_ids if O.bodies[i] is not None]
-    advance(O, 2)
+    contact.advance(O, 2)
     h_moulded = _heights(O, ns, [0.0], d_mean)[0]
     t0 = O.time
     while True:
-        advance(O, 100)
+        contact.advance(O, 100)
         vmax = max((b.state.vel.norm() for b in O.bodies if b is not None and b.isClump), default=0.0)
         if (O.time - t0 > 0.2 and vmax < c["settle_speed_m_s"] * 10) or O.time - t0 > c["max_sim_time_s"] / 2:
             break
@@ -186,11 +181,11 @@ def run(ns, doc):
         O.bodies[i].state.vel = (v, 0, 0)
     travel = length + reach + 2 * d[-1]
     t0 = O.time
-    advance(O, int(travel / v / sc.dt))
+    contact.advance(O, int(travel / v / sc.dt))
     for i in blade_ids:
         O.bodies[i].state.vel = (0, 0, 0)
     t_cut = O.time - t0
-    advance(O, int(0.2 / sc.dt))
+    contact.advance(O, int(0.2 / sc.dt))
     after = _heights(O, ns, stations, band)
     sec_after = _section(O, ns, 0.0, band, bottom)
     warnings = list(sc.warnings)

@@ -43,11 +43,6 @@ def peak_of(taus):
     return sum(taus[lo:hi]) / (hi - lo), k_peak, k_peak >= len(taus) - w - 1
 
 
-def advance(O, n):
-    for _ in range(n):
-        O.step()
-
-
 def run(ns, doc):
     from yade import geom, pack, utils
 
@@ -94,9 +89,9 @@ def run(ns, doc):
     newton.gravity = (0, 0, -10 * 9.81)  # filling under 10 g: the same packing, sooner
     t0 = O.time
     while True:
-        advance(O, 100)
+        contact.advance(O, 100)
         vmax = max(O.bodies[i].state.vel.norm() for i in ids)
-        if (O.time - t0 > 0.01 and vmax < 0.05) or O.time - t0 > 0.5:
+        if (O.time - t0 > 0.01 and vmax < 0.1) or O.time - t0 > 0.3:
             break
     newton.gravity = (0, 0, -9.81)
     if g["n_particles"] == 0:
@@ -105,7 +100,7 @@ def run(ns, doc):
             if b.state.pos[2] > H:
                 O.bodies.erase(i)
         ids = [i for i in ids if O.bodies[i] is not None]
-        advance(O, 200)
+        contact.advance(O, 200)
     vol = sum(4 / 3 * math.pi * O.bodies[i].shape.radius ** 3 for i in ids)
     solid_fraction = vol / (area * H)
     # particle density such that the specimen has the measured bulk density
@@ -138,7 +133,7 @@ def run(ns, doc):
     O.saveTmp("filled")
     filled_height = z_top
     v = g["shear_velocity_m_s"]
-    sample_every = max(1, int(g["shear_displacement_m"] / v / sc.dt / 400))
+    sample_every = max(1, int(g["shear_displacement_m"] / v / sc.dt / 200))
     results, series, warnings = [], {}, list(sc.warnings)
     for sigma_kPa in g["normal_stresses_kPa"]:
         O.loadTmp("filled")
@@ -149,7 +144,7 @@ def run(ns, doc):
         # consolidation
         t0 = O.time
         while True:
-            advance(O, 200)
+            contact.advance(O, 200)
             if O.time - t0 > 0.01 and abs(O.bodies[pid].state.vel[2]) < 0.01 * v:
                 break
             if O.time - t0 > 0.5:
@@ -165,7 +160,7 @@ def run(ns, doc):
         n_steps = int(g["shear_displacement_m"] / v / sc.dt)
         done = 0
         while done < n_steps and O.time - t_shear < c["max_sim_time_s"]:
-            advance(O, sample_every)
+            contact.advance(O, sample_every)
             done += sample_every
             fx = sum(O.forces.f(fid)[0] for fid in lower_ids) + O.forces.f(base_id)[0]
             fx_plane = fz_plane = 0.0  # grain-grain contacts whose branch vector crosses the shear plane
