@@ -17,8 +17,13 @@ from soilstudy.errors import ConfigError, SoilstudyError
 
 HERE = Path(__file__).resolve().parent
 TINY = HERE / "data" / "tiny_study.toml"
-yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                          reason="Debian's yade package is not installed (make test installs it)")
+_no_yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
+                              reason="Debian's yade package is not installed (make test installs it)")
+
+
+def yade(test):
+    """Real YADE runs: marked `yade`, skipped where the package is missing."""
+    return pytest.mark.yade(_no_yade(test))
 
 
 def _variant(tmp_path, edit, name="cfg.toml"):
