@@ -22,7 +22,7 @@ yade:
 	  fi; }
 
 lint: $(STAMP)
-	$(BIN)/ruff check soilstudy tests yade_scripts
+	$(BIN)/ruff check soilstudy tests yade_scripts bench
 
 test: $(STAMP) yade lint
 	$(BIN)/python -m pytest -q
