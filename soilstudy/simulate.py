@@ -14,6 +14,7 @@ launcher opens a console on TCP 9000 and an XML-RPC server on 21000, on all inte
 from __future__ import annotations
 
 import copy
+import hashlib
 import importlib.util
 import json
 import math
@@ -195,8 +196,6 @@ def validate(doc: dict) -> dict:
 
 
 def params_hash(doc: dict) -> str:
-    import hashlib
-
     from soilstudy import __version__
 
     text = json.dumps(doc, sort_keys=True) + script_version(doc["test"]) + __version__
@@ -204,8 +203,6 @@ def params_hash(doc: dict) -> str:
 
 
 def script_version(test: str) -> str:
-    import hashlib
-
     h = hashlib.sha256()
     for name in (f"{_script_name(test)}.py", "contact.py", "params.py"):
         h.update((SCRIPTS / name).read_bytes())

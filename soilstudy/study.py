@@ -504,10 +504,9 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     scomplete = sres.dropna(subset=list(RESPONSES))
     if len(scomplete) < len(sres):
         res.missing += [f"surface run {i + 1}: {r.missing}" for i, (_, r) in enumerate(sres.iterrows()) if r.missing]
-    order = "quadratic" if k >= 2 else "quadratic"
     for r in RESPONSES:
         try:
-            res.fits[r] = rsm.fit(scomplete, r, sspace2, order=order)
+            res.fits[r] = rsm.fit(scomplete, r, sspace2, order="quadratic")
         except SoilstudyError as exc:
             res.notes.append(f"{r}: no quadratic model ({exc}); a linear one is used")
             res.fits[r] = rsm.fit(scomplete, r, sspace2, order="linear")
@@ -520,7 +519,8 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
                                                      sspace2.symbols, to_nat, region=cfg.region, seed=cfg.seed)
     # the paper's larger-is-better index, for comparison
     idx = desirability.paper_index(scomplete, RESPONSES)
-    idx_fit = rsm.fit(scomplete.assign(evaluation_index=idx.to_numpy()), "evaluation_index", sspace2, order=order)
+    idx_fit = rsm.fit(scomplete.assign(evaluation_index=idx.to_numpy()), "evaluation_index", sspace2,
+                      order="quadratic")
     res.fits["evaluation_index"] = idx_fit
     res.paper_optimum = desirability.optimize_desirability(
         {"evaluation_index": idx_fit.predict_coded}, [desirability.Goal("evaluation_index", "maximize", 0, 1)],

@@ -216,9 +216,6 @@ class Scene:
         self.wall_ids.extend(ids)
         return ids
 
-    def sphere_ids(self):
-        return [b.id for b in self.O.bodies if b is not None and isinstance(b.shape, self.ns["Sphere"])]
-
     def overlap_ratios(self) -> tuple[float, float]:
         """Largest and mean overlap of the real contacts, relative to the smaller radius."""
         worst, total, n = 0.0, 0.0, 0

@@ -106,8 +106,7 @@ def run(ns, doc):
     top, bottom, height, length = g["top_width_m"], g["bottom_width_m"], g["height_m"], g["length_m"]
     d = m["psd_diameters_m"]
     d_mean = 0.5 * (d[0] + d[-1])
-    ground = sc.add_wall_bodies(O.bodies.append(utils.wall((0, 0, 0), axis=2, material=sc.steel)))
-    del ground
+    sc.add_wall_bodies(O.bodies.append(utils.wall((0, 0, 0), axis=2, material=sc.steel)))
     # a box mould as wide as the ridge's foot, filled with aggregates rained from a jittered
     # lattice 3.5 times the ridge height (the lattice is about 20 % solid, the settled fill 55 %)
     t_w = 0.02
