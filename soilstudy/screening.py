@@ -156,7 +156,11 @@ def screen(df: pd.DataFrame, response: str, factors: Sequence[str],
         raise AnalysisError("the two-level columns are not orthogonal (is a run missing or duplicated?); "
                             "effects would be biased")
     Xf = X[:, : len(factors)]
-    res = sm.OLS(y, sm.add_constant(Xf)).fit()
+    single = [f for f, col in zip(factors, Xf.T, strict=True) if np.unique(col).size < 2]
+    if single:
+        raise AnalysisError(f"factor(s) {', '.join(single)} take one level only in these runs: their effect "
+                            "cannot be estimated; leave them out")
+    res = sm.OLS(y, sm.add_constant(Xf, has_constant="add")).fit()
     b = res.params[1:]
     sst = float(((y - y.mean()) ** 2).sum())
     df_res = n - 1 - len(factors)

@@ -434,12 +434,17 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
         res.missing += [f"Plackett-Burman run {int(r.std_order)}: {r.missing}" for _, r in pb.iterrows() if r.missing]
         res.notes.append(f"{len(pb) - len(complete)} screening run(s) missing: the design is no longer orthogonal, "
                          "so the effects come from least squares on the remaining runs")
+    estimable = [s for s in sspace.symbols if complete[s].nunique() > 1]
+    lost = [sspace[s].name for s in sspace.symbols if s not in estimable]
+    if lost:
+        res.notes.append(f"{', '.join(lost)}: every remaining screening run has one level, so the effect "
+                         "cannot be estimated; not carried forward (fixed value used)")
     for r in RESPONSES:
-        res.screening[r] = screening.screen(complete, r, sspace.symbols, dummies, alpha=cfg.alpha,
+        res.screening[r] = screening.screen(complete, r, estimable, dummies, alpha=cfg.alpha,
                                             require_orthogonal=len(complete) == len(pb))
     sig = sorted({f for s in res.screening.values() for f in s.significant}, key=sspace.symbols.index)
     if not sig:
-        best = max(sspace.symbols, key=lambda f: max(s.effects.loc[f, "contribution_pct"] for s in res.screening.values()))
+        best = max(estimable, key=lambda f: max(s.effects.loc[f, "contribution_pct"] for s in res.screening.values()))
         res.notes.append(f"no factor significant at alpha = {cfg.alpha}; the largest contributor {best} is carried forward")
         sig = [best]
     res.significant = [sspace[s].name for s in sig]
