@@ -96,3 +96,9 @@ def test_rejects_unbalanced_or_non_two_level():
         screening.screen(df.iloc[1:], "y", ["A", "B"])
     with pytest.raises(AnalysisError, match="not in the data"):
         screening.screen(df, "y", ["Q"])
+
+
+def test_factor_at_one_level_is_refused_by_name():
+    df = _filtration().iloc[::2]  # the runs with A at -1 only (A varies fastest)
+    with pytest.raises(AnalysisError, match="A take one level only"):
+        screening.screen(df, "y", ["A", "B", "C"], require_orthogonal=False)
