@@ -126,11 +126,10 @@ def _check_pb_tables(a: PaperAnalysis) -> list[AuditItem]:
         worst, worst_row = 0.0, ""
         p_diffs = []
         for src in pub.index:
-            key = src if src in ours.index else src
             for col in ("sum_sq", "F"):
                 pv = pub.loc[src, col]
                 if np.isfinite(pv):
-                    d = abs(ours.loc[key, col] - pv)
+                    d = abs(ours.loc[src, col] - pv)
                     decimals = len(raw.loc[src, col].split(".")[-1]) if "." in raw.loc[src, col] else 0
                     tol = max(0.5 * 10 ** -decimals, 1e-4 * abs(pv))
                     if d > tol and d > worst:
@@ -139,8 +138,8 @@ def _check_pb_tables(a: PaperAnalysis) -> list[AuditItem]:
             if np.isfinite(pv):
                 txt = raw.loc[src, "p"]
                 decimals = len(txt.split(".")[-1])
-                if round(ours.loc[key, "p"], decimals) != round(pv, decimals):
-                    p_diffs.append(f"{src}: printed {txt}, exact {ours.loc[key, 'p']:.4g}")
+                if round(ours.loc[src, "p"], decimals) != round(pv, decimals):
+                    p_diffs.append(f"{src}: printed {txt}, exact {ours.loc[src, 'p']:.4g}")
         table = fname.split("_")[0].replace("table", "Table ")
         if worst == 0:
             items.append(AuditItem(f"pb-{r}", f"{table} from Table 3 ({RESPONSE_LABEL[r]})", "as printed",
