@@ -94,11 +94,21 @@ def _rel(a, b):
     return float(abs(a - b) / abs(b)) if b else float("inf")
 
 
+def paper_space(config: str | Path | None = None, paper_dir: str | Path = PAPER_DIR) -> FactorSpace:
+    """The factor names of ``study.toml`` with the ranges printed in Table 2 (the study's own
+    ranges may differ from the paper's, as its surface energy does)."""
+    space = load_factor_space(config or Path(paper_dir).resolve().parent.parent / "study.toml")
+    t2 = read_table(Path(paper_dir) / "table2_ranges.csv", [Column("symbol", "text"), Column("low"), Column("high")])
+    for sym, lo, hi in zip(t2["symbol"], t2["low"], t2["high"], strict=True):
+        space = space.with_range(sym, float(lo), float(hi))
+    return space
+
+
 def analyse(paper_dir: str | Path = PAPER_DIR, measured_dir: str | Path = MEASURED_DIR,
             config: str | Path | None = None) -> PaperAnalysis:
     t = load_tables(paper_dir)
     pub = dict(zip(t["published"]["item"], t["published"]["value"], strict=True))
-    space = load_factor_space(config or Path(paper_dir).resolve().parent.parent / "study.toml")
+    space = paper_space(config, paper_dir)
     factors = [f"X{i}" for i in range(1, 8)]
     dummies = [f"X{i}" for i in range(8, 12)]
     scr = {r: screening.screen(t["table3"], r, factors, dummies) for r in RESPONSES}
@@ -191,7 +201,7 @@ def _check_pb_structure(a: PaperAnalysis) -> list[AuditItem]:
 
 def _check_steepest(a: PaperAnalysis) -> list[AuditItem]:
     t7 = a.tables["table7"]
-    full = load_factor_space(Path(PAPER_DIR).resolve().parent.parent / "study.toml")
+    full = paper_space()
     sub = full.subset(list(BBD_LETTERS.values()))
     nat = t7.rename(columns=BBD_LETTERS)[sub.names]
     coded = sub.coded(nat)

@@ -133,7 +133,8 @@ def _short_keys() -> dict[str, tuple[str, str]]:
     return {k: v[0] for k, v in seen.items() if len(v) == 1}
 
 
-ALIASES = {"friction": "friction_soil", "rolling": "rolling_soil", "restitution": "restitution_soil"}
+ALIASES = {"friction": "friction_soil", "rolling": "rolling_soil", "restitution": "restitution_soil",
+           "surface_energy": "surface_energy_J_m2"}
 
 
 def apply_overrides(doc: dict, overrides: dict) -> dict:
@@ -154,6 +155,8 @@ def apply_overrides(doc: dict, overrides: dict) -> dict:
         if sec not in doc or not isinstance(doc[sec], dict) or k not in doc[sec]:
             raise ParameterError(f"unknown parameter {sec}.{k}")
         doc[sec][k] = value
+        if (sec, k) == ("contact", "surface_energy_J_m2") and not {"adhesion", "contact.adhesion"} & set(overrides):
+            doc[sec]["adhesion"] = float(value) > 0  # a surface energy means adhesion, unless told otherwise
     return doc
 
 

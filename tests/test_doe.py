@@ -10,13 +10,20 @@ def space(root):
     return doe.load_factor_space(root / "study.toml")
 
 
-def test_factor_space_is_table_2(space, root):
+def test_factor_space_is_table_2_but_the_surface_energy(space, root):
     import pandas as pd
 
+    from soilstudy.paper import paper_space
+
     t2 = pd.read_csv(root / "data/paper/table2_ranges.csv")
+    printed = paper_space()
     for _, row in t2.iterrows():
+        assert (printed[row["symbol"]].low, printed[row["symbol"]].high) == (row["low"], row["high"])
         f = space[row["symbol"]]
-        assert (f.low, f.high) == (row["low"], row["high"])
+        if row["symbol"] == "X4":  # study.toml says why: 5-20 J/m2 glues coarse grains into a lump
+            assert (f.low, f.high) == (0.0, 1.0)
+        else:
+            assert (f.low, f.high) == (row["low"], row["high"])
 
 
 def test_plackett_burman_12_runs(space):

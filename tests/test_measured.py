@@ -107,3 +107,4 @@ def test_bad_particle_sizes(tmp_path, root, edit, msg):
     p.write_text(p.read_text().replace(*edit))
     with pytest.raises(DataError, match=msg):
         measured.load_soil(d)
+

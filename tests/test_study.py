@@ -119,8 +119,16 @@ def test_rerun_reuses_every_finished_point(chain):
     assert res.optimum.natural == first.optimum.natural
 
 
+def _screening_only(text):
+    """Stop after the screening, with smaller runs (600 grains, 1 s; 1 mm of shear): these tests
+    are about what the pipeline does with runs, not about the runs' numbers."""
+    return (text.replace("seed = 11\n", 'seed = 11\nstop_after = "screening"\n')
+            .replace("n_particles = 900, max_sim_time_s = 2.0", "n_particles = 600, max_sim_time_s = 1.0")
+            .replace("shear_displacement_m = 0.0015", "shear_displacement_m = 0.001"))
+
+
 def _screening_cfg(tmp_path, name):
-    return _variant(tmp_path, lambda t: t.replace("seed = 11\n", 'seed = 11\nstop_after = "screening"\n'), name)
+    return _variant(tmp_path, _screening_only, name)
 
 
 @pytest.fixture(scope="module")
@@ -159,8 +167,8 @@ def test_interrupted_study_resumes_without_rerunning(resumed_screening):
 
 @yade
 def test_failed_point_is_retried_recorded_and_reported(tmp_path):
-    # a surface energy this large makes the adhesive grains explode: a real failure of the run
-    cfg = _variant(tmp_path, lambda t: t.replace("seed = 11\n", 'seed = 11\nstop_after = "screening"\n')
+    # a surface energy this large glues the grains into a lump with no flank: a real failure of the run
+    cfg = _variant(tmp_path, lambda t: _screening_only(t)
                    .replace("[study]", "[factors.surface_energy]\nsymbol = \"X4\"\nlow = 0.0\nhigh = 5000.0\n\n[study]")
                    .replace('factors = ["restitution_soil", "friction_soil", "rolling_soil"]',
                             'factors = ["restitution_soil", "friction_soil", "rolling_soil", "surface_energy"]')
