@@ -134,6 +134,12 @@ def study_report(res) -> Path:
         L += _path_and_surface(res, out, fig, tg)
     L += ["", "## Time", "", "| stage | wall time (min) |", "|---|---|"] + \
          [f"| {k} | {v / 60:.1f} |" for k, v in res.timings.items()]
+    rs = res.runner_stats
+    if rs.get("parallel_speedup"):
+        L += ["", f"Simulations were in flight for {rs['simulating_wall_s'] / 60:.1f} min of wall time and used "
+              f"{rs['yade_wall_s'] / 60:.1f} min of YADE process time (speed-up {rs['parallel_speedup']:.2f} with "
+              f"{res.cfg.workers} workers); the pipeline's own work (designs, cache, analysis, figures, report) took "
+              f"{rs['pipeline_s']:.1f} s, {100 * rs['pipeline_s'] / max(rs['yade_wall_s'], 1e-9):.1f} % of the YADE time."]
     return _write_study(res, out, L)
 
 

@@ -251,6 +251,7 @@ class Runner:
         self.reused = 0
         self.executed = 0
         self.yade_seconds = 0.0
+        self.execute_seconds = 0.0  # wall time with simulations in flight (the rest is the pipeline's own)
 
     def doc(self, test: str, contact: dict, seed: int) -> dict:
         c = dict(contact)
@@ -271,6 +272,13 @@ class Runner:
         return None
 
     def _execute(self, docs: list[dict]) -> list[simulate.SimResult]:
+        t0 = time.time()
+        try:
+            return self._execute_all(docs)
+        finally:
+            self.execute_seconds += time.time() - t0
+
+    def _execute_all(self, docs: list[dict]) -> list[simulate.SimResult]:
         out: list = [None] * len(docs)
         todo = []
         for k, doc in enumerate(docs):
@@ -571,8 +579,12 @@ def _finish(res: StudyResult, runner: Runner) -> StudyResult:
     names = list(res.timings)
     res.timings = {n: (res.timings[names[i + 1]] if i + 1 < len(names) else t_end) - res.timings[n]
                    for i, n in enumerate(names)}
+    wall = sum(res.timings.values())
     res.runner_stats = {"reused": runner.reused, "executed": runner.executed, "yade_wall_s": runner.yade_seconds,
-                        "study_wall_s": sum(res.timings.values())}
+                        "study_wall_s": wall, "simulating_wall_s": runner.execute_seconds,
+                        "pipeline_s": wall - runner.execute_seconds,
+                        "parallel_speedup": runner.yade_seconds / runner.execute_seconds
+                        if runner.execute_seconds > 0 else None}
     from soilstudy import report
 
     report.study_report(res)

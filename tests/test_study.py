@@ -94,6 +94,9 @@ def test_whole_chain_at_smoke(chain):
     for name in ("plackett_burman", "path", "surface", "confirmation"):
         assert (folder / f"{name}.csv").exists()
     assert len(res.tables["plackett_burman"]) == 8
+    runs = s["runs"]  # two workers: process time over in-flight time lies in (1, 2]
+    assert 1.0 < runs["parallel_speedup"] <= 2.05
+    assert 0 <= runs["pipeline_s"] < runs["study_wall_s"]
     assert 1 <= len(s["significant"]) <= 3
     assert 0 <= s["desirability"] <= 1
     for f in res.surface_space.factors:  # the optimum lies in the surface's region
