@@ -194,6 +194,23 @@ def cmd_simulate(args) -> int:
     return 0 if res.ok else 1
 
 
+def cmd_batch_table(args) -> int:
+    from soilstudy import batch
+
+    path = Path(args.design)
+    if not path.is_file():
+        raise SoilstudyError(f"{path}: no such design file; give a CSV with one row per job")
+    try:
+        design = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise SoilstudyError(f"{path}: not a readable CSV ({str(exc).splitlines()[0]})") from None
+    table = batch.write_table(args.test, design, args.out, fidelity=args.fidelity, seed=args.seed)
+    command = batch.command(table)
+    _emit(args, {"table": str(table), "jobs": len(design), "command": command},
+          f"{table}: {len(design)} jobs\nrun them with: {command}")
+    return 0
+
+
 def cmd_study(args) -> int:
     from soilstudy import study
 
@@ -264,6 +281,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", help="run folder (default: a new temporary folder)")
     sp.add_argument("--timeout", type=float, default=3600.0)
     sp.add_argument("--plot", action="store_true", help="draw the test's figures into the run folder")
+
+    sp = add("batch-table", cmd_batch_table, "Write a yade-batch parameter table from a design CSV")
+    sp.add_argument("test", choices=("repose", "shear", "ridge", "contact"))
+    sp.add_argument("design", help="CSV: one row per job; columns are --set keys, optional seed, description")
+    sp.add_argument("--out", required=True, help="folder for <test>.table, base.json and the runs")
+    sp.add_argument("--fidelity", choices=("smoke", "standard", "fine"), default="smoke")
+    sp.add_argument("--seed", type=int, default=1, help="seed of the first row without a seed column")
 
     sp = add("study", cmd_study, "Run the whole calibration study (resumable)")
     sp.add_argument("--config", default=str(Path(__file__).resolve().parent.parent / "study.toml"))

@@ -123,7 +123,7 @@ def coarse_psd(d_min: float, d_max: float, measured_dir=MEASURED_DIR) -> tuple[l
     return [float(v) for v in mapped], [float(v) for v in cum]
 
 
-def _short_keys() -> dict[str, tuple[str, str]]:
+def short_keys() -> dict[str, tuple[str, str]]:
     """Unique key names across sections, for ``--set KEY=VALUE``; ambiguous ones need 'section.key'."""
     seen: dict[str, list[tuple[str, str]]] = {}
     sections = {**PARAMS.SECTIONS, "geometry": {k: v for g in PARAMS.GEOMETRY.values() for k, v in g.items()}}
@@ -139,7 +139,7 @@ ALIASES = {"friction": "friction_soil", "rolling": "rolling_soil", "restitution"
 
 def apply_overrides(doc: dict, overrides: dict) -> dict:
     doc = copy.deepcopy(doc)
-    short = _short_keys()
+    short = short_keys()
     for key, value in overrides.items():
         key = ALIASES.get(key, key)
         if "." in key:
