@@ -112,6 +112,14 @@ def test_whole_chain_at_smoke(chain):
 
 
 @yade
+def test_study_notebook_redoes_the_figures_from_the_folder(chain):
+    from conftest import execute_notebook
+
+    _, folder, _ = chain
+    assert execute_notebook("study.ipynb", SOILSTUDY_STUDY=str(folder)) == 4
+
+
+@yade
 def test_rerun_reuses_every_finished_point(chain):
     cfg_path, folder, first = chain
     before = {p: p.stat().st_mtime for p in (folder / "runs").glob("*/result.json")}
