@@ -5,11 +5,19 @@ second, and the scatter of the test's result over seeds (the calibration's noise
 floor). Two runs at a time, one thread each (the fastest layout here, measured below).
 Writes results/bench/bench.md and bench.json.
 
+With ``--modulus K`` it also runs each test at the smoke level with the shear modulus
+multiplied by K (``--modulus-seeds`` seeds each), the benchmark behind the modulus
+scaling. With ``--study DIR`` it reads a finished study folder: wall time per stage, YADE
+process time, the parallel speed-up, and the pipeline's own cost, measured by running the
+study again in a copy of the folder where every simulation is reused.
+
 Usage: python bench/bench.py [--levels smoke,standard] [--seeds 5] [--tests repose,shear,ridge]
+                             [--modulus 10 --modulus-seeds 3] [--study results/smoke]
 """
 
 import argparse
 import json
+import shutil
 import statistics
 import subprocess
 import sys
@@ -68,6 +76,60 @@ def summary(test, results):
     return row
 
 
+def batch(jobs, out, overrides=None):
+    """Run (test, level, seed) jobs two at a time; returns the results in order."""
+    def one(j):
+        test, level, seed = j
+        doc = simulate.build_params(test, level, seed, overrides=overrides(test) if overrides else None)
+        tag = "-G" if overrides else ""
+        return simulate.run(test, doc, timeout=7200, run_dir=out / "runs" / f"{test}-{level}{tag}-{seed}")
+
+    with ThreadPoolExecutor(2) as ex:
+        return list(ex.map(one, jobs))
+
+
+def modulus_rows(tests, factor, seeds, out):
+    rows = []
+    for test in tests:
+        g0 = simulate.FIDELITY[test]["smoke"]["G"]
+        for g in (g0, g0 * factor):
+            jobs = [(test, "smoke", seed) for seed in range(1, seeds + 1)]
+            t0 = time.time()
+            res = batch(jobs, out, overrides=(lambda t, g=g: {"material.shear_modulus_Pa": g}) if g != g0 else None)
+            row = summary(test, res)
+            row.update({"level": "smoke", "shear_modulus_Pa": g, "batch_wall_s": time.time() - t0,
+                        "failures": [r.reason for r in res if not r.ok]})
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    return rows
+
+
+def study_rows(folder: Path, out: Path, config: Path) -> dict:
+    """A finished study's time budget, and the pipeline's own cost from a fully cached rerun."""
+    from soilstudy import study
+
+    s = json.loads((folder / "summary.json").read_text())
+    if not s["runs"]["yade_wall_s"]:
+        sys.exit(f"{folder}/summary.json was written by a rerun that reused every simulation: "
+                 "it holds no YADE time to account for")
+    copy = out / "study-rerun"
+    shutil.rmtree(copy, ignore_errors=True)
+    copy.mkdir(parents=True)
+    (copy / "runs").symlink_to((folder / "runs").resolve())
+    cfg = study.load_config(config, fidelity=s["fidelity"], name=s["study"])
+    t0 = time.time()
+    res = study.run_study(cfg, copy, log=lambda _m: None)
+    rerun = time.time() - t0
+    runs = s["runs"]
+    return {"study": s["study"], "fidelity": s["fidelity"], "stages_s": s["timings_s"],
+            "executed": runs["executed"], "reused": runs["reused"], "yade_wall_s": runs["yade_wall_s"],
+            "study_wall_s": runs["study_wall_s"],
+            "speedup": runs.get("parallel_speedup") or runs["yade_wall_s"] / runs["study_wall_s"],
+            "speedup_basis": "in-flight time" if runs.get("parallel_speedup") else "whole study wall time",
+            "cached_rerun_s": rerun, "cached_rerun_executed": res.runner_stats["executed"],
+            "pipeline_share_pct": 100 * rerun / runs["yade_wall_s"]}
+
+
 def fmt(v):
     mean, sd = v
     return f"{mean:.3g}" + (f" ± {sd:.2g}" if sd is not None else "")
@@ -80,6 +142,10 @@ def main():
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--out", default=str(ROOT / "results" / "bench"))
     ap.add_argument("--no-throughput", action="store_true")
+    ap.add_argument("--modulus", type=float, help="also run each test at the smoke level with G times this")
+    ap.add_argument("--modulus-seeds", type=int, default=3)
+    ap.add_argument("--study", help="a finished study folder to account for")
+    ap.add_argument("--study-config", default=str(ROOT / "study.toml"), help="the config that study was run with")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -93,15 +159,20 @@ def main():
                 continue
             jobs = [(test, level, seed) for seed in range(1, args.seeds + 1)]
             t0 = time.time()
-            with ThreadPoolExecutor(2) as ex:
-                results = list(ex.map(lambda j: simulate.run(j[0], fidelity=j[1], seed=j[2], timeout=7200,
-                                                             run_dir=out / "runs" / f"{j[0]}-{j[1]}-{j[2]}"), jobs))
+            results = batch(jobs, out)
             row = summary(test, results)
             row.update({"level": level, "batch_wall_s": time.time() - t0,
                         "failures": [r.reason for r in results if not r.ok]})
             report["rows"].append(row)
             print(json.dumps(row), flush=True)
             (out / "bench.json").write_text(json.dumps(report, indent=2))
+    if args.modulus:
+        report["modulus"] = modulus_rows(args.tests.split(","), args.modulus, args.modulus_seeds, out)
+        (out / "bench.json").write_text(json.dumps(report, indent=2))
+    if args.study:
+        report["study"] = study_rows(Path(args.study), out, Path(args.study_config))
+        print(json.dumps(report["study"]), flush=True)
+        (out / "bench.json").write_text(json.dumps(report, indent=2))
     lines = [f"Measured {report['date']} on this 2-core machine; {args.seeds} seeds per row, two runs at a time.", ""]
     if "throughput" in report:
         t = report["throughput"]
@@ -116,6 +187,23 @@ def main():
         lines.append(f"| {r['test']} | {r['level']} | {r.get('particles', '-')} | {r.get('steps', '-')} | "
                      f"{r.get('wall_s', float('nan')):.0f} | {r.get('particle_steps_per_s', float('nan')):.3g} | {res} | "
                      f"{r['failed']}/{r['runs']} |")
+    if report.get("modulus"):
+        lines += ["", f"Shear modulus scaling (smoke level, {args.modulus_seeds} seeds each):", "",
+                  "| test | G (Pa) | steps | wall per run (s) | result over seeds (mean ± sd) | failed |",
+                  "|---|---|---|---|---|---|"]
+        for r in report["modulus"]:
+            res = "; ".join(f"{k} {fmt(v)}" for k, v in r.get("result", {}).items())
+            lines.append(f"| {r['test']} | {r['shear_modulus_Pa']:.3g} | {r.get('steps', '-')} | "
+                         f"{r.get('wall_s', float('nan')):.0f} | {res} | {r['failed']}/{r['runs']} |")
+    if report.get("study"):
+        st = report["study"]
+        lines += ["", f"Study `{st['study']}` ({st['fidelity']}): {st['executed']} simulations, YADE process time "
+                  f"{st['yade_wall_s'] / 60:.1f} min, study wall time {st['study_wall_s'] / 60:.1f} min, speed-up "
+                  f"{st['speedup']:.2f} on two workers ({st['speedup_basis']}). A rerun with every simulation "
+                  f"reused took {st['cached_rerun_s']:.1f} s ({st['cached_rerun_executed']} run): the pipeline's own "
+                  f"work is {st['pipeline_share_pct']:.2f} % of the YADE time.", "",
+                  "| stage | wall time (min) |", "|---|---|"] + \
+                 [f"| {k} | {v / 60:.1f} |" for k, v in st["stages_s"].items()]
     (out / "bench.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
