@@ -117,6 +117,14 @@ def beta_for_restitution(ns, e: float, dt_safety: float, cache: dict | None = No
     return cache[key]
 
 
+TANGENTIAL_E_MIN = 0.45
+
+
+def damped_step_factor(zeta: float) -> float:
+    """Stable step of a damped oscillator relative to the undamped one (central differences)."""
+    return math.sqrt(1 + zeta * zeta) - zeta
+
+
 def young(shear_modulus: float, poisson: float) -> float:
     return 2 * shear_modulus * (1 + poisson)
 
@@ -134,9 +142,36 @@ class Scene:
         self.O = ns["O"]
         self.doc = doc
         m, c = doc["material"], doc["contact"]
-        safety = doc["control"]["timestep_safety"]
-        self.beta = {k: beta_for_restitution(ns, c[k], safety, _BETA_CACHE)
-                     for k in ("restitution_soil", "restitution_soil_tangential", "restitution_steel")}
+        # The explicit integrator of a contact with damping ratio zeta is stable for
+        # omega dt < 2 (sqrt(1 + zeta^2) - zeta), not 2: the step shrinks with the damping.
+        # YADE's critical coefficient uses the contact's mass, but a tangential contact also
+        # spins the sphere (effective mass m / (1 + m R^2 / I) = m / 3.5), so its damping
+        # ratio is sqrt(3.5) betas. e = 0.15 needs beta = 0.75: tangential ratio 1.40, a
+        # third of the step; at the nominal step such a sample blew up under the platen and
+        # grains left the shear cell at 10 m/s; at half the step one still did.
+        # Even at a third of the step, tangential damping for e = 0.15 let grains fly at 5 m/s
+        # at 400 kPa (the Hertz stiffness grows with the overlap), so the tangential damping
+        # is capped at that of e = TANGENTIAL_E_MIN, with a warning; normal damping is not.
+        self.warnings: list[str] = []
+        e_t = {"soil": c["restitution_soil_tangential"], "steel": c["restitution_steel"]}
+        for k, e in e_t.items():
+            if e < TANGENTIAL_E_MIN:
+                self.warnings.append(f"tangential damping of soil-{k} contacts is that of e = {TANGENTIAL_E_MIN}, "
+                                     f"not {e:g}: stronger tangential damping is unstable in this integrator")
+                e_t[k] = TANGENTIAL_E_MIN
+        nominal = doc["control"]["timestep_safety"]
+
+        def betas(safety):
+            return ({k: beta_for_restitution(ns, c[k], safety, _BETA_CACHE)
+                     for k in ("restitution_soil", "restitution_steel")},
+                    {k: beta_for_restitution(ns, e, safety, _BETA_CACHE) for k, e in e_t.items()})
+
+        bn, bt = betas(nominal)
+        safety = nominal * min(damped_step_factor(max(bn.values())),
+                               damped_step_factor(math.sqrt(3.5) * max(bt.values())))
+        bn, bt = betas(safety)
+        self.beta = {**bn, "tangential_soil": bt["soil"], "tangential_steel": bt["steel"]}
+        self.timestep_safety = safety
         self.O.reset()
         FrictMat = ns["FrictMat"]
         self.soil = self.O.materials.append(FrictMat(
@@ -151,12 +186,11 @@ class Scene:
             young=young(m["steel_shear_modulus_Pa"], m["steel_poisson"]), poisson=m["steel_poisson"],
             density=m["steel_density_kg_m3"], frictionAngle=0.0, label="smooth_steel"))
         self.r_min = m["psd_diameters_m"][0] / 2
-        self.dt = doc["control"]["timestep_safety"] * rayleigh_dt(
+        self.dt = safety * rayleigh_dt(
             self.r_min, m["particle_density_kg_m3"], m["shear_modulus_Pa"], m["poisson"])
         i_min = 0.4 * (4 / 3 * math.pi * self.r_min ** 3 * m["particle_density_kg_m3"]) * self.r_min ** 2
         self.krot = c["rolling_stiffness_factor"] * i_min / self.dt ** 2
         self.wall_ids: list[int] = []
-        self.warnings: list[str] = []
 
     def pair(self, soil_soil: float, soil_steel: float, soil_smooth: float | None = None):
         s, t, u = self.soil, self.steel, self.smooth
@@ -169,7 +203,7 @@ class Scene:
         gamma = JKR_TO_DMT * c["surface_energy_J_m2"] if c["adhesion"] else 0.0
         ip2 = ns["Ip2_FrictMat_FrictMat_MindlinPhys"](
             betan=self.pair(self.beta["restitution_soil"], self.beta["restitution_steel"]),
-            betas=self.pair(self.beta["restitution_soil_tangential"], self.beta["restitution_steel"]),
+            betas=self.pair(self.beta["tangential_soil"], self.beta["tangential_steel"]),
             frictAngle=self.pair(math.atan(c["friction_soil"]), math.atan(c["friction_steel"]), 0.0),
             krot=self.krot, eta=c["rolling_soil"], gamma=gamma)
         self.law = ns["Law2_ScGeom_MindlinPhys_Mindlin"](includeMoment=True, includeAdhesion=bool(c["adhesion"]))

@@ -67,6 +67,9 @@ def flank_angle(rs, zs, height, d_max):
     return None if fit is None else fit[0]
 
 
+UNSTABLE_SPEED = 20.0  # m/s
+
+
 def run(ns, doc):
     from yade import geom, pack, utils
 
@@ -115,6 +118,9 @@ def run(ns, doc):
             if p[2] > z_out - 0.5 * d_mean:
                 in_funnel += 1
             vmax = max(vmax, b.state.vel.norm())
+        if vmax > UNSTABLE_SPEED:  # a free fall from the funnel reaches about 2 m/s
+            state["unstable"] = vmax
+            O.pause()
         if in_funnel == 0 and state["t_empty"] is None:
             state["t_empty"] = O.time
         # settled: every grain slow, the funnel empty or stopped by the heap reaching its outlet
@@ -132,6 +138,9 @@ def run(ns, doc):
     sc.engines(extra)
     O.run()
     O.wait()
+    if state.get("unstable"):
+        raise RuntimeError(f"the simulation is unstable: a grain moved at {state['unstable']:.3g} m/s "
+                           f"(more than {UNSTABLE_SPEED:g} m/s) at t = {O.time:.3f} s")
     # the heap: grains on the plate and below the outlet (grains left in a jammed funnel are not heap)
     on_plate = [(b.state.pos[0], b.state.pos[1], b.state.pos[2], b.shape.radius) for b in O.bodies
                 if b is not None and isinstance(b.shape, ns["Sphere"]) and -0.02 < b.state.pos[2] < z_out]

@@ -97,6 +97,16 @@ def _section(O, ns, xs, band, width, bins=40):
     return [0.5 * (edges[k] + edges[k + 1]) for k in range(bins)], tops
 
 
+UNSTABLE_SPEED = 30.0  # m/s: the blades move at 1.4 m/s, a fall from the ridge top reaches 3.4 m/s
+
+
+def _fastest(O, stage: str) -> float:
+    vmax = max((b.state.vel.norm() for b in O.bodies if b is not None and b.isClump), default=0.0)
+    if vmax > UNSTABLE_SPEED:
+        raise RuntimeError(f"{stage}: the simulation is unstable, an aggregate moved at {vmax:.3g} m/s")
+    return vmax
+
+
 def run(ns, doc):
     from yade import utils
 
@@ -142,7 +152,7 @@ def run(ns, doc):
     t0 = O.time
     while True:
         contact.advance(O, 100)
-        vmax = max((b.state.vel.norm() for b in O.bodies if b is not None and b.isClump), default=0.0)
+        vmax = _fastest(O, "filling the mould")
         if (O.time - t0 > 0.3 and vmax < 0.05) or O.time - t0 > c["max_sim_time_s"] / 2:
             break
     # carve the trapezoid: aggregates outside it (or above the ridge height) are taken away
@@ -162,7 +172,7 @@ def run(ns, doc):
     t0 = O.time
     while True:
         contact.advance(O, 100)
-        vmax = max((b.state.vel.norm() for b in O.bodies if b is not None and b.isClump), default=0.0)
+        vmax = _fastest(O, "the ridge settling")
         if (O.time - t0 > 0.2 and vmax < c["settle_speed_m_s"] * 10) or O.time - t0 > c["max_sim_time_s"] / 2:
             break
     stations = [-length / 4 + length / 2 * k / max(1, g["stations"] - 1) for k in range(g["stations"])]

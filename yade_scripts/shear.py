@@ -130,11 +130,31 @@ def run(ns, doc):
     pb.state.blockedDOFs = "xyXYZ"
     force_engine = ns["ForceEngine"](ids=[pid], force=(0, 0, 0), label="platenLoad")
     O.engines = O.engines[:-1] + [force_engine, O.engines[-1]]
+    upper_x0 = O.bodies[upper_ids[0]].state.pos[0]
     O.saveTmp("filled")
     filled_height = z_top
     v = g["shear_velocity_m_s"]
     sample_every = max(1, int(g["shear_displacement_m"] / v / sc.dt / 200))
     results, series, warnings = [], {}, list(sc.warnings)
+    # grains of a quasi-static test move at about the shear speed; a buckling force chain
+    # flicks a grain at up to about 1 m/s (seen at 250 kPa); an unstable step gives 10-1000 m/s
+    v_limit = max(5.0, 50 * v)
+
+    def check_sample(stage):
+        """A grain far faster than the box, or outside it, means the run is not a direct shear test."""
+        fast, out, where = 0.0, 0, None
+        for i in ids:
+            b = O.bodies[i]
+            p = b.state.pos
+            if b.state.vel.norm() > fast:
+                fast, where = b.state.vel.norm(), p
+            if math.hypot(p[0] - (0 if p[2] < z_split else O.bodies[upper_ids[0]].state.pos[0] - upper_x0), p[1]) \
+                    > R + d[-1] or not -d[-1] < p[2] < h_fill:
+                out += 1
+        if fast > v_limit or out:
+            raise RuntimeError(f"{stage}: the sample is unstable ({out} grains left the cell, fastest grain "
+                               f"{fast:.3g} m/s at ({where[0]:.4f}, {where[1]:.4f}, {where[2]:.4f}) m, against a "
+                               f"shear speed of {v:g} m/s)")
     for sigma_kPa in g["normal_stresses_kPa"]:
         O.loadTmp("filled")
         pb = O.bodies[pid]
@@ -150,6 +170,7 @@ def run(ns, doc):
             if O.time - t0 > 0.5:
                 warnings.append(f"{sigma_kPa:g} kPa: consolidation did not settle in 0.5 s")
                 break
+        check_sample(f"{sigma_kPa:g} kPa consolidation")
         z0 = O.bodies[pid].state.pos[2]
         for fid in upper_ids:
             O.bodies[fid].state.vel = (v, 0, 0)
@@ -162,6 +183,8 @@ def run(ns, doc):
         while done < n_steps and O.time - t_shear < c["max_sim_time_s"]:
             contact.advance(O, sample_every)
             done += sample_every
+            if len(xs) % 10 == 0:
+                check_sample(f"{sigma_kPa:g} kPa shearing")
             fx = sum(O.forces.f(fid)[0] for fid in lower_ids) + O.forces.f(base_id)[0]
             fx_plane = fz_plane = 0.0  # grain-grain contacts whose branch vector crosses the shear plane
             for i in O.interactions:
