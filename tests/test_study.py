@@ -44,8 +44,8 @@ def _variant(tmp_path, edit, name="cfg.toml"):
     (lambda t: t.replace("repose_angle_deg = { low = 10.0, high = 50.0 }",
                          "repose_angle_deg = { low = 40.0, high = 50.0 }"), "outside its goal limits"),
     (lambda t: t.replace('measured_dir = "', 'measured_dir = "/nonexistent'), "is missing"),
-    (lambda t: t.replace("n_particles = 900", "n_particles = -5"), "overrides"),
-    (lambda t: t.replace("n_particles = 900", "particle_count = 900"), "unknown parameter"),
+    (lambda t: t.replace("n_particles = 750", "n_particles = -5"), "overrides"),
+    (lambda t: t.replace("n_particles = 750", "particle_count = 750"), "unknown parameter"),
     (lambda t: t.replace("high = 0.9", "high = 7.0"), "physical limits"),
     (lambda t: t.replace('fidelity = "smoke"', 'fidelity = "ultra"'), "fidelity"),
 ])
@@ -134,8 +134,8 @@ def _screening_only(text):
     """Stop after the screening, with smaller runs (600 grains, 1 s; 1 mm of shear): these tests
     are about what the pipeline does with runs, not about the runs' numbers."""
     return (text.replace("seed = 11\n", 'seed = 11\nstop_after = "screening"\n')
-            .replace("n_particles = 900, max_sim_time_s = 2.0", "n_particles = 600, max_sim_time_s = 1.0")
-            .replace("shear_displacement_m = 0.0015", "shear_displacement_m = 0.001"))
+            .replace("n_particles = 750, max_sim_time_s = 1.6", "n_particles = 600, max_sim_time_s = 1.0")
+            .replace("shear_displacement_m = 0.0012", "shear_displacement_m = 0.001"))
 
 
 def _screening_cfg(tmp_path, name):
