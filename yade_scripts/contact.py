@@ -235,8 +235,12 @@ class Scene:
         """Rolling limit of every wall/box/facet contact: rolling_steel * r_sphere * Fn (none on smooth steel)."""
         eta_steel = self.doc["contact"]["rolling_steel"]
         B = self.O.bodies
+        self._calls = getattr(self, "_calls", -1) + 1
         for wid in self.wall_ids:
-            eta = 0.0 if B[wid].material.id == self.smooth else eta_steel
+            smooth = B[wid].material.id == self.smooth
+            if smooth and self._calls % 10:
+                continue  # the shear rings' many facets: every 50 steps (this loop is Python)
+            eta = 0.0 if smooth else eta_steel
             for i in B[wid].intrs():
                 if not i.isReal:
                     continue

@@ -33,6 +33,21 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import contact  # noqa: E402
 
+RAMP_S = 0.02  # s over which the vertical load is applied
+
+
+def annulus(z, r_in, r_out, material, utils, n=16):
+    """A flat ring of facets at height z between radii r_in and r_out (the polygon's inner
+    edges lie outside the circle r_in, so the flange never reaches into the cell)."""
+    r_in /= math.cos(math.pi / n)
+    out = []
+    for k in range(n):
+        a0, a1 = 2 * math.pi * k / n, 2 * math.pi * (k + 1) / n
+        p = [(r * math.cos(a), r * math.sin(a), z) for r in (r_in, r_out) for a in (a0, a1)]
+        out.append(utils.facet([p[0], p[2], p[3]], material=material))
+        out.append(utils.facet([p[0], p[3], p[1]], material=material))
+    return out
+
 
 def peak_of(taus):
     """Peak of a shear record: the mean over the 5 % of the record around its maximum, and
@@ -59,6 +74,11 @@ def run(ns, doc):
                                material=sc.smooth, color=(0.5, 0.5, 0.5))
     upper = geom.facetCylinder((0, 0, z_split + gap + (h_fill - z_split - gap) / 2), R, h_fill - z_split - gap,
                                wallMask=4, segmentsNumber=40, material=sc.smooth, color=(0.7, 0.7, 0.7))
+    # flanges: the rings of the apparatus are thick; thin facet rings would open a slot as
+    # wide as the displacement beside the gap, through which grains left the cell
+    w = g["shear_displacement_m"] + 2 * d[-1]
+    lower += annulus(z_split, R, R + w, sc.smooth, utils)
+    upper += annulus(z_split + gap, R, R + w, sc.smooth, utils)
     lower_ids = sc.add_wall_bodies(O.bodies.append(lower))
     upper_ids = sc.add_wall_bodies(O.bodies.append(upper))
     base_id = sc.add_wall_bodies(O.bodies.append(utils.wall((0, 0, 0), axis=2, material=sc.steel)))[0]
@@ -87,6 +107,9 @@ def run(ns, doc):
     ip2.frictAngle = sc.pair(0.0, 0.0, 0.0)  # frictionless filling: a dense sample
     newton = O.engines[-1]
     newton.gravity = (0, 0, -10 * 9.81)  # filling under 10 g: the same packing, sooner
+    # and with Cundall's local damping: the specimen's preparation is not the contact law
+    # being calibrated; undamped elastic frictionless grains took 19 000 steps to come to rest
+    newton.damping = 0.5
     t0 = O.time
     while True:
         contact.advance(O, 100)
@@ -94,6 +117,7 @@ def run(ns, doc):
         if (O.time - t0 > 0.01 and vmax < 0.1) or O.time - t0 > 0.3:
             break
     newton.gravity = (0, 0, -9.81)
+    newton.damping = 0.0
     if g["n_particles"] == 0:
         for i in list(ids):
             b = O.bodies[i]
@@ -160,12 +184,14 @@ def run(ns, doc):
         pb = O.bodies[pid]
         fe = [e for e in O.engines if isinstance(e, ns["ForceEngine"])][0]
         F = sigma_kPa * 1e3 * area
-        fe.force = (0, 0, -(F - pb.state.mass * 9.81))
-        # consolidation
+        # consolidation: the load rises linearly over RAMP_S (applied at once, it slammed the
+        # platen into the sample and squeezed grains out through the gap at 10 m/s)
         t0 = O.time
         while True:
+            ramp = min(1.0, (O.time - t0) / RAMP_S)
+            fe.force = (0, 0, -(ramp * F - pb.state.mass * 9.81))
             contact.advance(O, 200)
-            if O.time - t0 > 0.01 and abs(O.bodies[pid].state.vel[2]) < 0.01 * v:
+            if ramp >= 1 and O.time - t0 > RAMP_S + 0.005 and abs(O.bodies[pid].state.vel[2]) < 0.01 * v:
                 break
             if O.time - t0 > 0.5:
                 warnings.append(f"{sigma_kPa:g} kPa: consolidation did not settle in 0.5 s")
