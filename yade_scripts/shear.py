@@ -160,9 +160,10 @@ def run(ns, doc):
     v = g["shear_velocity_m_s"]
     sample_every = max(1, int(g["shear_displacement_m"] / v / sc.dt / 200))
     results, series, warnings = [], {}, list(sc.warnings)
-    # grains of a quasi-static test move at about the shear speed; a buckling force chain
-    # flicks a grain at up to about 1 m/s (seen at 250 kPa); an unstable step gives 10-1000 m/s
-    v_limit = max(5.0, 50 * v)
+    # grains of a quasi-static test move at about the shear speed, but a grain pinched at the
+    # edge of the moving ring is flicked at up to 6 m/s (seen at 250 and 400 kPa); an
+    # unstable step gave 1100 m/s, and a grain that leaves the cell fails the run anyway
+    v_limit = max(20.0, 300 * v)
 
     def check_sample(stage):
         """A grain far faster than the box, or outside it, means the run is not a direct shear test."""
