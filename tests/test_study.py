@@ -167,11 +167,15 @@ def resumed_screening(tmp_path_factory):
 
 @yade
 def test_interrupted_study_resumes_without_rerunning(resumed_screening):
-    _, finished, status, res = resumed_screening
+    cfg, finished, status, res = resumed_screening
     assert 4 <= len(finished) < 16
     assert set(status.values()) <= {"ok", "failed"}  # nothing half-written passes for a result
     assert res.runner_stats["reused"] == len(finished)
-    assert res.runner_stats["executed"] == 16 - len(finished)
+    # everything else ran once: the 16 first attempts that were missing, and the retries of
+    # failed runs (which have seeds of their own)
+    stored = list(Path(res.folder).glob("runs/*/result.json"))
+    assert res.runner_stats["executed"] == len(stored) - len(finished)
+    assert len(stored) >= 16
     for p, m in finished.items():
         assert p.stat().st_mtime == m
 
@@ -203,6 +207,7 @@ def test_dask_gives_the_same_results_as_local(tmp_path, resumed_screening):
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
             Client(cl) as client:
         dask = study.run_study(cfg, tmp_path / "dask", client=client)
-    assert dask.runner_stats["executed"] == 16
+    stored = list((tmp_path / "dask").glob("runs/*/result.json"))  # 16 first attempts and any retries
+    assert len(stored) >= 16 and dask.runner_stats["executed"] == len(stored)
     cols = list(study.RESPONSES)
     assert local.tables["plackett_burman"][cols].equals(dask.tables["plackett_burman"][cols])
