@@ -171,7 +171,6 @@ class Scene:
                                damped_step_factor(math.sqrt(3.5) * max(bt.values())))
         bn, bt = betas(safety)
         self.beta = {**bn, "tangential_soil": bt["soil"], "tangential_steel": bt["steel"]}
-        self.timestep_safety = safety
         self.O.reset()
         FrictMat = ns["FrictMat"]
         self.soil = self.O.materials.append(FrictMat(
@@ -191,6 +190,7 @@ class Scene:
         i_min = 0.4 * (4 / 3 * math.pi * self.r_min ** 3 * m["particle_density_kg_m3"]) * self.r_min ** 2
         self.krot = c["rolling_stiffness_factor"] * i_min / self.dt ** 2
         self.wall_ids: list[int] = []
+        self._calls = -1  # steel_rolling calls so far
 
     def pair(self, soil_soil: float, soil_steel: float, soil_smooth: float | None = None):
         s, t, u = self.soil, self.steel, self.smooth
@@ -235,7 +235,7 @@ class Scene:
         """Rolling limit of every wall/box/facet contact: rolling_steel * r_sphere * Fn (none on smooth steel)."""
         eta_steel = self.doc["contact"]["rolling_steel"]
         B = self.O.bodies
-        self._calls = getattr(self, "_calls", -1) + 1
+        self._calls += 1
         for wid in self.wall_ids:
             smooth = B[wid].material.id == self.smooth
             if smooth and self._calls % 10:

@@ -107,8 +107,8 @@ def run(ns, doc):
     ip2.frictAngle = sc.pair(0.0, 0.0, 0.0)  # frictionless filling: a dense sample
     newton = O.engines[-1]
     newton.gravity = (0, 0, -10 * 9.81)  # filling under 10 g: the same packing, sooner
-    # and with Cundall's local damping: the specimen's preparation is not the contact law
-    # being calibrated; undamped elastic frictionless grains took 19 000 steps to come to rest
+    # and with Cundall's local damping (the specimen's preparation is not the contact law being
+    # calibrated); frictionless grains still keep moving, so the filling usually runs to 0.3 s
     newton.damping = 0.5
     t0 = O.time
     while True:
