@@ -76,31 +76,74 @@ def summary(test, results):
     return row
 
 
-def batch(jobs, out, overrides=None):
-    """Run (test, level, seed) jobs two at a time; returns the results in order."""
-    def one(j):
-        test, level, seed = j
-        doc = simulate.build_params(test, level, seed, overrides=overrides(test) if overrides else None)
-        tag = "-G" if overrides else ""
+# rough relative cost of one run, only to order the jobs (measured at smoke: repose ~145 s,
+# shear ~90 s, ridge ~55 s; a standard run costs several smoke runs)
+COST = {"repose": 1.6, "shear": 1.0, "ridge": 0.6, "contact": 0.1}
+LEVEL_COST = {"smoke": 1, "standard": 5, "fine": 25}
+
+
+def cost(test, level, seed, g):
+    """Relative cost: the step count grows as the square root of the modulus."""
+    stiffer = (g / simulate.FIDELITY[test][level]["G"]) ** 0.5 if g else 1.0
+    return COST[test] * LEVEL_COST[level] * stiffer
+
+
+def job_key(test, level, seed, g=None):
+    return (test, level, seed, g)
+
+
+def run_jobs(keys, out):
+    """Run (test, level, seed, G or None) jobs two at a time, in one pool; results by key."""
+    def one(key):
+        test, level, seed, g = key
+        doc = simulate.build_params(test, level, seed,
+                                    overrides={"material.shear_modulus_Pa": g} if g is not None else None)
+        tag = f"-G{g:.3g}" if g is not None else ""
         return simulate.run(test, doc, timeout=7200, run_dir=out / "runs" / f"{test}-{level}{tag}-{seed}")
 
+    # a job asked for twice (the modulus baseline) runs once; the dearest start first, so
+    # that the two workers finish together
+    keys = sorted(dict.fromkeys(keys), key=lambda k: -cost(*k))
     with ThreadPoolExecutor(2) as ex:
-        return list(ex.map(one, jobs))
+        return dict(zip(keys, ex.map(one, keys), strict=True))
 
 
-def modulus_rows(tests, factor, seeds, out):
+def level_keys(levels, tests, seeds):
+    return [job_key(t, lv, s) for lv in levels for t in tests if lv in simulate.FIDELITY[t]
+            for s in range(1, seeds + 1)]
+
+
+def modulus_keys(tests, factor, seeds):
+    keys = []
+    for test in tests:
+        g0 = simulate.FIDELITY[test]["smoke"]["G"]
+        keys += [job_key(test, "smoke", s) for s in range(1, seeds + 1)]
+        keys += [job_key(test, "smoke", s, g0 * factor) for s in range(1, seeds + 1)]
+    return keys
+
+
+def level_rows(levels, tests, seeds, results):
+    rows = []
+    for level in levels:
+        for test in tests:
+            if level not in simulate.FIDELITY[test]:
+                continue
+            res = [results[job_key(test, level, s)] for s in range(1, seeds + 1)]
+            row = summary(test, res)
+            row.update({"level": level, "failures": [r.reason for r in res if not r.ok]})
+            rows.append(row)
+    return rows
+
+
+def modulus_rows(tests, factor, seeds, results):
     rows = []
     for test in tests:
         g0 = simulate.FIDELITY[test]["smoke"]["G"]
-        for g in (g0, g0 * factor):
-            jobs = [(test, "smoke", seed) for seed in range(1, seeds + 1)]
-            t0 = time.time()
-            res = batch(jobs, out, overrides=(lambda t, g=g: {"material.shear_modulus_Pa": g}) if g != g0 else None)
+        for g in (None, g0 * factor):
+            res = [results[job_key(test, "smoke", s, g)] for s in range(1, seeds + 1)]
             row = summary(test, res)
-            row.update({"level": "smoke", "shear_modulus_Pa": g, "batch_wall_s": time.time() - t0,
-                        "failures": [r.reason for r in res if not r.ok]})
+            row.update({"level": "smoke", "shear_modulus_Pa": g or g0, "failures": [r.reason for r in res if not r.ok]})
             rows.append(row)
-            print(json.dumps(row), flush=True)
     return rows
 
 
@@ -153,27 +196,26 @@ def main():
     if not args.no_throughput:
         report["throughput"] = throughput()
         print(json.dumps(report["throughput"]), flush=True)
-    for level in args.levels.split(","):
-        for test in args.tests.split(","):
-            if level not in simulate.FIDELITY[test]:
-                continue
-            jobs = [(test, level, seed) for seed in range(1, args.seeds + 1)]
-            t0 = time.time()
-            results = batch(jobs, out)
-            row = summary(test, results)
-            row.update({"level": level, "batch_wall_s": time.time() - t0,
-                        "failures": [r.reason for r in results if not r.ok]})
-            report["rows"].append(row)
-            print(json.dumps(row), flush=True)
-            (out / "bench.json").write_text(json.dumps(report, indent=2))
+    levels, tests = args.levels.split(","), args.tests.split(",")
+    keys = level_keys(levels, tests, args.seeds)
     if args.modulus:
-        report["modulus"] = modulus_rows(args.tests.split(","), args.modulus, args.modulus_seeds, out)
-        (out / "bench.json").write_text(json.dumps(report, indent=2))
+        keys += modulus_keys(tests, args.modulus, args.modulus_seeds)
+    t0 = time.time()
+    results = run_jobs(keys, out)
+    report["simulations"] = {"runs": len(results), "wall_s": time.time() - t0,
+                             "process_s": sum(r.wall_time_s or 0 for r in results.values())}
+    report["rows"] = level_rows(levels, tests, args.seeds, results)
+    if args.modulus:
+        report["modulus"] = modulus_rows(tests, args.modulus, args.modulus_seeds, results)
+    (out / "bench.json").write_text(json.dumps(report, indent=2))
     if args.study:
         report["study"] = study_rows(Path(args.study), out, Path(args.study_config))
         print(json.dumps(report["study"]), flush=True)
         (out / "bench.json").write_text(json.dumps(report, indent=2))
-    lines = [f"Measured {report['date']} on this 2-core machine; {args.seeds} seeds per row, two runs at a time.", ""]
+    sims = report["simulations"]
+    lines = [f"Measured {report['date']} on this 2-core machine; {args.seeds} seeds per row, two runs at a time: "
+             f"{sims['runs']} simulations, {sims['process_s'] / 60:.1f} min of YADE process time in "
+             f"{sims['wall_s'] / 60:.1f} min of wall time.", ""]
     if "throughput" in report:
         t = report["throughput"]
         lines += [f"Bare YADE, Hertz-Mindlin deposition of {t['particles']} spheres (particle-steps/s): "
