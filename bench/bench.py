@@ -76,9 +76,10 @@ def summary(test, results):
     return row
 
 
-# rough relative cost of one run, only to order the jobs (measured at smoke: repose ~145 s,
-# shear ~90 s, ridge ~55 s; a standard run costs several smoke runs)
-COST = {"repose": 1.6, "shear": 1.0, "ridge": 0.6, "contact": 0.1}
+# rough relative cost of one run, only to order the jobs: wall time per smoke run measured by
+# this bench (results/bench/bench.md: repose 57 s, shear 87 s, ridge 23 s); a standard run
+# costs several smoke runs
+COST = {"repose": 0.65, "shear": 1.0, "ridge": 0.26, "contact": 0.1}
 LEVEL_COST = {"smoke": 1, "standard": 5, "fine": 25}
 
 
@@ -122,16 +123,19 @@ def modulus_keys(tests, factor, seeds):
     return keys
 
 
+def row_of(test, res, **extra):
+    """One table row: the summary over seeds, what the row is, and why any run failed."""
+    return {**summary(test, res), **extra, "failures": [r.reason for r in res if not r.ok]}
+
+
 def level_rows(levels, tests, seeds, results):
     rows = []
     for level in levels:
         for test in tests:
             if level not in simulate.FIDELITY[test]:
                 continue
-            res = [results[job_key(test, level, s)] for s in range(1, seeds + 1)]
-            row = summary(test, res)
-            row.update({"level": level, "failures": [r.reason for r in res if not r.ok]})
-            rows.append(row)
+            rows.append(row_of(test, [results[job_key(test, level, s)] for s in range(1, seeds + 1)],
+                               level=level))
     return rows
 
 
@@ -140,10 +144,8 @@ def modulus_rows(tests, factor, seeds, results):
     for test in tests:
         g0 = simulate.FIDELITY[test]["smoke"]["G"]
         for g in (None, g0 * factor):
-            res = [results[job_key(test, "smoke", s, g)] for s in range(1, seeds + 1)]
-            row = summary(test, res)
-            row.update({"level": "smoke", "shear_modulus_Pa": g or g0, "failures": [r.reason for r in res if not r.ok]})
-            rows.append(row)
+            rows.append(row_of(test, [results[job_key(test, "smoke", s, g)] for s in range(1, seeds + 1)],
+                               level="smoke", shear_modulus_Pa=g or g0))
     return rows
 
 

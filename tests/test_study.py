@@ -167,7 +167,7 @@ def resumed_screening(tmp_path_factory):
 
 @yade
 def test_interrupted_study_resumes_without_rerunning(resumed_screening):
-    cfg, finished, status, res = resumed_screening
+    _, finished, status, res = resumed_screening
     assert 4 <= len(finished) < 16
     assert set(status.values()) <= {"ok", "failed"}  # nothing half-written passes for a result
     assert res.runner_stats["reused"] == len(finished)
