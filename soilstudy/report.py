@@ -17,6 +17,14 @@ VERDICT_MARK = {"reproduced": "reproduced", "differs": "**differs**", "inconsist
                 "method": "method"}
 
 
+def _shown(path: Path) -> str:
+    """A path as a reader of the report can use it: relative to the working folder when inside it."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def md_table(df: pd.DataFrame, floatfmt: str = ".4g") -> str:
     cols = [str(c) for c in df.columns]
     lines = ["| " + " | ".join([df.index.name or ""] + cols) + " |",
@@ -114,7 +122,7 @@ def study_report(res) -> Path:
         table.to_csv(out / f"{name}.csv", index=False)
     tg = {k: v.value for k, v in cfg.targets.items()}
     L = [f"# Calibration study `{cfg.name}` ({cfg.fidelity} fidelity)", "",
-         f"Config `{cfg.path.name}`, measured data `{cfg.measured_dir}`. Simulations: {res.runner_stats['executed']} run, "
+         f"Config `{cfg.path.name}`, measured data `{_shown(cfg.measured_dir)}`. Simulations: {res.runner_stats['executed']} run, "
          f"{res.runner_stats['reused']} reused from earlier starts; YADE time {res.runner_stats['yade_wall_s'] / 60:.1f} min, "
          f"study wall time {res.runner_stats['study_wall_s'] / 60:.1f} min.", "",
          "## Targets (from the lab data)", "", "| response | value | se | 95 % CI | goal limits |", "|---|---|---|---|---|"]
@@ -199,7 +207,7 @@ def _path_and_surface(res, out, fig, tg) -> list[str]:
             L += [f"Moulded {rd['height_moulded_m']:.3f} m; before the scraper {rd['height_before_m']:.3f} m; after "
                   f"{rd['height_after_m']:.3f} m; measured after {rd['measured_m']:.3f} m: error "
                   f"{rd['relative_error_pct']:.1f} %.", ""] + [f"- warning: {w}" for w in rd["warnings"]]
-            sec = Path(rd["run_dir"]) / "result.section.csv"
+            sec = out / rd["run_dir"] / "result.section.csv"
             if sec.exists():
                 p = plots.ridge_section(sec, fig / "ridge_section.png")
                 L += ["", f"![ridge]({p.relative_to(out)})"]

@@ -71,13 +71,15 @@ FIDELITY = {
                   "geometry": {"funnel_top_diameter_m": 0.24, "funnel_outlet_diameter_m": 0.05,
                                "funnel_height_m": 0.10, "outlet_height_m": 0.04, "plate_diameter_m": 0.30,
                                "n_particles": 1500}},
+        # the outlet stands above the top of the finished heap (6000 grains at 40 deg: 8 cm high;
+        # with the outlet at 6 cm the heap reached it and 731 grains stayed in the funnel)
         "standard": {"d": (0.004, 0.006), "G": 1e6, "safety": 0.25, "max_time": 5.0,
                      "geometry": {"funnel_top_diameter_m": 0.24, "funnel_outlet_diameter_m": 0.05,
-                                  "funnel_height_m": 0.10, "outlet_height_m": 0.06, "plate_diameter_m": 0.40,
+                                  "funnel_height_m": 0.10, "outlet_height_m": 0.10, "plate_diameter_m": 0.40,
                                   "n_particles": 6000}},
         "fine": {"d": (0.003, 0.0045), "G": 1e6, "safety": 0.25, "max_time": 6.0,
                  "geometry": {"funnel_top_diameter_m": 0.24, "funnel_outlet_diameter_m": 0.05,
-                              "funnel_height_m": 0.10, "outlet_height_m": 0.08, "plate_diameter_m": 0.50,
+                              "funnel_height_m": 0.10, "outlet_height_m": 0.11, "plate_diameter_m": 0.50,
                               "n_particles": 16000}},
     },
     "shear": {
@@ -85,14 +87,17 @@ FIDELITY = {
                   "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
                                "normal_stresses_kPa": [100, 250, 400], "shear_displacement_m": 0.0025,
                                "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "n_particles": 0}},
-        "standard": {"d": (0.002, 0.0035), "G": 5e7, "safety": 0.25, "max_time": 3.0,
+        # standard: the smoke grains, ten times stiffer (mean overlap 1-3 % instead of 3-5 %) and
+        # sheared 6 mm at four loads, far enough to pass the peak (it came at 2.3-5.5 mm): a
+        # cohesionless material then has a zero intercept (make bench, README "Cost and precision")
+        "standard": {"d": (0.0035, 0.005), "G": 5e8, "safety": 0.25, "max_time": 3.0,
                      "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
                                   "normal_stresses_kPa": [100, 200, 300, 400], "shear_displacement_m": 0.006,
-                                  "shear_velocity_m_s": 0.03, "gap_m": 0.0005, "n_particles": 0}},
-        "fine": {"d": (0.0015, 0.0025), "G": 5e7, "safety": 0.25, "max_time": 4.0,
+                                  "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "n_particles": 0}},
+        "fine": {"d": (0.0025, 0.0036), "G": 5e8, "safety": 0.25, "max_time": 4.0,
                  "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
-                              "normal_stresses_kPa": [100, 200, 300, 400], "shear_displacement_m": 0.008,
-                              "shear_velocity_m_s": 0.02, "gap_m": 0.0005, "n_particles": 0}},
+                              "normal_stresses_kPa": [100, 200, 300, 400], "shear_displacement_m": 0.006,
+                              "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "n_particles": 0}},
     },
     "ridge": {
         "smoke": {"d": (0.05, 0.07), "G": 1e6, "safety": 0.25, "max_time": 3.0,

@@ -210,8 +210,8 @@ class PointResult:
 
 
 class Progress:
-    def __init__(self, folder: Path, stream=sys.stderr):
-        self.folder, self.stream, self.t0 = folder, stream, time.time()
+    def __init__(self, folder: Path, workers: int = 1, stream=sys.stderr):
+        self.folder, self.workers, self.stream, self.t0 = folder, max(1, workers), stream, time.time()
         self.stage, self.done, self.total, self.failed, self.durations = "", 0, 0, 0, []
 
     def start(self, stage: str, total: int):
@@ -226,9 +226,11 @@ class Progress:
 
     def show(self):
         elapsed = time.time() - self.t0
-        left = (self.total - self.done) * (np.mean(self.durations) if self.durations else float("nan"))
+        # runs in flight share the workers: the mean run time of this study so far, per worker
+        mean = np.mean(self.durations) if self.durations else float("nan")
+        left = math.ceil((self.total - self.done) / self.workers) * mean
         msg = (f"[{self.stage}] {self.done}/{self.total} runs, {self.failed} failed, "
-               f"elapsed {elapsed / 60:.1f} min, stage time left ~{left / 60:.1f} min (serial estimate)")
+               f"elapsed {elapsed / 60:.1f} min, stage time left ~{left / 60:.1f} min ({self.workers} workers)")
         print(msg, file=self.stream, flush=True)
         (self.folder / "progress.json").write_text(json.dumps(
             {"stage": self.stage, "done": self.done, "total": self.total, "failed": self.failed,
@@ -247,7 +249,7 @@ class Runner:
             from distributed import Client
 
             self.client = Client(scheduler)
-        self.progress = Progress(folder)
+        self.progress = Progress(folder, cfg.workers)
         self.reused = 0
         self.executed = 0
         self.yade_seconds = 0.0
@@ -567,7 +569,8 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
         ridge_data = measured.load_ridge(cfg.measured_dir)
         res.ridge = {"status": rr.status, "reason": rr.reason, "measured_m": ridge_data["remaining_height"],
                      **({k: rr.metrics[k] for k in ("height_moulded_m", "height_before_m", "height_after_m")}
-                        if rr.ok else {}), "warnings": rr.warnings, "run_dir": rr.run_dir}
+                        if rr.ok else {}), "warnings": rr.warnings,
+                     "run_dir": os.path.relpath(rr.run_dir, folder) if rr.run_dir else None}  # the folder can move
         if rr.ok:
             res.ridge["relative_error_pct"] = 100 * abs(rr.metrics["height_after_m"] - ridge_data["remaining_height"]) \
                 / ridge_data["remaining_height"]

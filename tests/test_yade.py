@@ -20,8 +20,8 @@ pytestmark = [pytest.mark.yade,
                                  reason="Debian's yade package is not installed (make test installs it)")]
 
 
-def _run(test, seed=1, contact=None, overrides=None, tmp=None):
-    doc = simulate.build_params(test, "smoke", seed, contact=contact, overrides=overrides)
+def _run(test, seed=1, contact=None, overrides=None, tmp=None, fidelity="smoke"):
+    doc = simulate.build_params(test, fidelity, seed, contact=contact, overrides=overrides)
     res = simulate.run(test, doc, timeout=900, run_dir=tmp)
     assert res.ok, f"{test} failed: {res.reason} (log {res.log})"
     return res
@@ -78,17 +78,22 @@ def test_shear_peak_rises_with_vertical_stress():
     assert 10 < fit.friction_angle_deg < 60
 
 
-@pytest.mark.xfail(strict=True, reason="the smoke-level shear cell gives a cohesionless material an apparent "
-                   "cohesion of about 50 kPa (soft coarse grains, 2.5 mm of shear): see issue notes")
 def test_cohesionless_intercept_is_zero_and_adhesion_raises_it():
-    plain, sticky = _parallel([dict(test="shear"),
-                               dict(test="shear", contact={"adhesion": True, "surface_energy_J_m2": 20.0})])
+    # the standard shear cell: at the smoke level (soft grains, 2.5 mm of shear, no peak) a
+    # cohesionless material has an intercept of about 40 kPa whose confidence interval excludes 0
+    # (make bench); the standard cell shears past the peak. 200 J/m2 is far above Table 2's range,
+    # so that the adhesive pull-off is a measurable share of the contact forces at 100-400 kPa
+    plain, sticky = _parallel([dict(test="shear", fidelity="standard"),
+                               dict(test="shear", fidelity="standard",
+                                    contact={"adhesion": True, "surface_energy_J_m2": 200.0})])
 
     def fit(r):
         return mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"])
 
     f0, f1 = fit(plain), fit(sticky)
+    assert all(ld["peak_found"] for ld in plain.metrics["loads"])
     assert f0.cohesion_ci95[0] <= 0 <= f0.cohesion_ci95[1], f0.summary()
+    assert f1.cohesion_ci95[0] > 0, f1.summary()
     assert f1.cohesion_kPa > f0.cohesion_kPa
 
 

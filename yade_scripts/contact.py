@@ -364,7 +364,7 @@ def main(run, script_file: str) -> None:
         result["reason"] = f"{type(exc).__name__}: {exc}"
         traceback.print_exc()
     finally:
-        if ns is not None:
+        if ns is not None and not result["steps"]:  # a script that rewinds the scene counts its own
             result["steps"] = int(ns["O"].iter)
             result["sim_time_s"] = float(ns["O"].time)
         result["wall_time_s"] = time.time() - t0

@@ -156,6 +156,10 @@ def run(ns, doc):
     O.engines = O.engines[:-1] + [force_engine, O.engines[-1]]
     upper_x0 = O.bodies[upper_ids[0]].state.pos[0]
     O.saveTmp("filled")
+    # every load restarts from the filled sample (loadTmp rewinds O.iter and O.time): the
+    # steps and simulated time of the run are the filling's plus every load's own
+    fill_steps, fill_time = O.iter, O.time
+    counts = {"steps": fill_steps, "sim_time_s": fill_time}
     filled_height = z_top
     v = g["shear_velocity_m_s"]
     sample_every = max(1, int(g["shear_displacement_m"] / v / sc.dt / 200))
@@ -235,6 +239,8 @@ def run(ns, doc):
             dzs.append(O.bodies[pid].state.pos[2] - z0)
         for fid in upper_ids:
             O.bodies[fid].state.vel = (0, 0, 0)
+        counts["steps"] += O.iter - fill_steps
+        counts["sim_time_s"] += O.time - fill_time
         peak, k_peak, rising = peak_of(taus_plane)
         peak_app, _, rising_app = peak_of(taus)
         tail = sigs[len(sigs) // 2:]
@@ -272,7 +278,7 @@ def run(ns, doc):
     }
     if not 1000 < rho_p < 5000:
         warnings.append(f"reaching the measured bulk density needs a particle density of {rho_p:.0f} kg/m3")
-    return metrics, series, warnings, {}
+    return metrics, series, warnings, counts
 
 
 if __name__ == "__main__":
