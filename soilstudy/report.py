@@ -17,6 +17,13 @@ VERDICT_MARK = {"reproduced": "reproduced", "differs": "**differs**", "inconsist
                 "method": "method"}
 
 
+def on_edge(opt, tol: float = 0.99) -> list[str]:
+    """Factors of an optimum at the edge of the coded cube (|coded| >= tol)."""
+    if not opt:
+        return []
+    return [k for k, c in zip(opt.natural, opt.coded.values(), strict=True) if abs(c) >= tol]
+
+
 def _shown(path: Path) -> str:
     """A path as a reader of the report can use it: relative to the working folder when inside it."""
     try:
@@ -172,8 +179,13 @@ def _path_and_surface(res, out, fig, tg) -> list[str]:
         except Exception as exc:  # a figure must not lose the report
             L += [f"(contour figure failed: {exc})", ""]
     o = res.optimum
-    L += ["## 4. Optimum by desirability", "", "Two-sided target goals at the measured values:", "", "```", o.summary(), "```",
-          "", "For comparison, the paper's larger-is-better index (its Eq. 8) maximised on the same runs:", "", "```",
+    L += ["## 4. Optimum by desirability", "", "Two-sided target goals at the measured values:", "", "```", o.summary(), "```", ""]
+    edge = on_edge(o)
+    if edge:
+        L += [f"{len(edge)} of {len(o.coded)} factors at the edge of the design region ({', '.join(edge)}): the "
+              "search stopped at the boundary, so a better setting may lie outside the region explored; "
+              "a design moved or widened in that direction is the next experiment.", ""]
+    L += ["For comparison, the paper's larger-is-better index (its Eq. 8) maximised on the same runs:", "", "```",
           res.paper_optimum.summary(), "```", ""]
     if "confirmation" not in res.tables:
         return L
@@ -235,7 +247,7 @@ def _write_study(res, out: Path, L: list[str]) -> Path:
         "study": cfg.name, "fidelity": cfg.fidelity,
         "targets": {k: v.value for k, v in cfg.targets.items()},
         "significant": res.significant, "path_choice": res.path_choice,
-        "optimum": o.natural if o else None, "desirability": o.D if o else None,
+        "optimum": o.natural if o else None, "desirability": o.D if o else None, "optimum_on_edge": on_edge(o),
         "predictions": o.predictions if o else None,
         "paper_index_optimum": res.paper_optimum.natural if res.paper_optimum else None,
         "confirmation": res.confirmation, "ridge": {k: v for k, v in res.ridge.items() if k != "warnings"},
