@@ -270,7 +270,8 @@ def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: in
     doc = validate(params) if params is not None else build_params(test, fidelity, seed, contact)
     if doc["test"] != test:
         raise ParameterError(f"the document is for test {doc['test']!r}, not {test!r}")
-    run_dir = Path(run_dir) if run_dir else Path(tempfile.mkdtemp(prefix=f"soilstudy-{test}-"))
+    # absolute: the process runs inside the run folder, where a relative path would not resolve
+    run_dir = Path(run_dir).resolve() if run_dir else Path(tempfile.mkdtemp(prefix=f"soilstudy-{test}-"))
     run_dir.mkdir(parents=True, exist_ok=True)
     pfile, rfile, log = run_dir / "params.json", run_dir / "result.json", run_dir / "yade.log"
     pfile.write_text(json.dumps(doc, indent=2))

@@ -221,3 +221,11 @@ def test_cli_simulate_runs_and_reports(tmp_path):
     r = subprocess.run([sys.executable, "-m", "soilstudy", "simulate", "repose", "--set", "friction=-1"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "Traceback" not in r.stderr and "friction_soil" in r.stderr
+
+
+def test_relative_run_folder(tmp_path, monkeypatch):
+    # the YADE process runs inside its run folder: a relative folder must still receive the result
+    monkeypatch.chdir(tmp_path)
+    res = _run("contact", tmp=Path("runs") / "one")
+    assert (tmp_path / "runs" / "one" / "result.json").exists()
+    assert Path(res.run_dir).is_absolute()
