@@ -18,8 +18,9 @@ VERDICT_MARK = {"reproduced": "reproduced", "differs": "**differs**", "inconsist
 
 
 def on_edge(opt, tol: float = 0.99) -> list[str]:
-    """Factors of an optimum at the edge of the coded cube (|coded| >= tol)."""
-    if not opt:
+    """Factors of an optimum at the edge of the coded cube (|coded| >= tol). Only the cube has
+    per-factor edges: an optimum found in a sphere (coded values up to its radius) gives none."""
+    if not opt or opt.region != "cube":
         return []
     return [k for k, c in zip(opt.natural, opt.coded.values(), strict=True) if abs(c) >= tol]
 
