@@ -185,6 +185,8 @@ def cmd_simulate(args) -> int:
         for k, v in res.metrics.items():
             if isinstance(v, float | int):
                 print(f"  {k:<34} {v:.6g}")
+            elif isinstance(v, str):
+                print(f"  {k:<34} {v}")
             elif isinstance(v, list) and v and all(isinstance(x, float | int) for x in v):
                 print(f"  {k:<34} " + ", ".join(f"{x:.4g}" for x in v))
         for w in res.warnings:

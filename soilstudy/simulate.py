@@ -86,18 +86,22 @@ FIDELITY = {
         "smoke": {"d": (0.0035, 0.005), "G": 5e7, "safety": 0.25, "max_time": 2.0,
                   "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
                                "normal_stresses_kPa": [100, 250, 400], "shear_displacement_m": 0.0025,
-                               "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "n_particles": 0}},
+                               "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "stop_after_peak_m": 0.0,
+                               "n_particles": 0}},
+        # smoke: 2.5 mm, too short for most peaks (stop_after_peak_m = 0: the whole displacement)
         # standard: the smoke grains, ten times stiffer (mean overlap 1-3 % instead of 3-5 %) and
         # sheared 6 mm at four loads, far enough to pass the peak (it came at 2.3-5.5 mm): a
         # cohesionless material then has a zero intercept (make bench, README "Cost and precision")
         "standard": {"d": (0.0035, 0.005), "G": 5e8, "safety": 0.25, "max_time": 3.0,
                      "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
                                   "normal_stresses_kPa": [100, 200, 300, 400], "shear_displacement_m": 0.006,
-                                  "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "n_particles": 0}},
+                                  "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "stop_after_peak_m": 0.001,
+                                  "n_particles": 0}},
         "fine": {"d": (0.0025, 0.0036), "G": 5e8, "safety": 0.25, "max_time": 4.0,
                  "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
                               "normal_stresses_kPa": [100, 200, 300, 400], "shear_displacement_m": 0.006,
-                              "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "n_particles": 0}},
+                              "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "stop_after_peak_m": 0.001,
+                              "n_particles": 0}},
     },
     "ridge": {
         "smoke": {"d": (0.05, 0.07), "G": 1e6, "safety": 0.25, "max_time": 3.0,
@@ -105,8 +109,11 @@ FIDELITY = {
                                "scraper_length_m": 1.4, "scraper_height_m": 0.6, "scraper_radius_m": 0.4,
                                "scraper_depth_m": 0.3, "scraper_inclination_deg": 45.0,
                                "speed_m_s": 5 / 3.6, "stations": 5}},
-        "standard": {"d": (0.02, 0.03), "G": 1e6, "safety": 0.25, "max_time": 4.0,
-                     "geometry": {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6, "length_m": 1.2,
+        # standard: aggregates 3-4.5 cm (16 across the ridge's height, 21 across its top) over
+        # 0.6 m of ridge, about 12 000 clumps; 2-3 cm over 1.2 m would be 80 000 clumps and,
+        # by the smoke run's cost per clump-step, close to an hour of one core
+        "standard": {"d": (0.03, 0.045), "G": 1e6, "safety": 0.25, "max_time": 4.0,
+                     "geometry": {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6, "length_m": 0.6,
                                   "scraper_length_m": 1.4, "scraper_height_m": 0.6, "scraper_radius_m": 0.4,
                                   "scraper_depth_m": 0.3, "scraper_inclination_deg": 45.0,
                                   "speed_m_s": 5 / 3.6, "stations": 5}},

@@ -81,17 +81,22 @@ def test_shear_peak_rises_with_vertical_stress():
 def test_cohesionless_intercept_is_zero_and_adhesion_raises_it():
     # the standard shear cell: at the smoke level (soft grains, 2.5 mm of shear, no peak) a
     # cohesionless material has an intercept of about 40 kPa whose confidence interval excludes 0
-    # (make bench); the standard cell shears past the peak. 200 J/m2 is far above Table 2's range,
+    # (make bench); the standard cell shears past the peak. 600 J/m2 is far above Table 2's range,
     # so that the adhesive pull-off is a measurable share of the contact forces at 100-400 kPa
     plain, sticky = _parallel([dict(test="shear", fidelity="standard"),
                                dict(test="shear", fidelity="standard",
-                                    contact={"adhesion": True, "surface_energy_J_m2": 200.0})])
+                                    contact={"adhesion": True, "surface_energy_J_m2": 600.0})])
 
     def fit(r):
         return mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"])
 
     f0, f1 = fit(plain), fit(sticky)
     assert all(ld["peak_found"] for ld in plain.metrics["loads"])
+    # the loads whose peak was behind them stopped early, a millimetre or more past it
+    stopped = [ld for ld in plain.metrics["loads"] if ld["stopped_after_peak"]]
+    assert stopped, plain.metrics["loads"]
+    for ld in stopped:
+        assert ld["displacement_at_peak_m"] + 1e-3 <= ld["displacement_sheared_m"] < 0.006
     assert f0.cohesion_ci95[0] <= 0 <= f0.cohesion_ci95[1], f0.summary()
     assert f1.cohesion_ci95[0] > 0, f1.summary()
     assert f1.cohesion_kPa > f0.cohesion_kPa

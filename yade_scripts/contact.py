@@ -190,7 +190,6 @@ class Scene:
         i_min = 0.4 * (4 / 3 * math.pi * self.r_min ** 3 * m["particle_density_kg_m3"]) * self.r_min ** 2
         self.krot = c["rolling_stiffness_factor"] * i_min / self.dt ** 2
         self.wall_ids: list[int] = []
-        self._calls = -1  # steel_rolling calls so far
 
     def pair(self, soil_soil: float, soil_steel: float, soil_smooth: float | None = None):
         s, t, u = self.soil, self.steel, self.smooth
@@ -235,10 +234,12 @@ class Scene:
         """Rolling limit of every wall/box/facet contact: rolling_steel * r_sphere * Fn (none on smooth steel)."""
         eta_steel = self.doc["contact"]["rolling_steel"]
         B = self.O.bodies
-        self._calls += 1
+        # the phase of the smooth walls' updates follows O.iter, which O.loadTmp restores: a run
+        # that restarts from a saved state (each load of the shear test) repeats it exactly
+        every_tenth = (self.O.iter // 5) % 10 == 0
         for wid in self.wall_ids:
             smooth = B[wid].material.id == self.smooth
-            if smooth and self._calls % 10:
+            if smooth and not every_tenth:
                 continue  # the shear rings' many facets: every 50 steps (this loop is Python)
             eta = 0.0 if smooth else eta_steel
             for i in B[wid].intrs():

@@ -66,6 +66,7 @@ GEOMETRY = {
         "shear_displacement_m": ("float", 1e-5, 1.0),
         "shear_velocity_m_s": ("float", 1e-7, 10.0),
         "gap_m": ("float", 0.0, 0.1),
+        "stop_after_peak_m": ("float", 0.0, 1.0),  # 0: always shear the whole displacement
         "n_particles": ("int", 0, 10_000_000),  # 0: fill to the measured bulk density
     },
     "ridge": {

@@ -2,10 +2,17 @@
 
 A funnel (facet cone: top and outlet diameters from the document) above a steel plate;
 the particles are generated above the funnel, fall through it and pile up on the plate.
-The run stops when the fastest grain moves slower than ``settle_speed_m_s`` (the
-funnel empty, or its outflow stopped by the heap reaching the outlet, as in the fixed-funnel
-method) (translational speed: the rolling springs keep the total
-kinetic energy from decaying), or at ``max_sim_time_s``.
+The run stops once the heap's answer is known: the funnel is empty and the angle, measured
+every 0.1 s as below, has stayed within 0.2 deg over three readings (the grains still
+creeping over the flank no longer move it); or when the fastest grain moves slower than
+``settle_speed_m_s`` (translational speed: the rolling springs keep the total kinetic energy
+from decaying), as it does when the heap reaches the outlet and stops the outflow (the
+fixed-funnel method); or at ``max_sim_time_s``.
+
+The funnel's cone is cut into ``FUNNEL_BANDS`` rings of facets: one facet over the cone's
+whole height has a bounding box that holds hundreds of grains, and every one of them is a
+contact to test at every step (88 000 potential interactions for 4 000 real ones while the
+funnel discharges); the rings lie in the planes of the uncut cone, so the surface is the same.
 
 The angle is measured on the heap's surface, not from one height: in each of 8
 azimuthal sectors the surface height is the highest grain top in each radial bin, and a
@@ -28,6 +35,10 @@ import contact  # noqa: E402
 
 SECTORS = 8
 FLANK = (0.15, 0.75)
+FUNNEL_BANDS = 8
+STEADY_EVERY_S = 0.1  # s between readings of the angle once the funnel is empty
+STEADY_READINGS = 3
+STEADY_DEG = 0.2  # the readings' range below which the angle is steady
 
 
 def _fit_line(rs, zs):
@@ -67,6 +78,23 @@ def flank_angle(rs, zs, height, d_max):
     return None if fit is None else fit[0]
 
 
+def sector_angles(on_plate, height, bin_w, d_max):
+    """The flank angle of each of the ``SECTORS`` sectors (None where it cannot be fitted), and the profiles."""
+    angles, profiles = [], {}
+    for s in range(SECTORS):
+        lo, hi = 2 * math.pi * s / SECTORS, 2 * math.pi * (s + 1) / SECTORS
+        rs, zs = surface_profile(on_plate, lo, hi, bin_w)
+        profiles[f"sector{s}_r_m"], profiles[f"sector{s}_z_m"] = rs, zs
+        angles.append(flank_angle(rs, zs, height, d_max))
+    return angles, profiles
+
+
+def steady(readings):
+    """Whether the last ``STEADY_READINGS`` mean angles lie within ``STEADY_DEG`` of each other."""
+    last = readings[-STEADY_READINGS:]
+    return len(last) == STEADY_READINGS and None not in last and max(last) - min(last) <= STEADY_DEG
+
+
 UNSTABLE_SPEED = 20.0  # m/s
 
 
@@ -79,8 +107,12 @@ def run(ns, doc):
     R_top, R_out = g["funnel_top_diameter_m"] / 2, g["funnel_outlet_diameter_m"] / 2
     z_out = g["outlet_height_m"]
     z_top = z_out + g["funnel_height_m"]
-    funnel = geom.facetCone((0, 0, z_out + g["funnel_height_m"] / 2), R_top, R_out, g["funnel_height_m"],
-                            wallMask=4, segmentsNumber=32, material=sc.steel, color=(0.6, 0.6, 0.6))
+    h_band = g["funnel_height_m"] / FUNNEL_BANDS
+    funnel = []
+    for k in range(FUNNEL_BANDS):
+        r_lo, r_hi = (R_out + (R_top - R_out) * j / FUNNEL_BANDS for j in (k, k + 1))
+        funnel += geom.facetCone((0, 0, z_out + (k + 0.5) * h_band), r_hi, r_lo, h_band,
+                                 wallMask=4, segmentsNumber=32, material=sc.steel, color=(0.6, 0.6, 0.6))
     sc.add_wall_bodies(O.bodies.append(funnel))
     half = g["plate_diameter_m"] / 2
     plate = utils.box((0, 0, -0.005), (half, half, 0.005), fixed=True, material=sc.steel)
@@ -101,8 +133,18 @@ def run(ns, doc):
     ids = O.bodies.append([utils.sphere(center, rad, material=sc.soil) for center, rad in grains])
     if len(ids) < 0.95 * n:
         sc.warnings.append(f"only {len(ids)} of {n} particles could be generated")
-    state = {"lost": 0, "settled": False, "t_empty": None}
+    state = {"lost": 0, "settled": False, "t_empty": None, "readings": [], "t_read": None, "vmax": None}
     dt_check = 0.02
+    d_max = m["psd_diameters_m"][-1]
+
+    def mean_angle():
+        heap = [(b.state.pos[0], b.state.pos[1], b.state.pos[2], b.shape.radius) for b in O.bodies
+                if b is not None and isinstance(b.shape, ns["Sphere"]) and -0.02 < b.state.pos[2] < z_out]
+        if not heap:
+            return None
+        good = [a for a in sector_angles(heap, max(z + r for _, _, z, r in heap), d_mean, d_max)[0]
+                if a is not None]
+        return sum(good) / len(good) if len(good) >= SECTORS // 2 else None
 
     def check():
         B = O.bodies
@@ -121,12 +163,20 @@ def run(ns, doc):
         if vmax > UNSTABLE_SPEED:  # a free fall from the funnel reaches about 2 m/s
             state["unstable"] = vmax
             O.pause()
+        state["vmax"] = vmax
         if in_funnel == 0 and state["t_empty"] is None:
             state["t_empty"] = O.time
-        # settled: every grain slow, the funnel empty or stopped by the heap reaching its outlet
+        if state["t_empty"] is not None and (state["t_read"] is None
+                                             or O.time - state["t_read"] >= STEADY_EVERY_S - 0.5 * dt_check):
+            state["t_read"] = O.time
+            state["readings"].append(mean_angle())
+            if steady(state["readings"]):
+                state["settled"] = "angle steady"
+                O.pause()
+        # at rest: every grain slow, the funnel empty or stopped by the heap reaching its outlet
         # (the end of the fixed-funnel method)
         if vmax < c["settle_speed_m_s"] and O.time > 0.2:
-            state["settled"] = True
+            state["settled"] = "at rest"
             O.pause()
         if O.time >= c["max_sim_time_s"]:
             O.pause()
@@ -148,12 +198,7 @@ def run(ns, doc):
                     and b.state.pos[2] >= z_out)
     height = max(z + r for _, _, z, r in on_plate) if on_plate else 0.0
     bin_w = d_mean
-    angles, profiles = [], {}
-    for s in range(SECTORS):
-        lo, hi = 2 * math.pi * s / SECTORS, 2 * math.pi * (s + 1) / SECTORS
-        rs, zs = surface_profile(on_plate, lo, hi, bin_w)
-        profiles[f"sector{s}_r_m"], profiles[f"sector{s}_z_m"] = rs, zs
-        angles.append(flank_angle(rs, zs, height, m["psd_diameters_m"][-1]))
+    angles, profiles = sector_angles(on_plate, height, bin_w, d_max)
     good = [a for a in angles if a is not None]
     if len(good) < SECTORS // 2:
         raise RuntimeError(f"the heap has no measurable flank in {SECTORS - len(good)} of {SECTORS} sectors "
@@ -164,7 +209,7 @@ def run(ns, doc):
     for right in (True, False):  # the two flanks of a side view along y
         sel = [grain for grain in on_plate if (grain[0] > 0) == right]
         rs, zs = surface_profile(sel, 0.0, 2 * math.pi, bin_w)
-        halves.append(flank_angle(rs, zs, height, m["psd_diameters_m"][-1]))
+        halves.append(flank_angle(rs, zs, height, d_max))
     opposite = [abs(angles[s] - angles[s + SECTORS // 2]) for s in range(SECTORS // 2)
                 if angles[s] is not None and angles[s + SECTORS // 2] is not None]
     warnings = list(sc.warnings)
@@ -187,6 +232,7 @@ def run(ns, doc):
         "heap_height_m": height, "heap_height_diameters": height / d_mean,
         "particles": len(on_plate), "particles_lost": state["lost"], "particles_in_funnel": in_funnel,
         **({"discharge_time_s": state["t_empty"]} if state["t_empty"] is not None else {}),
+        "stopped_by": state["settled"] or "max_sim_time_s", "max_speed_at_end_m_s": state["vmax"],
         "max_overlap_ratio": ov, "mean_overlap_ratio": ov_mean, "timestep_s": sc.dt,
     }
     if metrics["opposite_sector_max_diff_deg"] is None:

@@ -19,6 +19,10 @@ free top platen. Not YADE's KinemCNLEngine, which is a simple-shear box.
    normal stress (the contact force on the platen over the area) and the platen's
    vertical displacement are recorded against the horizontal displacement.
 
+A load stops before the stated displacement once its peak is behind it: the stress (an
+11-sample moving average) 10 % below its running maximum, ``stop_after_peak_m`` past that
+maximum (0: never).
+
 The result per stress: the peak shear stress, or the stress at the end of the stated
 displacement when the stress is still rising (flagged); the inertial number
 I = (v / 10 d50) d50 sqrt(rho_p / sigma), the shear band taken as ten grains thick.
@@ -49,11 +53,35 @@ def annulus(z, r_in, r_out, material, utils, n=16):
     return out
 
 
-def peak_of(taus):
-    """Peak of a shear record: the mean over the 5 % of the record around its maximum, and
-    whether the maximum is at the end (the stress still rising)."""
+STOP_SMOOTH = 11  # samples (of 200 per test) in the moving average that the stop rule watches
+STOP_DROP = 0.10  # how far below its running maximum that average must have fallen
+
+
+def stop_index(xs, taus, after_m):
+    """The first sample at which the peak is behind the test, or None.
+
+    The peak is behind once the moving average of the last ``STOP_SMOOTH`` samples has
+    fallen ``STOP_DROP`` below its running maximum and the box has moved ``after_m`` since
+    that maximum; ``after_m`` = 0 never stops (the whole displacement is sheared).
+    """
+    if after_m <= 0:
+        return None
+    best, x_best = -math.inf, 0.0
+    for k in range(STOP_SMOOTH - 1, len(taus)):
+        s = sum(taus[k - STOP_SMOOTH + 1:k + 1]) / STOP_SMOOTH
+        if s > best:
+            best, x_best = s, xs[k]
+        elif xs[k] - x_best >= after_m and s < (1 - STOP_DROP) * best:
+            return k
+    return None
+
+
+def peak_of(taus, w=None):
+    """Peak of a shear record: the mean over ``w`` samples either side of its maximum (by
+    default 2.5 % of the record's length), and whether the maximum is at the end (the stress
+    still rising)."""
     k_peak = max(range(len(taus)), key=lambda k: taus[k])
-    w = max(1, len(taus) // 40)
+    w = max(1, len(taus) // 40) if w is None else w
     lo, hi = max(0, k_peak - w), min(len(taus), k_peak + w + 1)
     return sum(taus[lo:hi]) / (hi - lo), k_peak, k_peak >= len(taus) - w - 1
 
@@ -211,7 +239,8 @@ def run(ns, doc):
         t_shear = O.time
         n_steps = int(g["shear_displacement_m"] / v / sc.dt)
         done = 0
-        while done < n_steps and O.time - t_shear < c["max_sim_time_s"]:
+        stopped = False
+        while done < n_steps and O.time - t_shear < c["max_sim_time_s"] and not stopped:
             contact.advance(O, sample_every)
             done += sample_every
             if len(xs) % 10 == 0:
@@ -237,12 +266,16 @@ def run(ns, doc):
             sigs_plane.append(fz_plane / area / 1e3)
             sigs.append(fz / area / 1e3)
             dzs.append(O.bodies[pid].state.pos[2] - z0)
+            # stopped: the rule fired before the whole displacement was sheared
+            stopped = done < n_steps and stop_index(xs, taus_plane, g["stop_after_peak_m"]) is not None
         for fid in upper_ids:
             O.bodies[fid].state.vel = (0, 0, 0)
         counts["steps"] += O.iter - fill_steps
         counts["sim_time_s"] += O.time - fill_time
-        peak, k_peak, rising = peak_of(taus_plane)
-        peak_app, _, rising_app = peak_of(taus)
+        # the peak's window is that of the whole record, also when the test stopped early
+        w = max(1, n_steps // sample_every // 40)
+        peak, k_peak, rising = peak_of(taus_plane, w)
+        peak_app, _, rising_app = peak_of(taus, w)
         tail = sigs[len(sigs) // 2:]
         sig_mean = sum(tail) / len(tail)
         sig_plane = sum(sigs_plane[len(sigs_plane) // 2:]) / len(tail)
@@ -261,6 +294,7 @@ def run(ns, doc):
         results.append({"normal_stress_kPa": sigma_kPa, "peak_shear_stress_kPa": peak,
                         "apparatus_peak_shear_stress_kPa": peak_app, "apparatus_peak_found": not rising_app,
                         "displacement_at_peak_m": xs[k_peak], "peak_found": not rising,
+                        "displacement_sheared_m": xs[-1], "stopped_after_peak": stopped,
                         "mean_normal_stress_kPa": sig_mean, "plane_normal_stress_kPa": sig_plane, "dilation_at_end_m": dzs[-1],
                         "inertial_number": inertial, "max_overlap_ratio": ov,
                         "mean_overlap_ratio": ov_mean})
