@@ -9,11 +9,6 @@ creeping over the flank no longer move it); or when the fastest grain moves slow
 from decaying), as it does when the heap reaches the outlet and stops the outflow (the
 fixed-funnel method); or at ``max_sim_time_s``.
 
-The funnel's cone is cut into ``FUNNEL_BANDS`` rings of facets: one facet over the cone's
-whole height has a bounding box that holds hundreds of grains, and every one of them is a
-contact to test at every step (88 000 potential interactions for 4 000 real ones while the
-funnel discharges); the rings lie in the planes of the uncut cone, so the surface is the same.
-
 The angle is measured on the heap's surface, not from one height: in each of 8
 azimuthal sectors the surface height is the highest grain top in each radial bin, and a
 straight line is fitted to the flank between 15 % of the heap height (at least 1.5 grain
@@ -35,7 +30,6 @@ import contact  # noqa: E402
 
 SECTORS = 8
 FLANK = (0.15, 0.75)
-FUNNEL_BANDS = 8
 STEADY_EVERY_S = 0.1  # s between readings of the angle once the funnel is empty
 STEADY_READINGS = 3
 STEADY_DEG = 0.2  # the readings' range below which the angle is steady
@@ -107,12 +101,10 @@ def run(ns, doc):
     R_top, R_out = g["funnel_top_diameter_m"] / 2, g["funnel_outlet_diameter_m"] / 2
     z_out = g["outlet_height_m"]
     z_top = z_out + g["funnel_height_m"]
-    h_band = g["funnel_height_m"] / FUNNEL_BANDS
-    funnel = []
-    for k in range(FUNNEL_BANDS):
-        r_lo, r_hi = (R_out + (R_top - R_out) * j / FUNNEL_BANDS for j in (k, k + 1))
-        funnel += geom.facetCone((0, 0, z_out + (k + 0.5) * h_band), r_hi, r_lo, h_band,
-                                 wallMask=4, segmentsNumber=32, material=sc.steel, color=(0.6, 0.6, 0.6))
+    # one facet over the cone's whole height: cut into 8 rings (fewer potential contacts) the
+    # first 0.8 s ran 22 % faster in a paired profile, but the 5-seed bench showed no gain
+    funnel = geom.facetCone((0, 0, z_out + g["funnel_height_m"] / 2), R_top, R_out, g["funnel_height_m"],
+                            wallMask=4, segmentsNumber=32, material=sc.steel, color=(0.6, 0.6, 0.6))
     sc.add_wall_bodies(O.bodies.append(funnel))
     half = g["plate_diameter_m"] / 2
     plate = utils.box((0, 0, -0.005), (half, half, 0.005), fixed=True, material=sc.steel)
