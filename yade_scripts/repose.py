@@ -2,9 +2,10 @@
 
 A funnel (facet cone: top and outlet diameters from the document) above a steel plate;
 the particles are generated above the funnel, fall through it and pile up on the plate.
-The run stops once the heap's answer is known: the funnel is empty and the angle, measured
-every 0.1 s as below, has stayed within 0.2 deg over three readings (the grains still
-creeping over the flank no longer move it); or when the fastest grain moves slower than
+The run stops once the heap's answer is known: the outflow has stopped (the count of grains
+above the outlet unchanged between two checks, 0.02 s apart: the funnel empty, or a grain or an
+arch left in it) and the angle, measured every 0.1 s as below, has stayed within 0.2 deg over
+three readings (the grains still creeping over the flank no longer move it); or when the fastest grain moves slower than
 ``settle_speed_m_s`` (translational speed: the rolling springs keep the total kinetic energy
 from decaying), as it does when the heap reaches the outlet and stops the outflow (the
 fixed-funnel method); or at ``max_sim_time_s``.
@@ -30,7 +31,7 @@ import contact  # noqa: E402
 
 SECTORS = 8
 FLANK = (0.15, 0.75)
-STEADY_EVERY_S = 0.1  # s between readings of the angle once the funnel is empty
+STEADY_EVERY_S = 0.1  # s between readings of the angle once the outflow has stopped
 STEADY_READINGS = 3
 STEADY_DEG = 0.2  # the readings' range below which the angle is steady
 
@@ -125,13 +126,18 @@ def run(ns, doc):
     ids = O.bodies.append([utils.sphere(center, rad, material=sc.soil) for center, rad in grains])
     if len(ids) < 0.95 * n:
         sc.warnings.append(f"only {len(ids)} of {n} particles could be generated")
-    state = {"lost": 0, "settled": False, "t_empty": None, "readings": [], "t_read": None, "vmax": None}
+    state = {"lost": 0, "settled": False, "t_stopped": None, "readings": [], "t_read": None, "vmax": None,
+             "in_funnel": len(ids)}
     dt_check = 0.02
     d_max = m["psd_diameters_m"][-1]
 
-    def mean_angle():
-        heap = [(b.state.pos[0], b.state.pos[1], b.state.pos[2], b.shape.radius) for b in O.bodies
+    def heap_grains():
+        """The heap: grains on the plate and below the outlet (grains left in the funnel are not heap)."""
+        return [(b.state.pos[0], b.state.pos[1], b.state.pos[2], b.shape.radius) for b in O.bodies
                 if b is not None and isinstance(b.shape, ns["Sphere"]) and -0.02 < b.state.pos[2] < z_out]
+
+    def mean_angle():
+        heap = heap_grains()
         if not heap:
             return None
         good = [a for a in sector_angles(heap, max(z + r for _, _, z, r in heap), d_mean, d_max)[0]
@@ -156,10 +162,16 @@ def run(ns, doc):
             state["unstable"] = vmax
             O.pause()
         state["vmax"] = vmax
-        if in_funnel == 0 and state["t_empty"] is None:
-            state["t_empty"] = O.time
-        if state["t_empty"] is not None and (state["t_read"] is None
-                                             or O.time - state["t_read"] >= STEADY_EVERY_S - 0.5 * dt_check):
+        # the outflow has stopped once some grains have left and the count above the outlet has not
+        # changed since the last check; should it flow again, the readings start afresh
+        flowing = in_funnel != state["in_funnel"] or in_funnel == len(ids)
+        state["in_funnel"] = in_funnel
+        if flowing:
+            state["t_stopped"], state["t_read"], state["readings"] = None, None, []
+        elif state["t_stopped"] is None:
+            state["t_stopped"] = O.time
+        if state["t_stopped"] is not None and (state["t_read"] is None
+                                               or O.time - state["t_read"] >= STEADY_EVERY_S - 0.5 * dt_check):
             state["t_read"] = O.time
             state["readings"].append(mean_angle())
             if steady(state["readings"]):
@@ -183,9 +195,7 @@ def run(ns, doc):
     if state.get("unstable"):
         raise RuntimeError(f"the simulation is unstable: a grain moved at {state['unstable']:.3g} m/s "
                            f"(more than {UNSTABLE_SPEED:g} m/s) at t = {O.time:.3f} s")
-    # the heap: grains on the plate and below the outlet (grains left in a jammed funnel are not heap)
-    on_plate = [(b.state.pos[0], b.state.pos[1], b.state.pos[2], b.shape.radius) for b in O.bodies
-                if b is not None and isinstance(b.shape, ns["Sphere"]) and -0.02 < b.state.pos[2] < z_out]
+    on_plate = heap_grains()
     in_funnel = sum(1 for b in O.bodies if b is not None and isinstance(b.shape, ns["Sphere"])
                     and b.state.pos[2] >= z_out)
     height = max(z + r for _, _, z, r in on_plate) if on_plate else 0.0
@@ -223,7 +233,7 @@ def run(ns, doc):
         "opposite_sector_max_diff_deg": max(opposite) if opposite else None,
         "heap_height_m": height, "heap_height_diameters": height / d_mean,
         "particles": len(on_plate), "particles_lost": state["lost"], "particles_in_funnel": in_funnel,
-        **({"discharge_time_s": state["t_empty"]} if state["t_empty"] is not None else {}),
+        **({"discharge_time_s": state["t_stopped"]} if state["t_stopped"] is not None else {}),
         "stopped_by": state["settled"] or "max_sim_time_s", "max_speed_at_end_m_s": state["vmax"],
         "max_overlap_ratio": ov, "mean_overlap_ratio": ov_mean, "timestep_s": sc.dt,
     }
