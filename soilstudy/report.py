@@ -144,7 +144,8 @@ def study_report(res) -> Path:
     for r, s in res.screening.items():
         p = plots.pareto(s, fig / f"pareto_{r}.png")
         L += [f"### {r}", ""] + _anova_block(s.anova) + ["", f"![Pareto]({p.relative_to(out)})", ""]
-    L += [f"Carried forward (p < {cfg.alpha} for any response): **{', '.join(res.significant)}**; the others fixed at "
+    L += [f"Carried forward (p < {cfg.alpha} for any response, at most {cfg.max_factors}, the smallest p first): "
+          f"**{', '.join(res.significant)}**; the others fixed at "
           + ", ".join(f"{k} = {v:g}" for k, v in cfg.fixed.items() if k not in res.significant) + ".", ""]
     if "path" in res.tables:
         L += _path_and_surface(res, out, fig, tg)

@@ -44,7 +44,7 @@ LIMITS = {"restitution_soil": (0.05, 0.95), "restitution_steel": (0.05, 0.95), "
 SECTIONS = {
     "factors": None,
     "study": {"name", "fidelity", "measured_dir", "workers", "timeout_s", "seed", "stop_after"},
-    "screening": {"factors", "alpha", "fixed"},
+    "screening": {"factors", "alpha", "max_factors", "fixed"},
     "path": {"steps", "step"},
     "surface": {"centre_points", "region"},
     "goals": set(RESPONSES),
@@ -67,6 +67,7 @@ class StudyConfig:
     space: doe.FactorSpace
     screen_factors: list[str]
     alpha: float
+    max_factors: int
     fixed: dict[str, float]
     path_steps: int
     path_step: float
@@ -144,6 +145,9 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
     alpha = _need(sc, "alpha", f"{path} [screening]")
     if not 0 < alpha < 0.5:
         raise ConfigError(f"{path}: [screening] alpha must lie between 0 and 0.5")
+    max_factors = _need(sc, "max_factors", f"{path} [screening]", int)
+    if max_factors < 1:
+        raise ConfigError(f"{path}: [screening] max_factors must be at least 1")
     goals = {}
     physics = {"repose_angle_deg": (0, 90), "friction_angle_deg": (0, 90), "cohesion_kPa": (0, 1e4)}
     for r in RESPONSES:
@@ -160,7 +164,7 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
         path=path, name=name or _need(st, "name", f"{path} [study]", str), fidelity=fid, measured_dir=mdir,
         workers=int(_need(st, "workers", f"{path} [study]", int)), timeout_s=float(_need(st, "timeout_s", f"{path} [study]")),
         seed=int(_need(st, "seed", f"{path} [study]", int)), space=space, screen_factors=list(factors), alpha=float(alpha),
-        fixed={k: float(v) for k, v in fixed.items()}, path_steps=int(_need(pa, "steps", f"{path} [path]", int)),
+        max_factors=int(max_factors), fixed={k: float(v) for k, v in fixed.items()}, path_steps=int(_need(pa, "steps", f"{path} [path]", int)),
         path_step=float(_need(pa, "step", f"{path} [path]")),
         centre_points=int(_need(su, "centre_points", f"{path} [surface]", int)),
         region=_need(su, "region", f"{path} [surface]", str), goals=goals,
@@ -419,6 +423,28 @@ def run_study(cfg: StudyConfig, folder: str | Path | None = None, scheduler: str
         lock.close()
 
 
+def carry_forward(screens: dict, symbols: Sequence[str], max_factors: int) -> tuple[list[str], list[str]]:
+    """The factors carried forward: those significant for any response, at most ``max_factors`` of them.
+
+    Ranked by their smallest p-value over the responses (ties, such as p-values that underflow to
+    0, by their largest share of a response's effect sum of squares); returned in design order,
+    with the significant ones left out.
+    """
+    sig = {f for s in screens.values() for f in s.significant}
+
+    def p_of(s, f):  # no p without residual df (Lenth's method decided): rank by share alone
+        p = s.anova.loc[f, "p"] if f in s.anova.index else np.nan
+        return float(p) if np.isfinite(p) else 1.0
+
+    def rank(f):
+        p = min(p_of(s, f) for s in screens.values())
+        share = max(s.effects.loc[f, "contribution_pct"] for s in screens.values())
+        return (p, -share)
+
+    kept = sorted(sig, key=rank)[:max_factors]
+    return ([f for f in symbols if f in kept], [f for f in symbols if f in sig and f not in kept])
+
+
 def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     res = StudyResult(cfg, folder)
     seed = [cfg.seed]
@@ -452,7 +478,10 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     for r in RESPONSES:
         res.screening[r] = screening.screen(complete, r, estimable, dummies, alpha=cfg.alpha,
                                             require_orthogonal=len(complete) == len(pb))
-    sig = sorted({f for s in res.screening.values() for f in s.significant}, key=sspace.symbols.index)
+    sig, dropped = carry_forward(res.screening, sspace.symbols, cfg.max_factors)
+    if dropped:
+        res.notes.append(f"significant but not carried forward (at most {cfg.max_factors} factors, the smallest "
+                         f"p-values kept): {', '.join(sspace[s].name for s in dropped)}, fixed at its stated value")
     if not sig:
         best = max(estimable, key=lambda f: max(s.effects.loc[f, "contribution_pct"] for s in res.screening.values()))
         res.notes.append(f"no factor significant at alpha = {cfg.alpha}; the largest contributor {best} is carried forward")

@@ -48,6 +48,8 @@ def _variant(tmp_path, edit, name="cfg.toml"):
     (lambda t: t.replace("n_particles = 750", "particle_count = 750"), "unknown parameter"),
     (lambda t: t.replace("high = 0.9", "high = 7.0"), "physical limits"),
     (lambda t: t.replace('fidelity = "smoke"', 'fidelity = "ultra"'), "fidelity"),
+    (lambda t: t.replace("max_factors = 3", "max_factors = 0"), "max_factors must be at least 1"),
+    (lambda t: t.replace("max_factors = 3\n", ""), "'max_factors' is missing"),
 ])
 def test_bad_config_fails_before_any_run(tmp_path, edit, msg):
     p = _variant(tmp_path, edit)
@@ -56,6 +58,27 @@ def test_bad_config_fails_before_any_run(tmp_path, edit, msg):
         study.load_config(p)
     assert time.time() - t0 < 5
     assert not (tmp_path / "runs").exists()
+
+
+def test_carry_forward_keeps_the_smallest_p_values():
+    # two responses, four planted effects of sizes 10 > 6 > 3 > 1.5 with the same noise in both
+    # responses (one residual mean square), so the p-values rank as the effects do
+    import numpy as np
+
+    from soilstudy import doe, screening
+    space = doe.load_factor_space(HERE.parent / "study.toml")
+    for seed in range(20):
+        d = doe.plackett_burman(space, seed=seed)
+        e = np.random.default_rng(seed).normal(0, 0.3, len(d))
+        d["a"] = 30 + 10 * d["X2"] + 3 * d["X6"] + e
+        d["b"] = 20 + 6 * d["X5"] + 1.5 * d["X1"] + e
+        screens = {r: screening.screen(d, r, space.symbols, ["X8", "X9", "X10", "X11"]) for r in ("a", "b")}
+        assert {"X1", "X2", "X5", "X6"} <= set(screens["a"].significant + screens["b"].significant)
+        kept, dropped = study.carry_forward(screens, space.symbols, 3)
+        assert kept == ["X2", "X5", "X6"] and "X1" in dropped
+        assert study.carry_forward(screens, space.symbols, 1)[0] == ["X2"]
+        kept, dropped = study.carry_forward(screens, space.symbols, 7)
+        assert {"X1", "X2", "X5", "X6"} <= set(kept) and dropped == []
 
 
 def test_cli_bad_config_exits_2(tmp_path):
