@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -221,6 +222,11 @@ def cmd_study(args) -> int:
         print(f"{args.config}: ok ({len(cfg.space.factors)} factors, fidelity {cfg.fidelity}, "
               f"results in results/{cfg.name})")
         return 0
+    def stop(signum, frame):  # kill PID or a closed terminal ends the study as Ctrl-C does
+        raise KeyboardInterrupt
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, stop)
     res = study.run_study(cfg, args.out, scheduler=args.scheduler)
     if args.json:
         print((Path(res.folder) / "summary.json").read_text())
@@ -317,5 +323,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"soilstudy: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("soilstudy: interrupted", file=sys.stderr)
+        print("soilstudy: interrupted; finished runs are kept, and a new start runs only what is missing",
+              file=sys.stderr)
         return 130

@@ -19,9 +19,11 @@ import importlib.util
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -253,6 +255,27 @@ class SimResult:
         return dict(self.__dict__)
 
 
+# the YADE process groups now running, so that an interrupted study can end them (they run in
+# sessions of their own, out of reach of the terminal's Ctrl-C)
+_LIVE: set[int] = set()
+_LIVE_LOCK = threading.Lock()
+# and each YADE process dies with the thread that started it, even when that one is killed
+# outright (kill -9): util-linux's setpriv sets the parent-death signal before it starts YADE
+_PDEATH = [shutil.which("setpriv"), "--pdeathsig", "KILL", "--"] if shutil.which("setpriv") else []
+
+
+def kill_running() -> int:
+    """Kill every YADE process this process has started and that is still running; how many."""
+    with _LIVE_LOCK:
+        pids = list(_LIVE)
+    for pid in pids:
+        try:
+            os.killpg(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    return len(pids)
+
+
 def _failed(reason: str, doc: dict, t0: float, run_dir: Path, log: Path) -> SimResult:
     return SimResult("failed", reason, {}, [], doc, time.time() - t0, run_dir=str(run_dir), log=str(log))
 
@@ -289,10 +312,12 @@ def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: in
         return _failed(f"{YADE_PYTHON} not found: install Debian's yade package", doc, t0, run_dir, log)
     env = {**os.environ, "OMP_NUM_THREADS": str(doc["control"]["threads"]), "PYTHONNOUSERSITE": "1"}
     env.pop("PYTHONPATH", None)
-    cmd = [YADE_PYTHON, str(SCRIPTS / f"{_script_name(test)}.py"), str(pfile), str(rfile)]
+    cmd = _PDEATH + [YADE_PYTHON, str(SCRIPTS / f"{_script_name(test)}.py"), str(pfile), str(rfile)]
     with open(log, "w") as lf:
         proc = subprocess.Popen(cmd, stdout=lf, stderr=subprocess.STDOUT, env=env, cwd=run_dir,
                                 start_new_session=True)
+        with _LIVE_LOCK:
+            _LIVE.add(proc.pid)
         try:
             code = proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
@@ -303,6 +328,9 @@ def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: in
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
             raise
+        finally:
+            with _LIVE_LOCK:
+                _LIVE.discard(proc.pid)
     if not rfile.exists():
         tail = log.read_text(errors="replace").strip().splitlines()[-1:] if log.exists() else []
         why = f"exit status {code}" if code >= 0 else f"killed by signal {-code}"

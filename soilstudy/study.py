@@ -309,11 +309,17 @@ class Runner:
                 out[futs[f]] = f.result()
                 self._account(out[futs[f]])
         else:
-            with ThreadPoolExecutor(self.cfg.workers) as ex:
+            ex = ThreadPoolExecutor(self.cfg.workers)
+            try:
                 futs = {ex.submit(one, k): k for k in todo}
                 for f in as_completed(futs):
                     out[futs[f]] = f.result()
                     self._account(out[futs[f]])
+            except BaseException:  # Ctrl-C, a signal: start nothing more, end the running YADE processes
+                ex.shutdown(wait=False, cancel_futures=True)
+                simulate.kill_running()
+                raise
+            ex.shutdown()
         return out
 
     def _account(self, res):

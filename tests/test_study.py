@@ -161,6 +161,16 @@ def _screening_only(text):
             .replace("shear_displacement_m = 0.0012", "shear_displacement_m = 0.001"))
 
 
+def _yade_left(folder, wait_s=10.0):
+    """The YADE processes still running in the study folder after ``wait_s`` (their command lines name it)."""
+    t0 = time.time()
+    while True:
+        out = subprocess.run(["pgrep", "-f", f"{folder}/runs/"], capture_output=True, text=True).stdout.split()
+        if not out or time.time() - t0 > wait_s:
+            return out
+        time.sleep(0.2)
+
+
 def _screening_cfg(tmp_path, name):
     return _variant(tmp_path, _screening_only, name)
 
@@ -182,15 +192,17 @@ def resumed_screening(tmp_path_factory):
         time.sleep(0.5)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
+    orphans = _yade_left(folder)
     finished = {p: p.stat().st_mtime for p in (folder / "runs").glob("*/result.json")}
     status = {p: json.loads(p.read_text())["status"] for p in finished}
     res = study.run_study(study.load_config(cfg), folder)
-    return cfg, finished, status, res
+    return cfg, finished, status, res, orphans
 
 
 @yade
 def test_interrupted_study_resumes_without_rerunning(resumed_screening):
-    _, finished, status, res = resumed_screening
+    _, finished, status, res, orphans = resumed_screening
+    assert orphans == []  # the YADE processes died with the study (they run in sessions of their own)
     assert 4 <= len(finished) < 16
     assert set(status.values()) <= {"ok", "failed"}  # nothing half-written passes for a result
     assert res.runner_stats["reused"] == len(finished)
@@ -201,6 +213,27 @@ def test_interrupted_study_resumes_without_rerunning(resumed_screening):
     assert len(stored) >= 16
     for p, m in finished.items():
         assert p.stat().st_mtime == m
+
+
+@yade
+def test_ctrl_c_ends_the_study_and_its_simulations(tmp_path):
+    cfg = _screening_cfg(tmp_path, "ctrlc.toml")
+    folder = tmp_path / "s"
+    proc = subprocess.Popen([sys.executable, "-m", "soilstudy", "study", "--config", str(cfg), "--out", str(folder)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    t0 = time.time()
+    while not list(folder.glob("runs/*/yade.log")) and time.time() - t0 < 120:
+        time.sleep(0.2)
+    time.sleep(2.0)  # both workers have a simulation under way
+    assert len(_yade_left(folder, wait_s=0)) >= 1
+    proc.send_signal(signal.SIGINT)
+    t1 = time.time()
+    _, err = proc.communicate(timeout=60)
+    assert time.time() - t1 < 15  # not after the stage's remaining runs
+    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err
+    assert _yade_left(folder, wait_s=2.0) == []
+    for p in folder.glob("runs/*/result.json"):  # a killed run leaves nothing that passes for a result
+        assert json.loads(p.read_text())["status"] in ("ok", "failed")
 
 
 @yade
@@ -225,7 +258,7 @@ def test_failed_point_is_retried_recorded_and_reported(tmp_path):
 def test_dask_gives_the_same_results_as_local(tmp_path, resumed_screening):
     from distributed import Client, LocalCluster
 
-    cfg_path, _, _, local = resumed_screening
+    cfg_path, _, _, local, _ = resumed_screening
     cfg = study.load_config(cfg_path)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
             Client(cl) as client:
