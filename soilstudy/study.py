@@ -222,10 +222,12 @@ class Progress:
         self.stage, self.done, self.total = stage, 0, total
         self.show()
 
-    def tick(self, seconds: float, ok: bool):
+    def tick(self, seconds: float | None, ok: bool):
+        """One run done: executed in ``seconds``, or None for one found in the folder (not timed)."""
         self.done += 1
         self.failed += 0 if ok else 1
-        self.durations.append(seconds)
+        if seconds is not None:
+            self.durations.append(seconds)
         self.show()
 
     def show(self):
@@ -292,7 +294,7 @@ class Runner:
             if hit is not None:
                 out[k] = hit
                 self.reused += 1
-                self.progress.tick(0.0, hit.ok)
+                self.progress.tick(None, hit.ok)
             else:
                 todo.append(k)
 

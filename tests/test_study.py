@@ -2,6 +2,7 @@
 with real YADE runs at smoke fidelity on a small study (tests/data/tiny_study.toml)."""
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -79,6 +80,21 @@ def test_carry_forward_keeps_the_smallest_p_values():
         assert study.carry_forward(screens, space.symbols, 1)[0] == ["X2"]
         kept, dropped = study.carry_forward(screens, space.symbols, 7)
         assert {"X1", "X2", "X5", "X6"} <= set(kept) and dropped == []
+
+
+def test_progress_estimate_ignores_reused_runs(tmp_path):
+    import io
+
+    p = study.Progress(tmp_path, workers=2, stream=io.StringIO())
+    p.start("screening", 10)
+    for _ in range(4):  # found in the folder: no time
+        p.tick(None, True)
+    assert math.isnan(json.loads((tmp_path / "progress.json").read_text())["stage_left_s"])
+    p.tick(300.0, True)
+    p.tick(100.0, False)
+    info = json.loads((tmp_path / "progress.json").read_text())
+    assert (info["done"], info["failed"]) == (6, 1)
+    assert info["stage_left_s"] == pytest.approx(2 * 200.0)  # 4 runs left on 2 workers at 200 s each
 
 
 def test_cli_bad_config_exits_2(tmp_path):
