@@ -39,9 +39,18 @@ SCRIPTS = ROOT / "yade_scripts"
 YADE_PYTHON = os.environ.get("SOILSTUDY_YADE_PYTHON", "/usr/bin/python3")
 TESTS = ("contact", "repose", "shear", "ridge")
 
-_spec = importlib.util.spec_from_file_location("soilstudy_yade_params", SCRIPTS / "params.py")
-PARAMS = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(PARAMS)
+
+
+def load_script(name: str):
+    """A module of ``yade_scripts/`` imported as plain Python (YADE itself is imported only inside
+    the scripts' ``run`` functions): the parameter schema here, the stop rules in the tests."""
+    spec = importlib.util.spec_from_file_location(f"soilstudy_yade_{name}", SCRIPTS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+PARAMS = load_script("params")
 
 # Particle solids density: quartz. The sample's bulk density (1655 kg/m3 measured) then
 # fixes its porosity, 1 - 1655/2650 = 0.375; the shear cell is filled with the mass that

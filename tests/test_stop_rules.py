@@ -5,7 +5,6 @@ Pure Python (the rules are functions of the recorded series); the real runs that
 are in test_yade.py.
 """
 
-import importlib.util
 import math
 import sys
 
@@ -17,14 +16,7 @@ from soilstudy import simulate
 sys.path.insert(0, str(simulate.SCRIPTS))  # shear.py imports its neighbours
 
 
-def _script(name):
-    spec = importlib.util.spec_from_file_location(f"soilstudy_yade_{name}", simulate.SCRIPTS / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-shear, repose = _script("shear"), _script("repose")
+shear, repose = simulate.load_script("shear"), simulate.load_script("repose")
 
 XS = [6e-3 * k / 200 for k in range(201)]  # 200 samples over 6 mm, as in the standard cell
 
