@@ -149,9 +149,21 @@ def study_report(res) -> Path:
           + ", ".join(f"{k} = {v:g}" for k, v in cfg.fixed.items() if k not in res.significant) + ".", ""]
     if "path" in res.tables:
         L += _path_and_surface(res, out, fig, tg)
-    L += ["", "## Time", "", "| stage | wall time (min) |", "|---|---|"] + \
-         [f"| {k} | {v / 60:.1f} |" for k, v in res.timings.items()]
     rs = res.runner_stats
+    sr = rs.get("stage_runs", {})
+    L += ["", "## Time", "", "YADE time: the process time of the runs each stage used, whichever start of the study "
+          "ran them; wall time: this start's.", "",
+          "| stage | runs | YADE time (min) | wall time, this start (min) |", "|---|---|---|---|"] + \
+         [f"| {k} | {sr.get(k, {}).get('runs', 0)} | {sr.get(k, {}).get('yade_s', 0.0) / 60:.1f} | {v / 60:.1f} |"
+          for k, v in res.timings.items()]
+    starts = rs.get("starts", [])
+    if len(starts) > 1:
+        L += ["", f"The study was started {len(starts)} times in this folder (each start reuses the runs finished "
+              f"before it): {sum(s['wall_s'] for s in starts) / 60:.1f} min of wall time and "
+              f"{sum(s['yade_s'] for s in starts) / 60:.1f} min of YADE time over all starts, "
+              f"{sum(s['executed'] for s in starts)} runs executed (interrupted runs are not counted).", "",
+              "| start | wall time (min) | runs executed | YADE time (min) |", "|---|---|---|---|"] + \
+             [f"| {s['started']} | {s['wall_s'] / 60:.1f} | {s['executed']} | {s['yade_s'] / 60:.1f} |" for s in starts]
     if rs.get("parallel_speedup"):
         L += ["", f"Simulations were in flight for {rs['simulating_wall_s'] / 60:.1f} min of wall time and used "
               f"{rs['yade_wall_s'] / 60:.1f} min of YADE process time (speed-up {rs['parallel_speedup']:.2f} with "

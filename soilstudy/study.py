@@ -260,6 +260,25 @@ class Runner:
         self.executed = 0
         self.yade_seconds = 0.0
         self.execute_seconds = 0.0  # wall time with simulations in flight (the rest is the pipeline's own)
+        self.stage_runs: dict[str, dict] = {}  # stage -> runs used and their YADE time, whichever start ran them
+        # every start of the study in this folder, kept up to date as runs finish (a study that
+        # was stopped and started again costs the sum of its starts)
+        self.starts_file = folder / "starts.json"
+        try:
+            self.starts = json.loads(self.starts_file.read_text())
+            assert isinstance(self.starts, list)
+        except (FileNotFoundError, ValueError, AssertionError):
+            self.starts = []
+        self.t0 = time.time()
+        self.starts.append({"started": time.strftime("%Y-%m-%d %H:%M:%S %z", time.localtime(self.t0)),
+                            "wall_s": 0.0, "executed": 0, "yade_s": 0.0})
+        self.save_starts()
+
+    def save_starts(self):
+        self.starts[-1].update(wall_s=time.time() - self.t0, executed=self.executed, yade_s=self.yade_seconds)
+        tmp = self.starts_file.with_suffix(".tmp")
+        tmp.write_text(json.dumps(self.starts, indent=1))
+        os.replace(tmp, self.starts_file)
 
     def doc(self, test: str, contact: dict, seed: int) -> dict:
         c = dict(contact)
@@ -322,12 +341,16 @@ class Runner:
                 simulate.kill_running()
                 raise
             ex.shutdown()
+        stage = self.stage_runs.setdefault(self.progress.stage.split(" (")[0], {"runs": 0, "yade_s": 0.0})
+        stage["runs"] += len(out)
+        stage["yade_s"] += sum(r.wall_time_s for r in out)
         return out
 
     def _account(self, res):
         self.executed += 1
         self.yade_seconds += res.wall_time_s
         self.progress.tick(res.wall_time_s, res.ok)
+        self.save_starts()
 
     def evaluate(self, stage: str, points: Sequence[Point], tests=("repose", "shear")) -> list[PointResult]:
         """Responses of each point; a failed run is retried once with another seed."""
@@ -624,7 +647,10 @@ def _finish(res: StudyResult, runner: Runner) -> StudyResult:
                         "study_wall_s": wall, "simulating_wall_s": runner.execute_seconds,
                         "pipeline_s": wall - runner.execute_seconds,
                         "parallel_speedup": runner.yade_seconds / runner.execute_seconds
-                        if runner.execute_seconds > 0 else None}
+                        if runner.execute_seconds > 0 else None,
+                        "stage_runs": runner.stage_runs}
+    runner.save_starts()
+    res.runner_stats["starts"] = runner.starts
     from soilstudy import report
 
     report.study_report(res)

@@ -167,6 +167,13 @@ def test_rerun_reuses_every_finished_point(chain):
     assert res.runner_stats["reused"] == first.runner_stats["executed"] + first.runner_stats["reused"]
     assert {p: p.stat().st_mtime for p in (folder / "runs").glob("*/result.json")} == before
     assert res.optimum.natural == first.optimum.natural
+    # each stage used the same runs, with their stored YADE time; the starts are accounted for
+    assert res.runner_stats["stage_runs"] == first.runner_stats["stage_runs"]
+    assert sum(s["runs"] for s in res.runner_stats["stage_runs"].values()) == res.runner_stats["reused"]
+    starts = json.loads((folder / "starts.json").read_text())
+    assert [s["executed"] for s in starts] == [first.runner_stats["executed"], 0]
+    assert starts[0]["yade_s"] == pytest.approx(sum(s["yade_s"] for s in res.runner_stats["stage_runs"].values()))
+    assert "started 2 times" in (folder / "report.md").read_text()
 
 
 def _screening_only(text):
