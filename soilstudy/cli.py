@@ -232,7 +232,7 @@ def cmd_study(args) -> int:
         print((Path(res.folder) / "summary.json").read_text())
     else:
         print(f"report: {Path(res.folder) / 'report.md'}")
-        print(res.optimum.summary())
+        print(res.optimum.summary() if res.optimum is not None else f"stopped after the {cfg.stop_after} (stop_after)")
     return 0
 
 

@@ -239,6 +239,15 @@ def test_interrupted_study_resumes_without_rerunning(resumed_screening):
 
 
 @yade
+def test_cli_study_that_stops_after_the_screening(resumed_screening):
+    cfg, _, _, res, _ = resumed_screening  # every run is in the folder: nothing is simulated
+    out = subprocess.run([sys.executable, "-m", "soilstudy", "study", "--config", str(cfg), "--out", str(res.folder)],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "stopped after the screening" in out.stdout and "Traceback" not in out.stderr
+
+
+@yade
 def test_ctrl_c_ends_the_study_and_its_simulations(tmp_path):
     cfg = _screening_cfg(tmp_path, "ctrlc.toml")
     folder = tmp_path / "s"
