@@ -40,7 +40,6 @@ YADE_PYTHON = os.environ.get("SOILSTUDY_YADE_PYTHON", "/usr/bin/python3")
 TESTS = ("contact", "repose", "shear", "ridge")
 
 
-
 def load_script(name: str):
     """A module of ``yade_scripts/`` imported as plain Python (YADE itself is imported only inside
     the scripts' ``run`` functions): the parameter schema here, the stop rules in the tests."""
@@ -270,7 +269,21 @@ _LIVE: set[int] = set()
 _LIVE_LOCK = threading.Lock()
 # and each YADE process dies with the thread that started it, even when that one is killed
 # outright (kill -9): util-linux's setpriv sets the parent-death signal before it starts YADE
-_PDEATH = [shutil.which("setpriv"), "--pdeathsig", "KILL", "--"] if shutil.which("setpriv") else []
+_SETPRIV = shutil.which("setpriv")
+_PDEATH = [_SETPRIV, "--pdeathsig", "KILL", "--"] if _SETPRIV else []
+# set while a study stops: no new YADE process starts (checked under _LIVE_LOCK, so a run is
+# either refused or registered in _LIVE before kill_running looks)
+_STOPPING = threading.Event()
+
+
+def stop_runs() -> int:
+    """Start no more YADE processes (until ``allow_runs``) and kill the running ones; how many."""
+    _STOPPING.set()
+    return kill_running()
+
+
+def allow_runs() -> None:
+    _STOPPING.clear()
 
 
 def kill_running() -> int:
@@ -323,9 +336,11 @@ def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: in
     env.pop("PYTHONPATH", None)
     cmd = _PDEATH + [YADE_PYTHON, str(SCRIPTS / f"{_script_name(test)}.py"), str(pfile), str(rfile)]
     with open(log, "w") as lf:
-        proc = subprocess.Popen(cmd, stdout=lf, stderr=subprocess.STDOUT, env=env, cwd=run_dir,
-                                start_new_session=True)
         with _LIVE_LOCK:
+            if _STOPPING.is_set():
+                return _failed("not started: the study was stopping", doc, t0, run_dir, log)
+            proc = subprocess.Popen(cmd, stdout=lf, stderr=subprocess.STDOUT, env=env, cwd=run_dir,
+                                    start_new_session=True)
             _LIVE.add(proc.pid)
         try:
             code = proc.wait(timeout=timeout)

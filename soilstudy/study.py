@@ -235,8 +235,10 @@ class Progress:
         # runs in flight share the workers: the mean run time of this study so far, per worker
         mean = np.mean(self.durations) if self.durations else float("nan")
         left = math.ceil((self.total - self.done) / self.workers) * mean
+        # before the first executed run of the study there is no run time to go by
+        eta = "unknown" if math.isnan(left) else f"~{left / 60:.1f} min"
         msg = (f"[{self.stage}] {self.done}/{self.total} runs, {self.failed} failed, "
-               f"elapsed {elapsed / 60:.1f} min, stage time left ~{left / 60:.1f} min ({self.workers} workers)")
+               f"elapsed {elapsed / 60:.1f} min, stage time left {eta} ({self.workers} workers)")
         print(msg, file=self.stream, flush=True)
         (self.folder / "progress.json").write_text(json.dumps(
             {"stage": self.stage, "done": self.done, "total": self.total, "failed": self.failed,
@@ -298,12 +300,17 @@ class Runner:
             return simulate.load_result(d, doc)
         return None
 
-    def _execute(self, docs: list[dict]) -> list[simulate.SimResult]:
+    def _execute(self, docs: list[dict], stage: str) -> list[simulate.SimResult]:
+        """The runs of ``docs`` (found in the folder or executed), counted under ``stage``."""
         t0 = time.time()
         try:
-            return self._execute_all(docs)
+            out = self._execute_all(docs)
         finally:
             self.execute_seconds += time.time() - t0
+        used = self.stage_runs.setdefault(stage, {"runs": 0, "yade_s": 0.0})
+        used["runs"] += len(out)
+        used["yade_s"] += sum(r.wall_time_s for r in out)
+        return out
 
     def _execute_all(self, docs: list[dict]) -> list[simulate.SimResult]:
         out: list = [None] * len(docs)
@@ -337,13 +344,11 @@ class Runner:
                     out[futs[f]] = f.result()
                     self._account(out[futs[f]])
             except BaseException:  # Ctrl-C, a signal: start nothing more, end the running YADE processes
-                ex.shutdown(wait=False, cancel_futures=True)
-                simulate.kill_running()
+                simulate.stop_runs()  # a worker about to start its process now does not start it
+                ex.shutdown(wait=True, cancel_futures=True)  # quick: the killed runs return at once
+                simulate.allow_runs()
                 raise
             ex.shutdown()
-        stage = self.stage_runs.setdefault(self.progress.stage.split(" (")[0], {"runs": 0, "yade_s": 0.0})
-        stage["runs"] += len(out)
-        stage["yade_s"] += sum(r.wall_time_s for r in out)
         return out
 
     def _account(self, res):
@@ -356,7 +361,7 @@ class Runner:
         """Responses of each point; a failed run is retried once with another seed."""
         self.progress.start(stage, len(points) * len(tests))
         docs = [self.doc(t, p.contact, p.seed) for p in points for t in tests]
-        results = self._execute(docs)
+        results = self._execute(docs, stage)
         by_point = [dict(zip(tests, results[i * len(tests):(i + 1) * len(tests)], strict=True))
                     for i in range(len(points))]
         retry = [(i, t) for i, runs in enumerate(by_point) for t, r in runs.items() if not r.ok]
@@ -364,7 +369,7 @@ class Runner:
         if retry:
             self.progress.start(f"{stage} (retries)", len(retry))
             rdocs = [self.doc(t, points[i].contact, points[i].seed + 100_000) for i, t in retry]
-            for (i, t), r in zip(retry, self._execute(rdocs), strict=True):
+            for (i, t), r in zip(retry, self._execute(rdocs, stage), strict=True):
                 by_point[i][f"{t}_first_failure"] = by_point[i][t]
                 by_point[i][t] = r
                 attempts[i] = 2
@@ -625,7 +630,7 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
         stage("ridge")
         runner.progress.start("ridge", 1)
         rdoc = runner.doc("ridge", opt_contact, next_seed())
-        rr = runner._execute([rdoc])[0]
+        rr = runner._execute([rdoc], "ridge")[0]
         ridge_data = measured.load_ridge(cfg.measured_dir)
         res.ridge = {"status": rr.status, "reason": rr.reason, "measured_m": ridge_data["remaining_height"],
                      **({k: rr.metrics[k] for k in ("height_moulded_m", "height_before_m", "height_after_m")}

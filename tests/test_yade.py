@@ -166,6 +166,26 @@ def test_crash_and_timeout_are_recorded(tmp_path):
     assert not (tmp_path / "c" / "result.json").exists()  # nothing half-written passes for a result
 
 
+def test_stopping_kills_the_running_simulation_and_starts_no_new_one(tmp_path):
+    doc = simulate.build_params("repose", "smoke", 1)
+    with ThreadPoolExecutor(max_workers=1) as ex:
+        running = ex.submit(simulate.run, "repose", doc, 300, tmp_path / "a")
+        t0 = time.time()
+        while not simulate._LIVE and time.time() - t0 < 60:
+            time.sleep(0.05)
+        try:
+            assert simulate.stop_runs() == 1
+            first = running.result(timeout=30)
+            late = simulate.run("repose", doc, run_dir=tmp_path / "b")  # a worker that comes after the stop
+        finally:
+            simulate.allow_runs()
+    assert first.status == "failed" and "signal 9" in first.reason
+    assert late.status == "failed" and "not started" in late.reason
+    assert (tmp_path / "b" / "yade.log").read_text() == ""  # no process was started for it
+    assert not simulate._LIVE
+    assert simulate.run("contact", simulate.build_params("contact", "smoke", 1), run_dir=tmp_path / "c").ok
+
+
 def _listening_inodes() -> set[str]:
     out = set()
     for f in ("/proc/net/tcp", "/proc/net/tcp6"):
