@@ -10,6 +10,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from soilstudy import mohr_coulomb, simulate
@@ -63,6 +64,18 @@ def test_repose_rises_with_sliding_and_rolling_friction():
           zip(("low_mu", "high_mu", "low_mur", "high_mur"), (low_mu, high_mu, low_mur, high_mur), strict=True)}
     assert a["high_mu"] - a["low_mu"] > 2 * np.hypot(se["high_mu"], se["low_mu"]), (a, se)
     assert a["high_mur"] - a["low_mur"] > 2 * np.hypot(se["high_mur"], se["low_mur"]), (a, se)
+
+
+def test_grains_hanging_under_a_jammed_funnel_are_not_heap(tmp_path):
+    # at 1 J/m2 the smoke funnel keeps about 390 grains, and a few hang under its outlet from them:
+    # counted as heap, they made the outlet's height the heap's (40.1 mm against 31.1 mm, seed 1)
+    res = _run("repose", contact={"surface_energy_J_m2": 1.0, "adhesion": True}, tmp=tmp_path)
+    m, g = res.metrics, res.params["geometry"]
+    d_max = max(res.params["material"]["psd_diameters_m"])
+    assert m["particles_in_funnel"] > 0 and m["particles_apart"] > 0, m
+    assert m["heap_height_m"] < g["outlet_height_m"] - 0.5 * d_max, m
+    tops = pd.read_csv(res.series["profile"]).filter(like="_z_m").max().max()
+    assert tops == pytest.approx(m["heap_height_m"])  # the profiles are the heap's alone
 
 
 def test_shear_peak_rises_with_vertical_stress():

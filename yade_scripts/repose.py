@@ -10,7 +10,9 @@ three readings (the grains still creeping over the flank no longer move it); or 
 from decaying), as it does when the heap reaches the outlet and stops the outflow (the
 fixed-funnel method); or at ``max_sim_time_s``.
 
-The angle is measured on the heap's surface, not from one height: in each of 8
+The heap is the grains below the outlet joined to the plate by a chain of contacts: grains
+hanging under the outlet from those a jammed funnel keeps are not heap. The angle is measured
+on the heap's surface, not from one height: in each of 8
 azimuthal sectors the surface height is the highest grain top in each radial bin, and a
 straight line is fitted to the flank between 15 % of the heap height (at least 1.5 grain
 diameters, above the toe's loose monolayer) and 75 % (below the apex, which the outlet shapes). The
@@ -109,7 +111,8 @@ def run(ns, doc):
     sc.add_wall_bodies(O.bodies.append(funnel))
     half = g["plate_diameter_m"] / 2
     plate = utils.box((0, 0, -0.005), (half, half, 0.005), fixed=True, material=sc.steel)
-    sc.add_wall_bodies(O.bodies.append(plate))
+    plate_id = O.bodies.append(plate)
+    sc.add_wall_bodies(plate_id)
     m = doc["material"]
     d_mean = 0.5 * (m["psd_diameters_m"][0] + m["psd_diameters_m"][-1])
     v_mean = math.pi / 6 * d_mean ** 3
@@ -131,10 +134,31 @@ def run(ns, doc):
     dt_check = 0.02
     d_max = m["psd_diameters_m"][-1]
 
-    def heap_grains():
-        """The heap: grains on the plate and below the outlet (grains left in the funnel are not heap)."""
-        return [(b.state.pos[0], b.state.pos[1], b.state.pos[2], b.shape.radius) for b in O.bodies
-                if b is not None and isinstance(b.shape, ns["Sphere"]) and -0.02 < b.state.pos[2] < z_out]
+    def below_outlet():
+        return {b.id: b for b in O.bodies
+                if b is not None and isinstance(b.shape, ns["Sphere"]) and -0.02 < b.state.pos[2] < z_out}
+
+    def heap_grains(below=None):
+        """The heap: the grains below the outlet joined to the plate by a chain of contacts below it.
+
+        Not heap: the grains left in the funnel, those in flight, and sticky grains hanging under
+        the outlet from the ones a jammed funnel keeps (a ring at the outlet's rim, whose height
+        would otherwise pass for the heap's and set the flank's window)."""
+        below = below_outlet() if below is None else below
+        links = {}
+        for i in O.interactions:
+            if i.isReal:
+                links.setdefault(i.id1, []).append(i.id2)
+                links.setdefault(i.id2, []).append(i.id1)
+        todo = [k for k in links.get(plate_id, ()) if k in below]
+        joined = set(todo)
+        while todo:
+            for k in links.get(todo.pop(), ()):
+                if k in below and k not in joined:
+                    joined.add(k)
+                    todo.append(k)
+        return [(below[k].state.pos[0], below[k].state.pos[1], below[k].state.pos[2], below[k].shape.radius)
+                for k in joined]
 
     def mean_angle():
         heap = heap_grains()
@@ -195,7 +219,9 @@ def run(ns, doc):
     if state.get("unstable"):
         raise RuntimeError(f"the simulation is unstable: a grain moved at {state['unstable']:.3g} m/s "
                            f"(more than {UNSTABLE_SPEED:g} m/s) at t = {O.time:.3f} s")
-    on_plate = heap_grains()
+    below = below_outlet()
+    on_plate = heap_grains(below)
+    apart = len(below) - len(on_plate)  # below the outlet but not joined to the heap
     in_funnel = sum(1 for b in O.bodies if b is not None and isinstance(b.shape, ns["Sphere"])
                     and b.state.pos[2] >= z_out)
     height = max(z + r for _, _, z, r in on_plate) if on_plate else 0.0
@@ -218,7 +244,13 @@ def run(ns, doc):
     if not state["settled"]:
         warnings.append(f"not settled: stopped at max_sim_time_s = {c['max_sim_time_s']} s")
     if in_funnel:
-        warnings.append(f"{in_funnel} particles left in the funnel: the heap reached the outlet, or the funnel jammed")
+        # a heap whose top is within two grains of the outlet has stopped the outflow itself
+        why = "the heap reached the outlet" if height >= z_out - 2 * d_max else \
+            f"the funnel jammed (heap {height * 1000:.0f} mm high, outlet at {z_out * 1000:.0f} mm)"
+        warnings.append(f"{in_funnel} particles left in the funnel: {why}")
+    if apart:
+        warnings.append(f"{apart} particles below the outlet are not joined to the heap (hanging from the "
+                        f"funnel's grains, or in flight): not heap")
     if state["lost"]:
         warnings.append(f"particles lost: {state['lost']} fell off the plate")
     ov, ov_mean = sc.overlap_ratios()
@@ -233,6 +265,7 @@ def run(ns, doc):
         "opposite_sector_max_diff_deg": max(opposite) if opposite else None,
         "heap_height_m": height, "heap_height_diameters": height / d_mean,
         "particles": len(on_plate), "particles_lost": state["lost"], "particles_in_funnel": in_funnel,
+        "particles_apart": apart,
         **({"discharge_time_s": state["t_stopped"]} if state["t_stopped"] is not None else {}),
         "stopped_by": state["settled"] or "max_sim_time_s", "max_speed_at_end_m_s": state["vmax"],
         "max_overlap_ratio": ov, "mean_overlap_ratio": ov_mean, "timestep_s": sc.dt,
