@@ -5,20 +5,19 @@ the particles are generated above the funnel, fall through it and pile up on the
 The run stops once the heap's answer is known: the outflow has stopped (the count of grains
 above the outlet unchanged between two checks, 0.02 s apart: the funnel empty, or a grain or an
 arch left in it) and the angle, measured every 0.1 s as below, has stayed within 0.2 deg over
-three readings (the grains still creeping over the flank no longer move it); or when the fastest grain moves slower than
-``settle_speed_m_s`` (translational speed: the rolling springs keep the total kinetic energy
-from decaying), as it does when the heap reaches the outlet and stops the outflow (the
-fixed-funnel method); or at ``max_sim_time_s``.
+three readings (the grains still creeping over the flank no longer move it); or when the
+fastest grain moves slower than ``settle_speed_m_s`` (translational speed: the rolling springs
+keep the total kinetic energy from decaying), as it does when the heap reaches the outlet and
+stops the outflow (the fixed-funnel method); or at ``max_sim_time_s``.
 
 The heap is the grains below the outlet joined to the plate by a chain of contacts: grains
 hanging under the outlet from those a jammed funnel keeps are not heap. The angle is measured
-on the heap's surface, not from one height: in each of 8
-azimuthal sectors the surface height is the highest grain top in each radial bin, and a
-straight line is fitted to the flank between 15 % of the heap height (at least 1.5 grain
-diameters, above the toe's loose monolayer) and 75 % (below the apex, which the outlet shapes). The
-result is the mean over sectors with its standard error, the left/right difference
-(x > 0 against x < 0, the two flanks of a photograph) and the largest difference
-between opposite sectors.
+on the heap's surface, not from one height: in each of 8 azimuthal sectors the surface height
+is the highest grain top in each radial bin, and a straight line is fitted to the flank between
+15 % of the heap height (at least 1.5 grain diameters, above the toe's loose monolayer) and
+75 % (below the apex, which the outlet shapes). The result is the mean over sectors with its
+standard error, the left/right difference (x > 0 against x < 0, the two flanks of a
+photograph) and the largest difference between opposite sectors.
 
 Usage: /usr/bin/python3 repose.py PARAMS.json RESULT.json
 """
@@ -135,8 +134,17 @@ def run(ns, doc):
     d_max = m["psd_diameters_m"][-1]
 
     def below_outlet():
-        return {b.id: b for b in O.bodies
-                if b is not None and isinstance(b.shape, ns["Sphere"]) and -0.02 < b.state.pos[2] < z_out}
+        """The grains below the outlet (by id) and how many are at or above it, in one pass."""
+        below, above = {}, 0
+        for b in O.bodies:
+            if b is None or not isinstance(b.shape, ns["Sphere"]):
+                continue
+            z = b.state.pos[2]
+            if z >= z_out:
+                above += 1
+            elif z > -0.02:
+                below[b.id] = b
+        return below, above
 
     def heap_grains(below=None):
         """The heap: the grains below the outlet joined to the plate by a chain of contacts below it.
@@ -144,7 +152,7 @@ def run(ns, doc):
         Not heap: the grains left in the funnel, those in flight, and sticky grains hanging under
         the outlet from the ones a jammed funnel keeps (a ring at the outlet's rim, whose height
         would otherwise pass for the heap's and set the flank's window)."""
-        below = below_outlet() if below is None else below
+        below = below_outlet()[0] if below is None else below
         links = {}
         for i in O.interactions:
             if i.isReal:
@@ -219,11 +227,9 @@ def run(ns, doc):
     if state.get("unstable"):
         raise RuntimeError(f"the simulation is unstable: a grain moved at {state['unstable']:.3g} m/s "
                            f"(more than {UNSTABLE_SPEED:g} m/s) at t = {O.time:.3f} s")
-    below = below_outlet()
+    below, in_funnel = below_outlet()
     on_plate = heap_grains(below)
     apart = len(below) - len(on_plate)  # below the outlet but not joined to the heap
-    in_funnel = sum(1 for b in O.bodies if b is not None and isinstance(b.shape, ns["Sphere"])
-                    and b.state.pos[2] >= z_out)
     height = max(z + r for _, _, z, r in on_plate) if on_plate else 0.0
     bin_w = d_mean
     angles, profiles = sector_angles(on_plate, height, bin_w, d_max)
