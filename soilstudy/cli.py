@@ -218,9 +218,11 @@ def cmd_study(args) -> int:
     from soilstudy import study
 
     cfg = study.load_config(args.config, fidelity=args.fidelity, name=args.name)
+    if args.stop_after:
+        cfg.stop_after = args.stop_after
     if args.check:
         print(f"{args.config}: ok ({len(cfg.space.factors)} factors, fidelity {cfg.fidelity}, "
-              f"results in results/{cfg.name})")
+              f"stops after the {cfg.stop_after}, results in results/{cfg.name})")
         return 0
     def stop(signum, frame):  # kill PID or a closed terminal ends the study as Ctrl-C does
         raise KeyboardInterrupt
@@ -304,6 +306,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", help="study folder (default results/<name>)")
     sp.add_argument("--scheduler", help="address of a Dask distributed scheduler (default: local processes)")
     sp.add_argument("--check", action="store_true", help="check the config and the data, run nothing")
+    from soilstudy.study import STAGES
+
+    sp.add_argument("--stop-after", choices=STAGES,
+                    help="end (and report) after this stage; default from the config, else the ridge. On a "
+                         "copy of an unfinished study's folder it reports the stages whose runs are there")
 
     sp = add("paper", cmd_paper, "Reproduce and audit the paper from its own tables")
     root = Path(__file__).resolve().parent.parent

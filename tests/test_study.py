@@ -151,6 +151,23 @@ def test_whole_chain_at_smoke(chain):
 
 
 @yade
+def test_cli_stop_after_reports_the_stages_done_from_the_stored_runs(chain, tmp_path):
+    cfg_path, folder, _ = chain
+    copy = tmp_path / "copy"
+    shutil.copytree(folder / "runs", copy / "runs")  # the runs alone: the report is written afresh
+    out = subprocess.run([sys.executable, "-m", "soilstudy", "study", "--config", str(cfg_path), "--out", str(copy),
+                          "--stop-after", "path"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "stopped after the path" in out.stdout
+    s = json.loads((copy / "summary.json").read_text())
+    assert s["runs"]["executed"] == 0 and s["runs"]["reused"] > 0  # nothing simulated again
+    assert (copy / "path.csv").exists() and not (copy / "surface.csv").exists()
+    bad = subprocess.run([sys.executable, "-m", "soilstudy", "study", "--config", str(cfg_path), "--out", str(copy),
+                          "--stop-after", "optimum"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "--stop-after" in bad.stderr and "Traceback" not in bad.stderr
+
+
+@yade
 def test_study_notebook_redoes_the_figures_from_the_folder(chain):
     from conftest import execute_notebook
 
