@@ -310,7 +310,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp.add_argument("--stop-after", choices=STAGES,
                     help="end (and report) after this stage; default from the config, else the ridge. On a "
-                         "copy of an unfinished study's folder it reports the stages whose runs are there")
+                         "copy of an unfinished study's runs it reports the stages done (a run missing from "
+                         "them is simulated)")
 
     sp = add("paper", cmd_paper, "Reproduce and audit the paper from its own tables")
     root = Path(__file__).resolve().parent.parent

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import asdict
 from pathlib import Path
 
@@ -149,6 +150,7 @@ def study_report(res) -> Path:
           + ", ".join(f"{k} = {v:g}" for k, v in cfg.fixed.items() if k not in res.significant) + ".", ""]
     if "path" in res.tables:
         L += _path_and_surface(res, out, fig, tg)
+    L += _warnings_block(res, out)
     rs = res.runner_stats
     sr = rs.get("stage_runs", {})
     L += ["", "## Time", "", "YADE time: the process time of the runs each stage used, whichever start of the study "
@@ -170,6 +172,39 @@ def study_report(res) -> Path:
               f"{res.cfg.workers} workers); the pipeline's own work (designs, cache, analysis, figures, report) took "
               f"{rs['pipeline_s']:.1f} s, {100 * rs['pipeline_s'] / max(rs['yade_wall_s'], 1e-9):.1f} % of the YADE time."]
     return _write_study(res, out, L)
+
+
+WARNING_COLUMNS = ["stage", "point", "test", "seed", "run", "warning"]
+
+
+def warning_kind(text: str) -> str:
+    """A run's warning with its numbers replaced by #, so that warnings of one kind count together."""
+    return re.sub(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?", "#", text)
+
+
+def _warnings_block(res, out: Path) -> list[str]:
+    """run_warnings.csv (every warning of every run used) and the report's count of them by kind."""
+    w = pd.DataFrame(res.run_warnings, columns=WARNING_COLUMNS)
+    w.to_csv(out / "run_warnings.csv", index=False)
+    L = ["## Run warnings", ""]
+    if w.empty:
+        return L + ["No run used by the analysis raised a warning.", ""]
+    L += [f"{len(w)} warnings from {w['run'].nunique()} of the runs used, by kind (numbers shown as #; every one "
+          "verbatim, with its run folder, in `run_warnings.csv`). A warning does not remove a run from the "
+          "analysis: it says what to check before trusting that point.", "",
+          "| warning | runs | where |", "|---|---|---|"]
+    w["kind"] = w["warning"].map(warning_kind)
+
+    def points(gs):  # the points of one stage and test, or their count when they are many
+        pts = list(dict.fromkeys(gs["point"]))
+        return ", ".join(f"{p} {gs['test'].iloc[0]}" for p in pts) if len(pts) <= 6 else \
+            f"{len(pts)} {gs['test'].iloc[0]} runs"
+
+    for kind, g in sorted(w.groupby("kind"), key=lambda kg: (-kg[1]["run"].nunique(), kg[0])):
+        where = "; ".join(f"{st}: " + ", ".join(points(gt) for _, gt in gs.groupby("test", sort=False))
+                          for st, gs in g.groupby("stage", sort=False))
+        L.append(f"| {kind.replace('|', '/')} | {g['run'].nunique()} | {where} |")
+    return L + [""]
 
 
 def _path_and_surface(res, out, fig, tg) -> list[str]:

@@ -263,6 +263,7 @@ class Runner:
         self.yade_seconds = 0.0
         self.execute_seconds = 0.0  # wall time with simulations in flight (the rest is the pipeline's own)
         self.stage_runs: dict[str, dict] = {}  # stage -> runs used and their YADE time, whichever start ran them
+        self.warnings: list[dict] = []  # one row per warning of a run the analysis used
         # every start of the study in this folder, kept up to date as runs finish (a study that
         # was stopped and started again costs the sum of its starts)
         self.starts_file = folder / "starts.json"
@@ -373,7 +374,15 @@ class Runner:
                 by_point[i][f"{t}_first_failure"] = by_point[i][t]
                 by_point[i][t] = r
                 attempts[i] = 2
+        for p, runs in zip(points, by_point, strict=True):
+            for t in tests:
+                self.note_warnings(stage, p.label, t, runs[t])
         return [self._responses(p, runs, attempts[i]) for i, (p, runs) in enumerate(zip(points, by_point, strict=True))]
+
+    def note_warnings(self, stage: str, label: str, test: str, r: simulate.SimResult):
+        run = os.path.relpath(r.run_dir, self.folder) if r.run_dir else ""
+        self.warnings += [{"stage": stage, "point": label, "test": test, "seed": r.params.get("seed"), "run": run,
+                           "warning": w} for w in r.warnings]
 
     def _responses(self, point: Point, runs: dict, attempts: int) -> PointResult:
         resp = {r: float("nan") for r in RESPONSES}
@@ -439,6 +448,7 @@ class StudyResult:
     timings: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
     runner_stats: dict = field(default_factory=dict)
+    run_warnings: list = field(default_factory=list)  # rows: stage, point, test, seed, run, warning
 
 
 def run_study(cfg: StudyConfig, folder: str | Path | None = None, scheduler: str | None = None, client=None,
@@ -631,6 +641,7 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
         runner.progress.start("ridge", 1)
         rdoc = runner.doc("ridge", opt_contact, next_seed())
         rr = runner._execute([rdoc], "ridge")[0]
+        runner.note_warnings("ridge", "optimum", "ridge", rr)
         ridge_data = measured.load_ridge(cfg.measured_dir)
         res.ridge = {"status": rr.status, "reason": rr.reason, "measured_m": ridge_data["remaining_height"],
                      **({k: rr.metrics[k] for k in ("height_moulded_m", "height_before_m", "height_after_m")}
@@ -656,6 +667,7 @@ def _finish(res: StudyResult, runner: Runner) -> StudyResult:
                         "stage_runs": runner.stage_runs}
     runner.save_starts()
     res.runner_stats["starts"] = runner.starts
+    res.run_warnings = runner.warnings
     from soilstudy import report
 
     report.study_report(res)

@@ -151,6 +151,33 @@ def test_whole_chain_at_smoke(chain):
 
 
 @yade
+def test_every_warning_of_the_runs_used_is_in_the_report(chain):
+    import csv
+
+    _, folder, _ = chain
+    stored = sorted((os.path.relpath(d, folder), w) for d in (folder / "runs").iterdir()
+                    for w in json.loads((d / "result.json").read_text())["warnings"])
+    with open(folder / "run_warnings.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert sorted((r["run"], r["warning"]) for r in rows) == stored  # every run of the tiny chain is used
+    text = (folder / "report.md").read_text()
+    if stored:
+        assert f"{len(stored)} warnings from {len({d for d, _ in stored})} of the runs used" in text
+    else:
+        assert "No run used by the analysis raised a warning." in text
+
+
+def test_warning_kinds_hide_the_numbers_only():
+    from soilstudy.report import warning_kind
+
+    a = warning_kind("1258 particles left in the funnel: the funnel jammed (heap 53 mm high, outlet at 100 mm)")
+    b = warning_kind("2 particles left in the funnel: the funnel jammed (heap 7.5 mm high, outlet at 40 mm)")
+    assert a == b == "# particles left in the funnel: the funnel jammed (heap # mm high, outlet at # mm)"
+    assert warning_kind("soil-soil contacts: e = 0.45, not 1e-3") == "soil-soil contacts: e = #, not #"
+    assert warning_kind("heap 5 mm high") != warning_kind("heap 5 mm wide")
+
+
+@yade
 def test_cli_stop_after_reports_the_stages_done_from_the_stored_runs(chain, tmp_path):
     cfg_path, folder, _ = chain
     copy = tmp_path / "copy"
