@@ -150,7 +150,7 @@ def study_report(res) -> Path:
           + ", ".join(f"{k} = {v:g}" for k, v in cfg.fixed.items() if k not in res.significant) + ".", ""]
     if "path" in res.tables:
         L += _path_and_surface(res, out, fig, tg)
-    L += _warnings_block(res, out)
+    L += _warnings_block(res)
     rs = res.runner_stats
     sr = rs.get("stage_runs", {})
     L += ["", "## Time", "", "YADE time: the process time of the runs each stage used, whichever start of the study "
@@ -182,10 +182,9 @@ def warning_kind(text: str) -> str:
     return re.sub(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?", "#", text)
 
 
-def _warnings_block(res, out: Path) -> list[str]:
-    """run_warnings.csv (every warning of every run used) and the report's count of them by kind."""
-    w = pd.DataFrame(res.run_warnings, columns=WARNING_COLUMNS)
-    w.to_csv(out / "run_warnings.csv", index=False)
+def _warnings_block(res) -> list[str]:
+    """The report's count, by kind, of the warnings of every run used (each one is in run_warnings.csv)."""
+    w = res.tables["run_warnings"].copy()
     L = ["## Run warnings", ""]
     if w.empty:
         return L + ["No run used by the analysis raised a warning.", ""]
@@ -267,7 +266,10 @@ def _path_and_surface(res, out, fig, tg) -> list[str]:
         if rd["status"] == "ok":
             L += [f"Moulded {rd['height_moulded_m']:.3f} m; before the scraper {rd['height_before_m']:.3f} m; after "
                   f"{rd['height_after_m']:.3f} m; measured after {rd['measured_m']:.3f} m: error "
-                  f"{rd['relative_error_pct']:.1f} %.", ""] + [f"- warning: {w}" for w in rd["warnings"]]
+                  f"{rd['relative_error_pct']:.1f} %."]
+            nw = int((res.tables["run_warnings"]["stage"] == "ridge").sum())
+            L += ["", f"The ridge run raised {nw} warning{'s' * (nw != 1)} (under Run warnings below)." if nw else
+                  "The ridge run raised no warning."]
             sec = out / rd["run_dir"] / "result.section.csv"
             if sec.exists():
                 p = plots.ridge_section(sec, fig / "ridge_section.png")
@@ -299,7 +301,7 @@ def _write_study(res, out: Path, L: list[str]) -> Path:
         "optimum": o.natural if o else None, "desirability": o.D if o else None, "optimum_on_edge": on_edge(o),
         "predictions": o.predictions if o else None,
         "paper_index_optimum": res.paper_optimum.natural if res.paper_optimum else None,
-        "confirmation": res.confirmation, "ridge": {k: v for k, v in res.ridge.items() if k != "warnings"},
+        "confirmation": res.confirmation, "ridge": res.ridge,
         "missing": res.missing, "notes": res.notes, "timings_s": res.timings, "runs": res.runner_stats,
     }
     from soilstudy.jsonio import jsonable

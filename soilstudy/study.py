@@ -448,7 +448,6 @@ class StudyResult:
     timings: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
     runner_stats: dict = field(default_factory=dict)
-    run_warnings: list = field(default_factory=list)  # rows: stage, point, test, seed, run, warning
 
 
 def run_study(cfg: StudyConfig, folder: str | Path | None = None, scheduler: str | None = None, client=None,
@@ -645,7 +644,7 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
         ridge_data = measured.load_ridge(cfg.measured_dir)
         res.ridge = {"status": rr.status, "reason": rr.reason, "measured_m": ridge_data["remaining_height"],
                      **({k: rr.metrics[k] for k in ("height_moulded_m", "height_before_m", "height_after_m")}
-                        if rr.ok else {}), "warnings": rr.warnings,
+                        if rr.ok else {}),
                      "run_dir": os.path.relpath(rr.run_dir, folder) if rr.run_dir else None}  # the folder can move
         if rr.ok:
             res.ridge["relative_error_pct"] = 100 * abs(rr.metrics["height_after_m"] - ridge_data["remaining_height"]) \
@@ -667,8 +666,9 @@ def _finish(res: StudyResult, runner: Runner) -> StudyResult:
                         "stage_runs": runner.stage_runs}
     runner.save_starts()
     res.runner_stats["starts"] = runner.starts
-    res.run_warnings = runner.warnings
     from soilstudy import report
+
+    res.tables["run_warnings"] = pd.DataFrame(runner.warnings, columns=report.WARNING_COLUMNS)
 
     report.study_report(res)
     return res

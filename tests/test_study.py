@@ -155,11 +155,19 @@ def test_every_warning_of_the_runs_used_is_in_the_report(chain):
     import csv
 
     _, folder, _ = chain
-    stored = sorted((os.path.relpath(d, folder), w) for d in (folder / "runs").iterdir()
-                    for w in json.loads((d / "result.json").read_text())["warnings"])
+    runs = {d: json.loads((d / "result.json").read_text()) for d in (folder / "runs").iterdir()}
+
+    def key(rj, seed_shift=0):
+        p = rj["params"]
+        return p["test"], json.dumps(p["contact"], sort_keys=True), p["seed"] + seed_shift
+
+    # a failed run whose point was retried (the retry's seed is the first seed + 100000) is not used
+    retried = {key(rj, -100_000) for rj in runs.values()}
+    used = {d: rj for d, rj in runs.items() if rj["status"] == "ok" or key(rj) not in retried}
+    stored = sorted((os.path.relpath(d, folder), w) for d, rj in used.items() for w in rj["warnings"])
     with open(folder / "run_warnings.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert sorted((r["run"], r["warning"]) for r in rows) == stored  # every run of the tiny chain is used
+    assert sorted((r["run"], r["warning"]) for r in rows) == stored
     text = (folder / "report.md").read_text()
     if stored:
         assert f"{len(stored)} warnings from {len({d for d, _ in stored})} of the runs used" in text
