@@ -214,6 +214,33 @@ def cmd_batch_table(args) -> int:
     return 0
 
 
+def cmd_rekey(args) -> int:
+    import fcntl
+    import tempfile
+
+    from soilstudy import rekey
+
+    folder = Path(args.folder)
+    if not (folder / "runs").is_dir():
+        raise SoilstudyError(f"{folder}: not a study folder (no runs/ in it)")
+    with open(folder / ".lock", "w") as lock, tempfile.TemporaryDirectory() as tmp:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise SoilstudyError(f"{folder}: a study is running in this folder; stop it first") from None
+        out = rekey.rekey(folder / "runs", rekey.scripts_at(args.since, Path(tmp)), dry_run=args.dry_run)
+    moved = [o for o in out if o.new]
+    left: dict[str, int] = {}
+    for o in out:
+        if not o.new:
+            left[o.reason] = left.get(o.reason, 0) + 1
+    verb = "would be renamed" if args.dry_run else "renamed"
+    _emit(args, {"renamed": {o.run: o.new for o in moved}, "left": left, "dry_run": args.dry_run},
+          "\n".join([f"{o.run} -> {o.new}" for o in moved] + [f"{len(moved)} runs {verb}"]
+                    + [f"{n} left: {r}" for r, n in sorted(left.items())]))
+    return 0
+
+
 def cmd_study(args) -> int:
     from soilstudy import study
 
@@ -312,6 +339,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="end (and report) after this stage; default from the config, else the ridge. On a "
                          "copy of an unfinished study's runs it reports the stages done (a run missing from "
                          "them is simulated)")
+
+    sp = add("rekey", cmd_rekey, "Carry a study's stored runs over to the keys of the current scripts, where a "
+                                 "change since REV touched only the validation (params.py, schema_*.py)")
+    sp.add_argument("folder", help="study folder (holding runs/)")
+    sp.add_argument("--since", required=True, metavar="REV", help="git revision the runs were keyed under")
+    sp.add_argument("--dry-run", action="store_true", help="say what would be renamed, rename nothing")
 
     sp = add("paper", cmd_paper, "Reproduce and audit the paper from its own tables")
     root = Path(__file__).resolve().parent.parent

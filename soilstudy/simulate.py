@@ -148,10 +148,8 @@ def coarse_psd(d_min: float, d_max: float, measured_dir=MEASURED_DIR) -> tuple[l
 def short_keys() -> dict[str, tuple[str, str]]:
     """Unique key names across sections, for ``--set KEY=VALUE``; ambiguous ones need 'section.key'."""
     seen: dict[str, list[tuple[str, str]]] = {}
-    sections = {**PARAMS.SECTIONS, "geometry": {k: v for g in PARAMS.GEOMETRY.values() for k, v in g.items()}}
-    for sec, schema in sections.items():
-        for k in schema:
-            seen.setdefault(k, []).append((sec, k))
+    for sec, k in sorted({(s, k) for t in TESTS for s, schema in PARAMS.test_sections(t).items() for k in schema}):
+        seen.setdefault(k, []).append((sec, k))
     return {k: v[0] for k, v in seen.items() if len(v) == 1}
 
 
@@ -220,18 +218,42 @@ def validate(doc: dict) -> dict:
         raise ParameterError(str(exc)) from None
 
 
-def params_hash(doc: dict) -> str:
+def params_hash(doc: dict, scripts: Path = SCRIPTS) -> str:
+    """The key of a run: its document, the version of the scripts it runs (``scripts``: these, or
+    an older copy of them) and the package's version."""
     from soilstudy import __version__
 
-    text = json.dumps(doc, sort_keys=True) + script_version(doc["test"]) + __version__
+    text = json.dumps(doc, sort_keys=True) + script_version(doc["test"], scripts) + __version__
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def script_version(test: str) -> str:
+def script_version(test: str, scripts: Path = SCRIPTS) -> str:
+    """Hash of the files a ``test`` run executes: its script, the modules of ``scripts`` it imports
+    (and they import), and its schema. A change elsewhere (another test's script or schema) leaves
+    the version, and so the keys of the stored runs, of this test alone."""
     h = hashlib.sha256()
-    for name in (f"{_script_name(test)}.py", "contact.py", "params.py"):
-        h.update((SCRIPTS / name).read_bytes())
+    for name in script_files(test, scripts):
+        h.update((scripts / name).read_bytes())
     return h.hexdigest()[:16]
+
+
+def script_files(test: str, scripts: Path = SCRIPTS) -> list[str]:
+    """The files of ``script_version``, in a fixed order: the script, its local imports depth-first, the schema."""
+    import ast
+
+    order: list[str] = []
+
+    def visit(name: str):
+        if name in order or not (scripts / name).exists():
+            return
+        order.append(name)
+        for node in ast.walk(ast.parse((scripts / name).read_text())):
+            if isinstance(node, ast.Import):
+                for a in node.names:
+                    visit(f"{a.name}.py")
+    visit(f"{_script_name(test)}.py")
+    schema = f"schema_{test}.py"  # older scripts kept every schema in params.py
+    return order + [schema] if (scripts / schema).exists() else order
 
 
 def _script_name(test: str) -> str:

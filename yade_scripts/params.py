@@ -10,13 +10,17 @@ A document is a JSON object::
     {"test": "shear", "fidelity": "smoke", "seed": 1,
      "material": {...}, "contact": {...}, "geometry": {...}, "control": {...}}
 
-Every key of every section is required; nothing has a hidden default.
+material, contact and control are every test's sections (here); geometry, and any other
+section of one test, are in that test's ``schema_<test>.py``. Every key of every section
+is required; nothing has a hidden default.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
+import os
 
 TESTS = ("contact", "repose", "shear", "ridge")
 FIDELITIES = ("smoke", "standard", "fine")
@@ -45,44 +49,6 @@ CONTACT = {
     "rolling_steel": ("float", 0.0, 1.0),
     "rolling_stiffness_factor": ("float", 0.0, 1.0),
 }
-GEOMETRY = {
-    "contact": {
-        "sphere_diameter_m": ("float", 1e-4, 1.0),
-        "drop_height_m": ("float", 1e-4, 10.0),
-        "rolling_speed_m_s": ("float", 1e-3, 100.0),
-    },
-    "repose": {
-        "funnel_top_diameter_m": ("float", 0.01, 10.0),
-        "funnel_outlet_diameter_m": ("float", 0.005, 10.0),
-        "funnel_height_m": ("float", 0.01, 10.0),
-        "outlet_height_m": ("float", 0.0, 10.0),
-        "plate_diameter_m": ("float", 0.02, 20.0),
-        "n_particles": ("int", 10, 10_000_000),
-    },
-    "shear": {
-        "box_diameter_m": ("float", 0.005, 2.0),
-        "sample_height_m": ("float", 0.002, 2.0),
-        "normal_stresses_kPa": ("stresses", 0.1, 1e5),
-        "shear_displacement_m": ("float", 1e-5, 1.0),
-        "shear_velocity_m_s": ("float", 1e-7, 10.0),
-        "gap_m": ("float", 0.0, 0.1),
-        "stop_after_peak_m": ("float", 0.0, 1.0),  # 0: always shear the whole displacement
-        "n_particles": ("int", 0, 10_000_000),  # 0: fill to the measured bulk density
-    },
-    "ridge": {
-        "top_width_m": ("float", 0.01, 20.0),
-        "bottom_width_m": ("float", 0.01, 20.0),
-        "height_m": ("float", 0.01, 20.0),
-        "length_m": ("float", 0.01, 50.0),
-        "scraper_length_m": ("float", 0.01, 20.0),
-        "scraper_height_m": ("float", 0.01, 20.0),
-        "scraper_radius_m": ("float", 0.01, 20.0),
-        "scraper_depth_m": ("float", 0.0, 20.0),
-        "scraper_inclination_deg": ("float", 0.0, 90.0),
-        "speed_m_s": ("float", 1e-3, 100.0),
-        "stations": ("int", 1, 100),
-    },
-}
 CONTROL = {
     "timestep_safety": ("float", 0.01, 1.0),
     "max_sim_time_s": ("float", 1e-4, 1e4),
@@ -91,7 +57,24 @@ CONTROL = {
     "vtk_dir": ("str_or_null", None, None),
     "vtk_period_s": ("float", 1e-6, 1e4),
 }
-SECTIONS = {"material": MATERIAL, "contact": CONTACT, "control": CONTROL}
+SECTIONS = {"material": MATERIAL, "contact": CONTACT, "control": CONTROL}  # every test's
+_SCHEMAS: dict = {}
+
+
+def test_schema(test: str):
+    """The module ``schema_<test>.py`` beside this file: the test's own sections and checks."""
+    if test not in _SCHEMAS:
+        path = os.path.join(os.path.dirname(os.path.abspath(__file__)), f"schema_{test}.py")
+        spec = importlib.util.spec_from_file_location(f"soilstudy_schema_{test}", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        _SCHEMAS[test] = module
+    return _SCHEMAS[test]
+
+
+def test_sections(test: str) -> dict:
+    """Every section of a ``test`` document (the common ones and the test's own) -> its schema."""
+    return {**SECTIONS, **test_schema(test).SECTIONS}
 
 
 class ParameterError(ValueError):
@@ -149,42 +132,30 @@ def validate(doc) -> dict:
     """Check a parameter document; return it unchanged or raise :class:`ParameterError`."""
     if not isinstance(doc, dict):
         raise ParameterError("the parameter document must be a JSON object")
-    top = {"test", "fidelity", "seed", "material", "contact", "geometry", "control"}
+    if "test" not in doc:
+        raise ParameterError("missing top-level key 'test'")
+    test = doc["test"]
+    if test not in TESTS:
+        raise ParameterError(f"test must be one of {', '.join(TESTS)}, not {test!r}")
+    sections = test_sections(test)
+    top = {"test", "fidelity", "seed", *sections}
     unknown = sorted(set(doc) - top)
     if unknown:
         raise ParameterError(f"unknown top-level key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(top))}")
     missing = sorted(top - set(doc))
     if missing:
         raise ParameterError(f"missing top-level key(s) {', '.join(missing)}")
-    if doc["test"] not in TESTS:
-        raise ParameterError(f"test must be one of {', '.join(TESTS)}, not {doc['test']!r}")
     if doc["fidelity"] not in FIDELITIES:
         raise ParameterError(f"fidelity must be one of {', '.join(FIDELITIES)}, not {doc['fidelity']!r}")
     _check("top", "seed", doc["seed"], ("int", 0, 2**31 - 1))
-    for section, schema in SECTIONS.items():
+    for section, schema in sections.items():
         _check_section(doc, section, schema)
-    _check_section(doc, "geometry", GEOMETRY[doc["test"]])
     m = doc["material"]
     if len(m["psd_diameters_m"]) != len(m["psd_cumulative"]):
         raise ParameterError("material.psd_diameters_m and material.psd_cumulative must have equal length")
-    g = doc["geometry"]
-    t = doc["test"]
-    dmax = m["psd_diameters_m"][-1]
-    if t == "repose":
-        if g["funnel_outlet_diameter_m"] >= g["funnel_top_diameter_m"]:
-            raise ParameterError("geometry: the funnel outlet must be narrower than its top")
-        if g["funnel_outlet_diameter_m"] < 3 * dmax:
-            raise ParameterError(f"geometry: a funnel outlet of {g['funnel_outlet_diameter_m']} m jams with "
-                                 f"particles up to {dmax} m: make it at least 3 particle diameters")
-    if t == "shear":
-        if g["sample_height_m"] < 4 * dmax or g["box_diameter_m"] < 6 * dmax:
-            raise ParameterError(f"geometry: a shear cell {g['box_diameter_m']} m wide and {g['sample_height_m']} m "
-                                 f"high cannot hold particles of {dmax} m (needs 6 and 4 diameters)")
-        if g["shear_displacement_m"] > 0.5 * g["box_diameter_m"]:
-            raise ParameterError("geometry: shear displacement must stay below half the box diameter")
-    if t == "ridge":
-        if g["top_width_m"] >= g["bottom_width_m"]:
-            raise ParameterError("geometry: the ridge top must be narrower than its bottom")
+    problem = test_schema(test).check(doc)
+    if problem:
+        raise ParameterError(problem)
     return doc
 
 

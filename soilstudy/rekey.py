@@ -1,0 +1,96 @@
+"""Stored runs carried over to the keys of the current scripts, where the change cannot alter them.
+
+A run's folder is keyed by its document and the version of every file it executes
+(``simulate.params_hash``). A change to the validation alone (``params.py``, a
+``schema_<test>.py``) changes the keys of runs whose simulation it leaves as it was:
+``validate`` returns the document unchanged, so a run whose document still validates and
+whose executed code (the test's script and the modules it imports, other than the
+validation files) is byte for byte the same at ``since`` and now would give the same
+result. Such runs are renamed to their new key; any other run is left where it is, with
+the reason, and the study reruns it.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import tarfile
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from soilstudy import simulate
+from soilstudy.errors import SoilstudyError
+
+VALIDATION = ("params.py",)  # with every schema_<test>.py
+
+
+@dataclass
+class Outcome:
+    run: str
+    new: str | None  # the folder's new name, None when it is left
+    reason: str = ""
+
+
+def _executed(test: str, scripts: Path) -> dict[str, bytes]:
+    names = [n for n in simulate.script_files(test, scripts) if n not in VALIDATION and not n.startswith("schema_")]
+    return {n: (scripts / n).read_bytes() for n in names}
+
+
+def rekey(runs_dir: Path, old_scripts: Path, dry_run: bool = False) -> list[Outcome]:
+    """Rename the folders of ``runs_dir`` keyed under ``old_scripts`` to the current keys, where sound."""
+    out = []
+    for d in sorted(p for p in Path(runs_dir).iterdir() if p.is_dir()):
+        try:
+            doc = json.loads((d / "params.json").read_text())
+            test = doc["test"]
+        except (OSError, ValueError, KeyError, TypeError):
+            out.append(Outcome(d.name, None, "no readable params.json"))
+            continue
+        if not (d / "result.json").exists():
+            out.append(Outcome(d.name, None, "unfinished (no result.json)"))
+            continue
+        if d.name == f"{test}-{simulate.params_hash(doc)}":
+            out.append(Outcome(d.name, None, "already keyed under the current scripts"))
+            continue
+        try:
+            old_key = f"{test}-{simulate.params_hash(doc, old_scripts)}"
+        except OSError as exc:
+            out.append(Outcome(d.name, None, f"the old scripts lack a file of the {test} test ({exc.filename})"))
+            continue
+        if d.name != old_key:
+            out.append(Outcome(d.name, None, "not keyed under the old scripts"))
+            continue
+        old, new = _executed(test, old_scripts), _executed(test, simulate.SCRIPTS)
+        changed = sorted(n for n in set(old) | set(new) if old.get(n) != new.get(n))
+        if changed:
+            out.append(Outcome(d.name, None, f"executed code changed: {', '.join(changed)}"))
+            continue
+        try:
+            simulate.validate(doc)
+        except simulate.ParameterError as exc:
+            out.append(Outcome(d.name, None, f"its document no longer validates: {exc}"))
+            continue
+        target = d.with_name(f"{test}-{simulate.params_hash(doc)}")
+        if target.exists():
+            out.append(Outcome(d.name, None, f"{target.name} exists already"))
+            continue
+        if not dry_run:
+            d.rename(target)
+        out.append(Outcome(d.name, target.name))
+    return out
+
+
+def scripts_at(rev: str, into: Path) -> Path:
+    """``yade_scripts/`` as it was at git revision ``rev``, extracted under ``into``."""
+    root = simulate.ROOT
+    with tempfile.TemporaryFile() as fh:
+        p = subprocess.run(["git", "-C", str(root), "archive", rev, "yade_scripts"], stdout=fh,
+                           stderr=subprocess.PIPE, text=False)
+        if p.returncode != 0:
+            msg = p.stderr.decode(errors="replace").strip().splitlines()
+            raise SoilstudyError(f"cannot read yade_scripts at {rev!r}: {msg[-1] if msg else 'git failed'}")
+        fh.seek(0)
+        with tarfile.open(fileobj=fh) as tar:
+            tar.extractall(into, filter="data")
+    return into / "yade_scripts"
