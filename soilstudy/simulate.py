@@ -118,7 +118,7 @@ FIDELITY = {
                   "geometry": {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6, "length_m": 0.3,
                                "scraper_length_m": 1.4, "scraper_height_m": 0.6, "scraper_radius_m": 0.4,
                                "scraper_depth_m": 0.3, "scraper_inclination_deg": 45.0,
-                               "speed_m_s": 5 / 3.6, "stations": 5}},
+                               "speed_m_s": 5 / 3.6, "stations": 5, "anchored_base": False}},
         # standard: aggregates 3-4.5 cm (16 across the ridge's height, 21 across its top) over
         # 0.6 m of ridge, about 12 000 clumps; 2-3 cm over 1.2 m would be 80 000 clumps and,
         # by the smoke run's cost per clump-step, close to an hour of one core
@@ -126,12 +126,16 @@ FIDELITY = {
                      "geometry": {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6, "length_m": 0.6,
                                   "scraper_length_m": 1.4, "scraper_height_m": 0.6, "scraper_radius_m": 0.4,
                                   "scraper_depth_m": 0.3, "scraper_inclination_deg": 45.0,
-                                  "speed_m_s": 5 / 3.6, "stations": 5}},
+                                  "speed_m_s": 5 / 3.6, "stations": 5, "anchored_base": False}},
     },
 }
 for _t in ("contact", "ridge"):
     FIDELITY[_t].setdefault("standard", FIDELITY[_t]["smoke"])
     FIDELITY[_t].setdefault("fine", FIDELITY[_t]["standard"])
+
+
+# the Hertz-Mindlin soil of the paper: no bonds, no numerical damping (yade_scripts/bonds.py)
+NO_BONDS = {"bond_strength_Pa": 0.0, "numerical_damping": 0.0}
 
 
 def coarse_psd(d_min: float, d_max: float, measured_dir=MEASURED_DIR) -> tuple[list[float], list[float]]:
@@ -204,6 +208,8 @@ def build_params(test: str, fidelity: str = "smoke", seed: int = 0, contact: dic
         "control": {"timestep_safety": f["safety"], "max_sim_time_s": f["max_time"], "settle_speed_m_s": 0.005,
                     "threads": 1, "vtk_dir": None, "vtk_period_s": 0.05},
     }
+    if "bonds" in PARAMS.test_schema(test).SECTIONS:
+        doc["bonds"] = dict(NO_BONDS)
     if test == "shear":
         doc["geometry"]["n_particles"] = 0  # 0: the cell is filled to the measured bulk density
         doc["geometry"]["gap_m"] = 0.9 * sizes[0]  # wide enough that no grain jams in it, too narrow to escape

@@ -11,6 +11,10 @@
    long axis lies at ``scraper_inclination_deg`` to the travel direction, concave side
    towards the ridge, its inner edge ``scraper_depth_m`` inside the ridge's foot; both
    move along x at ``speed_m_s``.
+   With ``bonds.bond_strength_Pa`` > 0 the aggregates are bonded to each other as moulded
+   (``bonds.py``), before the mould goes; with ``geometry.anchored_base`` the aggregates
+   on the ground outside the blades' reach are held still, as the soil the field ridge
+   stands on (the model's ground is steel, on which a bonded ridge slides off whole).
 3. Measurement: the ridge height (highest grain top within one grain of the ridge
    axis) at ``stations`` positions spread over the middle half of the ridge, before the
    blades arrive and after they have passed, and the cross-section (highest grain top in
@@ -25,6 +29,7 @@ import random
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import bonds  # noqa: E402
 import contact  # noqa: E402
 
 
@@ -113,6 +118,9 @@ def run(ns, doc):
     g, c, m = doc["geometry"], doc["control"], doc["material"]
     sc = contact.Scene(ns, doc)
     O = sc.O
+    bonded = bonds.active(doc)
+    if bonded:
+        bonds.bonded_soil(sc)
     top, bottom, height, length = g["top_width_m"], g["bottom_width_m"], g["height_m"], g["length_m"]
     d = m["psd_diameters_m"]
     d_mean = 0.5 * (d[0] + d[-1])
@@ -149,6 +157,8 @@ def run(ns, doc):
                 O.bodies.appendClumped([s1, s2])
                 n_clumps += 1
     sc.engines()
+    bond_ip2 = bonds.install(sc) if bonded else None
+    next(e for e in O.engines if type(e).__name__ == "NewtonIntegrator").damping = doc["bonds"]["numerical_damping"]
     t0 = O.time
     while True:
         contact.advance(O, 100)
@@ -164,6 +174,15 @@ def run(ns, doc):
         if not _inside_trapezoid(p[1], p[2], top, bottom, height, 0.5 * rad):
             O.bodies.erase(b.id, True)
             n_clumps -= 1
+    anchored = 0
+    if g["anchored_base"]:  # the ridge's soil goes on into the ground: its lowest aggregates do not move
+        y_free = bottom / 2 - g["scraper_depth_m"] - d[-1]  # outside the blades' reach
+        for b in O.bodies:
+            if b is not None and b.isClump and b.state.pos[2] < d[-1] and abs(b.state.pos[1]) < y_free:
+                b.state.blockedDOFs = "xyzXYZ"
+                b.state.vel = b.state.angVel = (0, 0, 0)
+                anchored += 1
+    n_bonds = bonds.bond_now(O, bond_ip2) if bonded else 0
     for i in mould_ids:
         O.bodies.erase(i)
     sc.wall_ids = [i for i in sc.wall_ids if O.bodies[i] is not None]
@@ -178,6 +197,7 @@ def run(ns, doc):
     stations = [-length / 4 + length / 2 * k / max(1, g["stations"] - 1) for k in range(g["stations"])]
     band = d[-1]
     before = _heights(O, ns, stations, band)
+    bonds_before = bonds.intact(O) if bonded else 0
     sec_before = _section(O, ns, 0.0, band, bottom)
     # blades: leading points just behind the ridge, both sides, moving +x over the whole ridge
     reach = g["scraper_length_m"] * math.cos(math.radians(g["scraper_inclination_deg"]))
@@ -210,6 +230,8 @@ def run(ns, doc):
         "height_moulded_m": h_moulded, "height_before_m": mean_before, "height_after_m": mean_after,
         "heights_before_m": before, "heights_after_m": after, "stations_m": stations,
         "clumps": n_clumps, "cut_time_s": t_cut, "timestep_s": sc.dt, "mean_overlap_ratio": ov_mean,
+        "anchored_clumps": anchored, "bonds_made": n_bonds, "bonds_before_scraper": bonds_before,
+        "bonds_at_end": bonds.intact(O) if bonded else 0,
     }
     series = {"section": {"y_m": sec_before[0], "z_before_m": sec_before[1], "z_after_m": sec_after[1]},
               "stations": {"x_m": stations, "before_m": before, "after_m": after}}

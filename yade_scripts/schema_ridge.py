@@ -13,6 +13,11 @@ SECTIONS = {
         "scraper_inclination_deg": ("float", 0.0, 90.0),
         "speed_m_s": ("float", 1e-3, 100.0),
         "stations": ("int", 1, 100),
+        "anchored_base": ("bool", None, None),  # the lowest aggregates beside the blades' paths held still
+    },
+    "bonds": {  # bonds.py; a strength of 0 is the Hertz-Mindlin soil
+        "bond_strength_Pa": ("float", 0.0, 1e9),
+        "numerical_damping": ("float", 0.0, 0.9),
     },
 }
 

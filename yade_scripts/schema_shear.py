@@ -11,6 +11,10 @@ SECTIONS = {
         "stop_after_peak_m": ("float", 0.0, 1.0),  # 0: always shear the whole displacement
         "n_particles": ("int", 0, 10_000_000),  # 0: fill to the measured bulk density
     },
+    "bonds": {  # bonds.py; a strength of 0 is the Hertz-Mindlin soil
+        "bond_strength_Pa": ("float", 0.0, 1e9),
+        "numerical_damping": ("float", 0.0, 0.9),
+    },
 }
 
 

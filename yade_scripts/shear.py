@@ -7,8 +7,9 @@ free top platen. Not YADE's KinemCNLEngine, which is a simple-shear box.
 1. Filling: grains are rained into the ring without friction (the dense state of a
    compacted specimen), trimmed at the ring height (``sample_height_m``), and given the
    particle density at which the specimen has the measured bulk density
-   (rho_p = bulk density / solid fraction); then their real friction is switched on. This packing
-   is kept in memory and every vertical stress starts from it.
+   (rho_p = bulk density / solid fraction); then their real friction is switched on. With
+   ``bonds.bond_strength_Pa`` > 0 the grains in contact are then bonded (``bonds.py``). This
+   packing is kept in memory and every vertical stress starts from it.
 2. Consolidation: the platen, free to move vertically, carries sigma x area
    (a ForceEngine); it has settled when its speed is below 1 % of the shear speed.
 3. Shearing: the upper ring and the platen move horizontally at ``shear_velocity_m_s``;
@@ -35,6 +36,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import bonds  # noqa: E402
 import contact  # noqa: E402
 
 RAMP_S = 0.02  # s over which the vertical load is applied
@@ -92,6 +94,9 @@ def run(ns, doc):
     g, c, m = doc["geometry"], doc["control"], doc["material"]
     sc = contact.Scene(ns, doc)
     O = sc.O
+    bonded = bonds.active(doc)
+    if bonded:
+        bonds.bonded_soil(sc)
     R, H, gap = g["box_diameter_m"] / 2, g["sample_height_m"], g["gap_m"]
     area = math.pi * R * R
     d = m["psd_diameters_m"]
@@ -130,9 +135,12 @@ def run(ns, doc):
         raise RuntimeError(f"the fill region holds only {vol:.3e} of {v_need:.3e} m3 of grains")
     ids = O.bodies.append([utils.sphere(cen, rad, material=sc.soil) for cen, rad in chosen])
     sc.engines()
+    bond_ip2 = bonds.install(sc) if bonded else None
     ip2 = O.engines[2].physDispatcher.functors[0]
     ip2_friction = ip2.frictAngle
     ip2.frictAngle = sc.pair(0.0, 0.0, 0.0)  # frictionless filling: a dense sample
+    if bonded:
+        bond_ip2.frictAngle = ip2.frictAngle
     newton = O.engines[-1]
     newton.gravity = (0, 0, -10 * 9.81)  # filling under 10 g: the same packing, sooner
     # and with Cundall's local damping (the specimen's preparation is not the contact law being
@@ -145,7 +153,7 @@ def run(ns, doc):
         if (O.time - t0 > 0.01 and vmax < 0.1) or O.time - t0 > 0.3:
             break
     newton.gravity = (0, 0, -9.81)
-    newton.damping = 0.0
+    newton.damping = doc["bonds"]["numerical_damping"]
     if g["n_particles"] == 0:
         for i in list(ids):
             b = O.bodies[i]
@@ -164,6 +172,8 @@ def run(ns, doc):
         b.state.inertia = (0.4 * b.state.mass * r * r,) * 3
     mass = rho_p * vol
     ip2.frictAngle = ip2_friction
+    if bonded:
+        bond_ip2.frictAngle = ip2_friction
     tan_ss, tan_st = doc["contact"]["friction_soil"], doc["contact"]["friction_steel"]
     spheres = set(ids)
     for i in O.interactions:
@@ -171,6 +181,7 @@ def run(ns, doc):
             both = i.id1 in spheres and i.id2 in spheres
             smooth = any(O.bodies[k].material.id == sc.smooth for k in (i.id1, i.id2))
             i.phys.tangensOfFrictionAngle = tan_ss if both else (0.0 if smooth else tan_st)
+    n_bonds = bonds.bond_now(O, bond_ip2) if bonded else 0  # the specimen as cut: a bonded soil
     z_top = max(O.bodies[i].state.pos[2] + O.bodies[i].shape.radius for i in ids)
     platen = utils.wall((0, 0, z_top + 0.1 * d[0]), axis=2, sense=-1, material=sc.steel)
     pid = O.bodies.append(platen)
@@ -297,7 +308,7 @@ def run(ns, doc):
                         "displacement_sheared_m": xs[-1], "stopped_after_peak": stopped,
                         "mean_normal_stress_kPa": sig_mean, "plane_normal_stress_kPa": sig_plane, "dilation_at_end_m": dzs[-1],
                         "inertial_number": inertial, "max_overlap_ratio": ov,
-                        "mean_overlap_ratio": ov_mean})
+                        "mean_overlap_ratio": ov_mean, "bonds_at_end": bonds.intact(O) if bonded else 0})
         series[f"load{int(sigma_kPa)}"] = {"displacement_m": xs, "shear_stress_kPa": taus_plane,
                                            "apparatus_shear_stress_kPa": taus,
                                            "normal_stress_kPa": sigs, "plane_normal_stress_kPa": sigs_plane,
@@ -305,7 +316,7 @@ def run(ns, doc):
     metrics = {
         "loads": results, "particles": len(ids), "sample_mass_kg": mass, "solid_fraction": solid_fraction,
         "particle_density_kg_m3": rho_p, "bulk_density_kg_m3": mass / (area * H),
-        "filled_height_m": filled_height, "timestep_s": sc.dt,
+        "filled_height_m": filled_height, "timestep_s": sc.dt, "bonds_made": n_bonds,
         "normal_stress_kPa": [r["normal_stress_kPa"] for r in results],
         "peak_shear_stress_kPa": [r["peak_shear_stress_kPa"] for r in results],
         "apparatus_peak_shear_stress_kPa": [r["apparatus_peak_shear_stress_kPa"] for r in results],

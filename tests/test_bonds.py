@@ -1,0 +1,63 @@
+"""Bonded soil (yade_scripts/bonds.py): the extension that gives the model a cohesion with a reach."""
+
+import shutil
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+from soilstudy import mohr_coulomb, simulate
+
+yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
+                          reason="Debian's yade package is not installed (make test installs it)")
+BONDED = {"bond_strength_Pa": 1e5, "numerical_damping": 0.2}
+
+
+def _pair(test, overrides, tmp_path):
+    """The same seed without bonds and with them, side by side."""
+    docs = [simulate.build_params(test, "smoke", 1), simulate.build_params(test, "smoke", 1, overrides=overrides)]
+    with ThreadPoolExecutor(max_workers=2) as ex:
+        out = list(ex.map(lambda kd: simulate.run(test, kd[1], timeout=900, run_dir=tmp_path / str(kd[0])),
+                          enumerate(docs)))
+    for r in out:
+        assert r.ok, f"{test} failed: {r.reason} (log {r.log})"
+    return out
+
+
+def test_only_the_ridge_and_the_shear_test_have_bonds_and_none_by_default():
+    for test in ("ridge", "shear"):
+        assert simulate.build_params(test, "smoke", 1)["bonds"] == {"bond_strength_Pa": 0.0, "numerical_damping": 0.0}
+        with pytest.raises(simulate.ParameterError, match="bonds.bond_strength_Pa = -1.0 is below"):
+            simulate.build_params(test, "smoke", 1, overrides={"bond_strength_Pa": -1.0})
+    doc = simulate.build_params("repose", "smoke", 1)
+    assert "bonds" not in doc
+    doc["bonds"] = dict(simulate.NO_BONDS)
+    with pytest.raises(simulate.ParameterError, match="unknown top-level key"):
+        simulate.validate(doc)
+
+
+@pytest.mark.yade
+@yade
+def test_bonds_hold_up_the_ridge_that_hertz_mindlin_lets_slump(tmp_path):
+    free, bonded = _pair("ridge", {**BONDED, "anchored_base": True}, tmp_path)
+    h = free.params["geometry"]["height_m"]
+    assert free.metrics["height_before_m"] < 0.6 * h  # the cohesionless ridge slumps before the scraper comes
+    assert free.metrics["bonds_made"] == 0 and free.metrics["anchored_clumps"] == 0
+    m = bonded.metrics
+    assert m["height_before_m"] > 0.9 * h
+    assert m["bonds_made"] > m["clumps"]  # about two bonds per aggregate at least
+    assert m["anchored_clumps"] > 0
+    assert m["bonds_at_end"] < m["bonds_before_scraper"] <= m["bonds_made"]  # the blades break bonds
+
+
+@pytest.mark.yade
+@yade
+def test_bonds_give_the_shear_specimen_a_cohesion(tmp_path):
+    free, bonded = _pair("shear", BONDED, tmp_path)
+    fits = [mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"]) for r in (free, bonded)]
+    assert all(b > f for f, b in zip(free.metrics["peak_shear_stress_kPa"], bonded.metrics["peak_shear_stress_kPa"],
+                                     strict=True))
+    assert fits[1].cohesion_kPa - fits[0].cohesion_kPa > 30
+    m = bonded.metrics
+    assert m["bonds_made"] > 0 and free.metrics["bonds_made"] == 0
+    assert all(ld["bonds_at_end"] < m["bonds_made"] for ld in m["loads"])  # shearing breaks bonds
