@@ -276,7 +276,54 @@ def _path_and_surface(res, out, fig, tg) -> list[str]:
                 L += ["", f"![ridge]({p.relative_to(out)})"]
         else:
             L += [f"The ridge run failed: {rd['reason']}"]
+    if res.extension:
+        L += _extension_block(res, out, fig)
     return L
+
+
+def _extension_block(res, out: Path, fig: Path) -> list[str]:
+    """Section 7: the bonded soil's calibration on the cohesion and its ridge beside the Hertz-Mindlin one."""
+    ex = res.extension
+    L = ["", "## 7. Extension: a bonded soil", "",
+         "The Hertz-Mindlin model has no cohesion with a reach (its adhesion acts only while grains overlap). "
+         "The extension bonds the grains in contact with brittle bonds of strength sigma_b (`yade_scripts/bonds.py`, "
+         f"numerical damping {ex['numerical_damping']:g}). Bonded direct-shear runs at the optimum (seeds "
+         f"{', '.join(str(s) for s in ex['seeds'])} at every strength) give the cohesion against sigma_b; the "
+         f"least-squares line is solved for the lab's {ex['target_cohesion_kPa']:.2f} kPa.", "",
+         md_table(res.tables["extension_shear"].drop(columns=["reason"]).round(4)), ""]
+    if "calibration_failed" in ex:
+        return L + [f"No bond strength calibrated: {ex['calibration_failed']}.", ""]
+    c = ex["calibration"]
+    L += [f"c = {c['intercept_kPa']:.2f} kPa + {1e3 * c['slope_kPa_per_Pa']:.4f} sigma_b / kPa (R² {c['r2']:.3f}, "
+          f"{c['n']} runs): **sigma_b = {c['strength_Pa']:.4g} Pa** (se {c['strength_se_Pa']:.2g} Pa), "
+          + ("inside the strengths simulated." if c["interpolated"] else
+             "**outside the strengths simulated** (extrapolated: widen bond_strengths_Pa)."), ""]
+    rb = ex.get("ridge")
+    if not rb:
+        return L
+    if rb["status"] != "ok":
+        return L + [f"The bonded ridge run failed: {rb['reason']}", ""]
+    rows = []
+    if res.ridge.get("status") == "ok":
+        rows.append(("Hertz-Mindlin (the paper's model)", res.ridge))
+    rows.append((f"bonded, sigma_b = {c['strength_Pa']:.3g} Pa" + (", anchored base" if ex["anchored_base"] else ""),
+                 rb))
+    L += [f"Ridge and scraper, seed {rb['seed']}" + (" for both models" if len(rows) > 1 else "") + ":", "",
+          "| model | moulded (m) | before the scraper (m) | after (m) | field after (m) | error |",
+          "|---|---|---|---|---|---|"]
+    L += [f"| {name} | {r['height_moulded_m']:.3f} | {r['height_before_m']:.3f} | {r['height_after_m']:.3f} | "
+          f"{rb['measured_m']:.3f} | {r['relative_error_pct']:.1f} % |" for name, r in rows]
+    L += ["", f"Bonds: {rb['bonds_made']} made in the mould, {rb['bonds_before_scraper']} intact before the scraper, "
+          f"{rb['bonds_at_end']} at the end; {rb['anchored_clumps']} aggregates anchored."]
+    if len(rows) > 1:
+        gain = res.ridge["relative_error_pct"] - rb["relative_error_pct"]
+        L += ["", f"Error of the remaining height: {res.ridge['relative_error_pct']:.1f} % with the Hertz-Mindlin soil, "
+              f"{rb['relative_error_pct']:.1f} % bonded ({gain:+.1f} points)."]
+    sec = out / rb["run_dir"] / "result.section.csv"
+    if sec.exists():
+        p = plots.ridge_section(sec, fig / "ridge_section_bonded.png")
+        L += ["", f"![bonded ridge]({p.relative_to(out)})"]
+    return L + [""]
 
 
 def _write_study(res, out: Path, L: list[str]) -> Path:
@@ -301,7 +348,7 @@ def _write_study(res, out: Path, L: list[str]) -> Path:
         "optimum": o.natural if o else None, "desirability": o.D if o else None, "optimum_on_edge": on_edge(o),
         "predictions": o.predictions if o else None,
         "paper_index_optimum": res.paper_optimum.natural if res.paper_optimum else None,
-        "confirmation": res.confirmation, "ridge": res.ridge,
+        "confirmation": res.confirmation, "ridge": res.ridge, "extension": res.extension,
         "missing": res.missing, "notes": res.notes, "timings_s": res.timings, "runs": res.runner_stats,
     }
     from soilstudy.jsonio import jsonable

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from soilstudy import desirability, doe, measured, mohr_coulomb, rsm, screening, simulate
+from soilstudy import desirability, doe, extension, measured, mohr_coulomb, rsm, screening, simulate
 from soilstudy.errors import ConfigError, SoilstudyError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -50,9 +50,10 @@ SECTIONS = {
     "goals": set(RESPONSES),
     "confirmation": {"seeds", "ridge"},
     "overrides": {"repose", "shear", "ridge"},  # optional: parameter overrides per test
+    "extension": None,  # optional: the bonded soil (soilstudy.extension), checked there
 }
-OPTIONAL = {"overrides"}
-STAGES = ("screening", "path", "surface", "confirmation", "ridge")
+OPTIONAL = {"overrides", "extension"}
+STAGES = ("screening", "path", "surface", "confirmation", "ridge", "extension")
 
 
 @dataclass
@@ -77,7 +78,8 @@ class StudyConfig:
     confirm_seeds: int
     ridge: bool
     overrides: dict = field(default_factory=dict)
-    stop_after: str = "ridge"
+    extension: extension.ExtensionConfig | None = None
+    stop_after: str = "extension"
     targets: dict = field(default_factory=dict)
 
 
@@ -176,7 +178,9 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
         raise ConfigError(f"{path}: [surface] region must be 'cube' or 'sphere'")
     if not 0 < cfg.path_step <= 2:
         raise ConfigError(f"{path}: [path] step must lie in (0, 2] coded units")
-    cfg.stop_after = st.get("stop_after", "ridge")
+    if "extension" in raw:
+        cfg.extension = extension.parse(raw["extension"], str(path))
+    cfg.stop_after = st.get("stop_after", "extension")
     if cfg.stop_after not in STAGES:
         raise ConfigError(f"{path}: [study] stop_after must be one of {', '.join(STAGES)}")
     cfg.overrides = {t: dict(v) for t, v in raw.get("overrides", {}).items()}
@@ -283,14 +287,15 @@ class Runner:
         tmp.write_text(json.dumps(self.starts, indent=1))
         os.replace(tmp, self.starts_file)
 
-    def doc(self, test: str, contact: dict, seed: int) -> dict:
+    def doc(self, test: str, contact: dict, seed: int, extra: dict | None = None) -> dict:
+        """The document of one run: the study's fidelity, its overrides for ``test``, then ``extra``."""
         c = dict(contact)
         if "restitution_soil" in c:
             c["restitution_soil_tangential"] = c["restitution_soil"]
         if c.get("surface_energy_J_m2", 0) > 0:
             c["adhesion"] = True
         return simulate.build_params(test, self.cfg.fidelity, seed, contact=c, measured_dir=self.cfg.measured_dir,
-                                     overrides=self.cfg.overrides.get(test))
+                                     overrides={**self.cfg.overrides.get(test, {}), **(extra or {})})
 
     def _run_dir(self, doc) -> Path:
         return self.runs_dir / f"{doc['test']}-{simulate.params_hash(doc)}"
@@ -444,6 +449,7 @@ class StudyResult:
     paper_optimum: desirability.Optimum | None = None
     confirmation: dict = field(default_factory=dict)
     ridge: dict = field(default_factory=dict)
+    extension: dict = field(default_factory=dict)
     missing: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
@@ -635,20 +641,30 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
             "predicted": float(pi["mean"]), "pi_lower": float(pi["pi_lower"]), "pi_upper": float(pi["pi_upper"]),
         }
     # 5. verification on the ridge
-    if cfg.ridge and cfg.stop_after == "ridge":
+    ridge_seed = None
+    if cfg.ridge and cfg.stop_after in ("ridge", "extension"):
         stage("ridge")
         runner.progress.start("ridge", 1)
-        rdoc = runner.doc("ridge", opt_contact, next_seed())
+        ridge_seed = next_seed()
+        rdoc = runner.doc("ridge", opt_contact, ridge_seed)
         rr = runner._execute([rdoc], "ridge")[0]
         runner.note_warnings("ridge", "optimum", "ridge", rr)
         ridge_data = measured.load_ridge(cfg.measured_dir)
-        res.ridge = {"status": rr.status, "reason": rr.reason, "measured_m": ridge_data["remaining_height"],
+        res.ridge = {"status": rr.status, "reason": rr.reason, "seed": ridge_seed, "measured_m": ridge_data["remaining_height"],
                      **({k: rr.metrics[k] for k in ("height_moulded_m", "height_before_m", "height_after_m")}
                         if rr.ok else {}),
                      "run_dir": os.path.relpath(rr.run_dir, folder) if rr.run_dir else None}  # the folder can move
         if rr.ok:
             res.ridge["relative_error_pct"] = 100 * abs(rr.metrics["height_after_m"] - ridge_data["remaining_height"]) \
                 / ridge_data["remaining_height"]
+    # 6. the model's extension: a bonded soil, calibrated on the lab's cohesion, verified on the ridge
+    if cfg.extension is not None and cfg.stop_after == "extension":
+        stage("extension")
+        res.extension, res.tables["extension_shear"] = extension.run(
+            cfg.extension, runner, opt_contact, next_seed, ridge_seed, cfg.targets["cohesion_kPa"],
+            measured.load_ridge(cfg.measured_dir)["remaining_height"])
+        if res.extension.get("ridge", {}).get("run_dir"):
+            res.extension["ridge"]["run_dir"] = os.path.relpath(res.extension["ridge"]["run_dir"], folder)
     return _finish(res, runner)
 
 

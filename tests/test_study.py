@@ -51,6 +51,9 @@ def _variant(tmp_path, edit, name="cfg.toml"):
     (lambda t: t.replace('fidelity = "smoke"', 'fidelity = "ultra"'), "fidelity"),
     (lambda t: t.replace("max_factors = 3", "max_factors = 0"), "max_factors must be at least 1"),
     (lambda t: t.replace("max_factors = 3\n", ""), "'max_factors' is missing"),
+    (lambda t: t.replace("bond_strengths_Pa = [3e4, 1e5]", "bond_strengths_Pa = [1e5, 3e4]"), "ascending"),
+    (lambda t: t.replace("numerical_damping = 0.2", "numerical_damping = 2"), r"numerical_damping must lie in \[0, 0.9\]"),
+    (lambda t: t.replace("anchored_base = true\n", ""), r"\[extension\]: missing key\(s\) anchored_base"),
 ])
 def test_bad_config_fails_before_any_run(tmp_path, edit, msg):
     p = _variant(tmp_path, edit)
@@ -145,8 +148,14 @@ def test_whole_chain_at_smoke(chain):
         assert c["n"] == 1 and c["mean"] is not None
     assert 0 < s["confirmation"]["repose_angle_deg"]["mean"] < 90
     assert s["ridge"]["status"] == "ok" and 0 < s["ridge"]["height_after_m"] < 1
+    ex = s["extension"]  # the bonded soil: two strengths, one seed, then the ridge on the ridge's seed
+    assert len(res.tables["extension_shear"]) == 2 and (folder / "extension_shear.csv").exists()
+    assert "calibration" in ex or "calibration_failed" in ex
+    if "ridge" in ex:
+        assert ex["ridge"]["seed"] == s["ridge"]["seed"]
     text = (folder / "report.md").read_text()
-    for heading in ("Plackett-Burman", "Path", "Response surfaces", "Optimum", "Confirmation", "ridge"):
+    for heading in ("Plackett-Burman", "Path", "Response surfaces", "Optimum", "Confirmation", "ridge",
+                    "Extension: a bonded soil"):
         assert heading in text
 
 

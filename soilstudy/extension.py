@@ -1,0 +1,136 @@
+"""The model's extension: a bonded soil, calibrated on the lab's cohesion, verified on the ridge.
+
+The Hertz-Mindlin model the paper calibrates has no cohesion with a reach (its adhesion acts
+only while grains overlap), so its ridge slumps before the scraper comes. The extension
+(``yade_scripts/bonds.py``) bonds the grains in contact with a brittle bond of strength
+sigma_b (a stress). Its one new parameter is found without the ridge: bonded direct-shear
+runs at the calibrated optimum, at several sigma_b (the same seeds at every strength, so
+that the strengths are compared on the same specimens), give the cohesion c(sigma_b);
+a straight line through them, c = a + b sigma_b (least squares), is solved for the lab's
+cohesion. The ridge is then simulated with that sigma_b, on the same seed as the
+Hertz-Mindlin ridge, and the two remaining heights are set against the field's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+import statsmodels.api as sm
+
+from soilstudy import mohr_coulomb
+from soilstudy.errors import ConfigError
+
+KEYS = {"bond_strengths_Pa", "seeds", "numerical_damping", "anchored_base"}
+
+
+@dataclass
+class ExtensionConfig:
+    bond_strengths_Pa: list[float]
+    seeds: int
+    numerical_damping: float
+    anchored_base: bool
+
+
+def parse(table: dict, where: str) -> ExtensionConfig:
+    """The [extension] section of a study config; a ConfigError names the key to fix."""
+    unknown, missing = set(table) - KEYS, KEYS - set(table)
+    if unknown or missing:
+        raise ConfigError(f"{where} [extension]: " + "; ".join(
+            ([f"unknown key(s) {', '.join(sorted(unknown))}"] if unknown else [])
+            + ([f"missing key(s) {', '.join(sorted(missing))}"] if missing else [])))
+    s = table["bond_strengths_Pa"]
+    if not isinstance(s, list) or len(s) < 2 or not all(isinstance(v, int | float) and v > 0 for v in s) \
+            or sorted(set(s)) != list(s):
+        raise ConfigError(f"{where} [extension] bond_strengths_Pa must list at least two positive strengths, "
+                          f"ascending, none twice (got {s!r})")
+    if not isinstance(table["seeds"], int) or isinstance(table["seeds"], bool) or table["seeds"] < 1:
+        raise ConfigError(f"{where} [extension] seeds must be a whole number of at least 1")
+    d = table["numerical_damping"]
+    if not isinstance(d, int | float) or isinstance(d, bool) or not 0 <= d <= 0.9:
+        raise ConfigError(f"{where} [extension] numerical_damping must lie in [0, 0.9] (got {d!r})")
+    if not isinstance(table["anchored_base"], bool):
+        raise ConfigError(f"{where} [extension] anchored_base must be true or false")
+    return ExtensionConfig([float(v) for v in s], int(table["seeds"]), float(d), table["anchored_base"])
+
+
+@dataclass
+class Calibration:
+    intercept_kPa: float
+    slope_kPa_per_Pa: float
+    r2: float
+    n: int
+    strength_Pa: float  # the bond strength at which the line meets the lab's cohesion
+    strength_se_Pa: float  # delta method: the line's covariance and the lab cohesion's se
+    interpolated: bool  # inside the strengths simulated
+
+    def summary(self) -> str:
+        where = "inside" if self.interpolated else "OUTSIDE"
+        return (f"c = {self.intercept_kPa:.2f} + {1e3 * self.slope_kPa_per_Pa:.4f} sigma_b/kPa (R2 {self.r2:.3f}, "
+                f"n = {self.n}): sigma_b = {self.strength_Pa:.4g} Pa (se {self.strength_se_Pa:.2g}), {where} "
+                "the strengths simulated")
+
+
+def calibrate(strengths, cohesions, target_kPa: float, target_se_kPa: float = 0.0) -> Calibration:
+    """The bond strength whose cohesion, on the least-squares line c = a + b sigma_b, is ``target_kPa``."""
+    x, y = np.asarray(strengths, float), np.asarray(cohesions, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if len(np.unique(x)) < 2:
+        raise ValueError(f"the cohesion is known at {len(np.unique(x))} bond strength(s); a line needs two")
+    fit = sm.OLS(y, sm.add_constant(x)).fit()
+    a, b = (float(v) for v in fit.params)
+    if not b > 0:
+        raise ValueError(f"the cohesion does not rise with the bond strength (slope {b:.3g} kPa/Pa)")
+    s = (target_kPa - a) / b
+    cov = fit.cov_params() if len(x) > 2 else np.zeros((2, 2))  # two points: a line with no residual
+    var = (cov[0, 0] + s * s * cov[1, 1] + 2 * s * cov[0, 1] + target_se_kPa ** 2) / (b * b)
+    return Calibration(a, b, float(fit.rsquared), int(len(x)), float(s), float(math.sqrt(max(var, 0.0))),
+                       bool(x.min() <= s <= x.max()))
+
+
+def run(ext: ExtensionConfig, runner, contact: dict, next_seed, ridge_seed: int | None, target, ridge_measured_m):
+    """The extension's runs and analysis: (record for the summary, table of the bonded shear runs)."""
+    seeds = [next_seed() for _ in range(ext.seeds)]
+    damping = {"numerical_damping": ext.numerical_damping}
+    cases = [(s, seed) for s in ext.bond_strengths_Pa for seed in seeds]
+    docs = [runner.doc("shear", contact, seed, extra={**damping, "bond_strength_Pa": s}) for s, seed in cases]
+    runner.progress.start("extension", len(docs) + 1)
+    runs = runner._execute(docs, "extension")
+    rows = []
+    for (s, seed), r in zip(cases, runs, strict=True):
+        runner.note_warnings("extension", f"bonds {s:g} Pa", "shear", r)
+        row = {"bond_strength_Pa": s, "seed": seed, "status": r.status, "reason": r.reason,
+               "cohesion_kPa": np.nan, "friction_angle_deg": np.nan, "bonds_made": r.metrics.get("bonds_made")}
+        if r.ok:
+            f = mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"])
+            row.update(cohesion_kPa=f.cohesion_kPa, friction_angle_deg=f.friction_angle_deg)
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    rec = {"bond_strengths_Pa": ext.bond_strengths_Pa, "seeds": seeds, "numerical_damping": ext.numerical_damping,
+           "anchored_base": ext.anchored_base, "target_cohesion_kPa": target.value}
+    try:
+        cal = calibrate(table["bond_strength_Pa"], table["cohesion_kPa"], target.value, target.se)
+    except ValueError as exc:
+        rec["calibration_failed"] = str(exc)
+        return rec, table
+    rec["calibration"] = cal.__dict__
+    if cal.strength_Pa <= 0:
+        rec["calibration_failed"] = (f"the line meets the lab's cohesion at sigma_b = {cal.strength_Pa:.3g} Pa: "
+                                     "the unbonded soil is already as cohesive")
+        return rec, table
+    seed = ridge_seed if ridge_seed is not None else next_seed()
+    rdoc = runner.doc("ridge", contact, seed, extra={**damping, "bond_strength_Pa": cal.strength_Pa,
+                                                     "anchored_base": ext.anchored_base})
+    rr = runner._execute([rdoc], "extension")[0]
+    runner.note_warnings("extension", "bonded ridge", "ridge", rr)
+    rec["ridge"] = {"status": rr.status, "reason": rr.reason, "seed": seed, "measured_m": ridge_measured_m,
+                    "run_dir": rr.run_dir}
+    if rr.ok:
+        m = rr.metrics
+        rec["ridge"].update({k: m[k] for k in ("height_moulded_m", "height_before_m", "height_after_m", "bonds_made",
+                                               "bonds_before_scraper", "bonds_at_end", "anchored_clumps")})
+        rec["ridge"]["relative_error_pct"] = 100 * abs(m["height_after_m"] - ridge_measured_m) / ridge_measured_m
+    return rec, table

@@ -1,0 +1,84 @@
+"""The bonded soil's calibration on the cohesion (soilstudy.extension)."""
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from soilstudy import extension, simulate, study
+from soilstudy.measured import Target
+
+HERE = Path(__file__).resolve().parent
+
+
+def test_a_planted_line_gives_back_its_bond_strength():
+    s = np.array([1e4, 3e4, 1e5, 1e4, 3e4, 1e5])
+    c = 5.0 + 4e-4 * s  # kPa: 4 kPa more cohesion per 10 kPa of bond strength
+    cal = extension.calibrate(s, c, target_kPa=25.0)
+    assert cal.strength_Pa == pytest.approx(5e4, rel=1e-9)
+    assert cal.intercept_kPa == pytest.approx(5.0) and cal.slope_kPa_per_Pa == pytest.approx(4e-4)
+    assert cal.interpolated and cal.strength_se_Pa == pytest.approx(0.0, abs=1e-3)
+    # the lab cohesion's own uncertainty: se(sigma_b) = se(c_lab) / slope when the line is exact
+    assert extension.calibrate(s, c, 25.0, target_se_kPa=2.0).strength_se_Pa == pytest.approx(2.0 / 4e-4)
+    assert not extension.calibrate(s, c, target_kPa=200.0).interpolated  # beyond 1e5 Pa: said so
+
+
+def test_the_calibration_se_is_the_delta_method_of_the_least_squares_line():
+    rng = np.random.default_rng(7)
+    s = np.repeat([1e4, 4e4, 1e5], 4)
+    c = 2.0 + 3e-4 * s + rng.normal(0, 1.5, s.size)
+    cal = extension.calibrate(s, c, target_kPa=20.0, target_se_kPa=1.0)
+    X = np.column_stack([np.ones_like(s), s])  # the line and its covariance, by hand
+    beta, res, *_ = np.linalg.lstsq(X, c, rcond=None)
+    cov = res[0] / (s.size - 2) * np.linalg.inv(X.T @ X)
+    x0 = (20.0 - beta[0]) / beta[1]
+    g = np.array([-1 / beta[1], -x0 / beta[1]])  # d x0 / d (a, b)
+    se = np.sqrt(g @ cov @ g + (1.0 / beta[1]) ** 2)
+    assert cal.strength_Pa == pytest.approx(x0, rel=1e-9)
+    assert cal.strength_se_Pa == pytest.approx(se, rel=1e-6)
+
+
+def test_no_line_no_strength():
+    with pytest.raises(ValueError, match="a line needs two"):
+        extension.calibrate([3e4, 3e4], [10.0, 12.0], 20.0)
+    with pytest.raises(ValueError, match="does not rise"):
+        extension.calibrate([1e4, 1e5], [30.0, 10.0], 20.0)
+    with pytest.raises(ValueError, match="a line needs two"):  # failed runs (NaN) are left out
+        extension.calibrate([1e4, 1e5], [30.0, float("nan")], 20.0)
+
+
+@pytest.mark.yade
+@pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
+                    reason="Debian's yade package is not installed (make test installs it)")
+def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
+    text = (HERE / "data" / "tiny_study.toml").read_text().replace(
+        'measured_dir = "../../data/measured"', f'measured_dir = "{(HERE.parent / "data" / "measured").as_posix()}"')
+    (tmp_path / "cfg.toml").write_text(text)
+    cfg = study.load_config(tmp_path / "cfg.toml")
+    runner = study.Runner(cfg, tmp_path / "study")
+
+    def stage(target_kPa):  # the same seeds each time: the second call finds the shear runs done
+        seeds = iter(range(500, 600))
+        t = Target("cohesion_kPa", target_kPa, 1.0, (target_kPa - 2, target_kPa + 2), "kPa", 4, "test")
+        return extension.run(cfg.extension, runner, study._contact(cfg, {}), lambda: next(seeds), None, t, 0.5695)
+
+    rec, table = stage(-1e6)  # a cohesion no bond strength gives: calibrated, and no ridge
+    assert list(table["bond_strength_Pa"]) == [3e4, 1e5] and (table["status"] == "ok").all()
+    assert table["cohesion_kPa"].is_monotonic_increasing  # the stronger bond, the more cohesion
+    assert (table["bonds_made"] > 0).all()
+    assert "the unbonded soil is already as cohesive" in rec["calibration_failed"] and "ridge" not in rec
+    executed = runner.executed
+    # a cohesion between the two strengths' gives a strength between them, and a bonded ridge that stands
+    rec, table2 = stage(float(table["cohesion_kPa"].mean()))
+    assert runner.executed == executed + 1  # only the ridge ran
+    cal = rec["calibration"]
+    assert cal["n"] == 2 and 3e4 < cal["strength_Pa"] < 1e5 and cal["interpolated"]
+    rb = rec["ridge"]
+    assert rb["status"] == "ok", rb["reason"]
+    assert rb["seed"] == 501  # the ridge had no seed of its own here: the next one
+    doc = json.loads((Path(rb["run_dir"]) / "params.json").read_text())
+    assert doc["bonds"]["bond_strength_Pa"] == pytest.approx(cal["strength_Pa"])
+    assert doc["geometry"]["anchored_base"] is True and doc["bonds"]["numerical_damping"] == 0.2
+    assert rb["height_before_m"] > 0.9 * doc["geometry"]["height_m"]  # bonded, it stands
