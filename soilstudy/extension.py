@@ -20,7 +20,6 @@ import numpy as np
 import pandas as pd
 import statsmodels.api as sm
 
-from soilstudy import mohr_coulomb
 from soilstudy.errors import ConfigError
 
 KEYS = {"bond_strengths_Pa", "seeds", "numerical_damping", "anchored_base"}
@@ -93,21 +92,17 @@ def calibrate(strengths, cohesions, target_kPa: float, target_se_kPa: float = 0.
 
 def run(ext: ExtensionConfig, runner, contact: dict, next_seed, ridge_seed: int | None, target, ridge_measured_m):
     """The extension's runs and analysis: (record for the summary, table of the bonded shear runs)."""
+    from soilstudy.study import Point
+
     seeds = [next_seed() for _ in range(ext.seeds)]
     damping = {"numerical_damping": ext.numerical_damping}
-    cases = [(s, seed) for s in ext.bond_strengths_Pa for seed in seeds]
-    docs = [runner.doc("shear", contact, seed, extra={**damping, "bond_strength_Pa": s}) for s, seed in cases]
-    runner.progress.start("extension", len(docs) + 1)
-    runs = runner._execute(docs, "extension")
-    rows = []
-    for (s, seed), r in zip(cases, runs, strict=True):
-        runner.note_warnings("extension", f"bonds {s:g} Pa", "shear", r)
-        row = {"bond_strength_Pa": s, "seed": seed, "status": r.status, "reason": r.reason,
-               "cohesion_kPa": np.nan, "friction_angle_deg": np.nan, "bonds_made": r.metrics.get("bonds_made")}
-        if r.ok:
-            f = mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"])
-            row.update(cohesion_kPa=f.cohesion_kPa, friction_angle_deg=f.friction_angle_deg)
-        rows.append(row)
+    points = [Point(f"bonds {s:g} Pa", contact, seed, {**damping, "bond_strength_Pa": s})
+              for s in ext.bond_strengths_Pa for seed in seeds]
+    done = runner.evaluate("extension", points, tests=("shear",))  # a failed run is retried once, as elsewhere
+    rows = [{"bond_strength_Pa": pr.point.extra["bond_strength_Pa"], "seed": pr.point.seed,
+             "cohesion_kPa": pr.responses["cohesion_kPa"], "friction_angle_deg": pr.responses["friction_angle_deg"],
+             "bonds_made": pr.runs["shear"].metrics.get("bonds_made"), "missing": "; ".join(pr.missing)}
+            for pr in done]
     table = pd.DataFrame(rows)
     rec = {"bond_strengths_Pa": ext.bond_strengths_Pa, "seeds": seeds, "numerical_damping": ext.numerical_damping,
            "anchored_base": ext.anchored_base, "target_cohesion_kPa": target.value}
@@ -122,6 +117,7 @@ def run(ext: ExtensionConfig, runner, contact: dict, next_seed, ridge_seed: int 
                                      "the unbonded soil is already as cohesive")
         return rec, table
     seed = ridge_seed if ridge_seed is not None else next_seed()
+    runner.progress.start("extension (bonded ridge)", 1)
     rdoc = runner.doc("ridge", contact, seed, extra={**damping, "bond_strength_Pa": cal.strength_Pa,
                                                      "anchored_base": ext.anchored_base})
     rr = runner._execute([rdoc], "extension")[0]

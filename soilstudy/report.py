@@ -290,7 +290,7 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
          f"numerical damping {ex['numerical_damping']:g}). Bonded direct-shear runs at the optimum (seeds "
          f"{', '.join(str(s) for s in ex['seeds'])} at every strength) give the cohesion against sigma_b; the "
          f"least-squares line is solved for the lab's {ex['target_cohesion_kPa']:.2f} kPa.", "",
-         md_table(res.tables["extension_shear"].drop(columns=["reason"]).round(4)), ""]
+         md_table(res.tables["extension_shear"].round(4)), ""]
     if "calibration_failed" in ex:
         return L + [f"No bond strength calibrated: {ex['calibration_failed']}.", ""]
     c = ex["calibration"]

@@ -201,11 +201,12 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
 
 @dataclass
 class Point:
-    """One design point: contact parameters (natural units) and a seed."""
+    """One design point: contact parameters (natural units), a seed, and any other parameters."""
 
     label: str
     contact: dict
     seed: int
+    extra: dict = field(default_factory=dict)  # overrides of the runs' documents (the extension's bonds)
 
 
 @dataclass
@@ -366,7 +367,7 @@ class Runner:
     def evaluate(self, stage: str, points: Sequence[Point], tests=("repose", "shear")) -> list[PointResult]:
         """Responses of each point; a failed run is retried once with another seed."""
         self.progress.start(stage, len(points) * len(tests))
-        docs = [self.doc(t, p.contact, p.seed) for p in points for t in tests]
+        docs = [self.doc(t, p.contact, p.seed, p.extra) for p in points for t in tests]
         results = self._execute(docs, stage)
         by_point = [dict(zip(tests, results[i * len(tests):(i + 1) * len(tests)], strict=True))
                     for i in range(len(points))]
@@ -374,7 +375,7 @@ class Runner:
         attempts = {i: 1 for i in range(len(points))}
         if retry:
             self.progress.start(f"{stage} (retries)", len(retry))
-            rdocs = [self.doc(t, points[i].contact, points[i].seed + 100_000) for i, t in retry]
+            rdocs = [self.doc(t, points[i].contact, points[i].seed + 100_000, points[i].extra) for i, t in retry]
             for (i, t), r in zip(retry, self._execute(rdocs, stage), strict=True):
                 by_point[i][f"{t}_first_failure"] = by_point[i][t]
                 by_point[i][t] = r

@@ -65,7 +65,7 @@ def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
         return extension.run(cfg.extension, runner, study._contact(cfg, {}), lambda: next(seeds), None, t, 0.5695)
 
     rec, table = stage(-1e6)  # a cohesion no bond strength gives: calibrated, and no ridge
-    assert list(table["bond_strength_Pa"]) == [3e4, 1e5] and (table["status"] == "ok").all()
+    assert list(table["bond_strength_Pa"]) == [3e4, 1e5] and (table["missing"] == "").all()
     assert table["cohesion_kPa"].is_monotonic_increasing  # the stronger bond, the more cohesion
     assert (table["bonds_made"] > 0).all()
     assert "the unbonded soil is already as cohesive" in rec["calibration_failed"] and "ridge" not in rec
