@@ -3,12 +3,16 @@
 The Hertz-Mindlin model the paper calibrates has no cohesion with a reach (its adhesion acts
 only while grains overlap), so its ridge slumps before the scraper comes. The extension
 (``yade_scripts/bonds.py``) bonds the grains in contact with a brittle bond of strength
-sigma_b (a stress). Its one new parameter is found without the ridge: bonded direct-shear
-runs at the calibrated optimum, at several sigma_b (the same seeds at every strength, so
-that the strengths are compared on the same specimens), give the cohesion c(sigma_b);
-a straight line through them, c = a + b sigma_b (least squares), is solved for the lab's
-cohesion. The ridge is then simulated with that sigma_b, on the same seed as the
-Hertz-Mindlin ridge, and the two remaining heights are set against the field's.
+sigma_b (a stress). It changes two things at once: the soil-soil contact law (YADE's
+cohesive-frictional contacts are linear, Hertz-Mindlin's are not) and the bonds. The stage
+therefore runs, on the same specimens (the same seeds), three models of the shear test at the
+calibrated optimum: Hertz-Mindlin with the extension's damping, the linear law with bonds that
+hold nothing (``LINEAR_BASELINE_Pa``: every bond breaks at the first shear), and the bonded soil
+at each sigma_b. The difference between the first two is the contact law's share of the cohesion,
+the rest the bonds'. The line c = a + b sigma_b (least squares) runs through the linear baseline
+(at sigma_b = 0) and the bonded runs, and is solved for the lab's cohesion. The ridge is then
+simulated with that sigma_b, on the same seed as the Hertz-Mindlin ridge, and the two remaining
+heights are set against the field's.
 """
 
 from __future__ import annotations
@@ -23,6 +27,10 @@ import statsmodels.api as sm
 from soilstudy.errors import ConfigError
 
 KEYS = {"bond_strengths_Pa", "seeds", "numerical_damping", "anchored_base"}
+# A bond strength that holds nothing (1e-12 N on a 1 mm radius): the bonded model's linear contact
+# law with every bond broken by the first shear. A strength of 0 would mean Hertz-Mindlin.
+LINEAR_BASELINE_Pa = 1e-6
+MODELS = ("hertz_mindlin", "linear", "bonded")  # the rows of the stage's table, in this order
 
 
 @dataclass
@@ -35,16 +43,20 @@ class ExtensionConfig:
 
 def parse(table: dict, where: str) -> ExtensionConfig:
     """The [extension] section of a study config; a ConfigError names the key to fix."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: [extension] must be a table of {', '.join(sorted(KEYS))} "
+                          f"(got {type(table).__name__} {table!r})")
     unknown, missing = set(table) - KEYS, KEYS - set(table)
     if unknown or missing:
         raise ConfigError(f"{where} [extension]: " + "; ".join(
             ([f"unknown key(s) {', '.join(sorted(unknown))}"] if unknown else [])
             + ([f"missing key(s) {', '.join(sorted(missing))}"] if missing else [])))
     s = table["bond_strengths_Pa"]
-    if not isinstance(s, list) or len(s) < 2 or not all(isinstance(v, int | float) and v > 0 for v in s) \
+    if not isinstance(s, list) or len(s) < 1 or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                                                                 and v > 1e3 * LINEAR_BASELINE_Pa for v in s) \
             or sorted(set(s)) != list(s):
-        raise ConfigError(f"{where} [extension] bond_strengths_Pa must list at least two positive strengths, "
-                          f"ascending, none twice (got {s!r})")
+        raise ConfigError(f"{where} [extension] bond_strengths_Pa must list at least one strength above "
+                          f"{1e3 * LINEAR_BASELINE_Pa:g} Pa, ascending, none twice (got {s!r})")
     if not isinstance(table["seeds"], int) or isinstance(table["seeds"], bool) or table["seeds"] < 1:
         raise ConfigError(f"{where} [extension] seeds must be a whole number of at least 1")
     d = table["numerical_damping"]
@@ -90,31 +102,59 @@ def calibrate(strengths, cohesions, target_kPa: float, target_se_kPa: float = 0.
                        bool(x.min() <= s <= x.max()))
 
 
+def _paired(table: pd.DataFrame, model: str, strength: float, base: pd.Series | None) -> dict:
+    """Mean and sd over the seeds of one model's cohesion, and of its difference from ``base`` (by seed)."""
+    rows = table[(table["model"] == model) & (table["bond_strength_Pa"] == strength)].set_index("seed")
+    c = rows["cohesion_kPa"].dropna()
+    d = (c - base.reindex(c.index)).dropna() if base is not None else c.iloc[:0]
+    return {"model": model, "bond_strength_Pa": strength, "n": int(len(c)),
+            "cohesion_mean_kPa": float(c.mean()) if len(c) else None,
+            "cohesion_sd_kPa": float(c.std(ddof=1)) if len(c) > 1 else None,
+            "minus_reference_mean_kPa": float(d.mean()) if len(d) else None,
+            "minus_reference_sd_kPa": float(d.std(ddof=1)) if len(d) > 1 else None}
+
+
+def shares(table: pd.DataFrame) -> list[dict]:
+    """The cohesion of each model, with the contact law's share (linear minus Hertz-Mindlin, seed by seed)
+    and each strength's bonds' share (bonded minus linear, seed by seed)."""
+    by_seed = {m: table[table["model"] == m].set_index("seed")["cohesion_kPa"] for m in ("hertz_mindlin", "linear")}
+    out = [_paired(table, "hertz_mindlin", 0.0, None),
+           _paired(table, "linear", LINEAR_BASELINE_Pa, by_seed["hertz_mindlin"])]
+    strengths = sorted(table.loc[table["model"] == "bonded", "bond_strength_Pa"].unique())
+    return out + [_paired(table, "bonded", float(s), by_seed["linear"]) for s in strengths]
+
+
 def run(ext: ExtensionConfig, runner, contact: dict, next_seed, ridge_seed: int | None, target, ridge_measured_m):
-    """The extension's runs and analysis: (record for the summary, table of the bonded shear runs)."""
+    """The extension's runs and analysis: (record for the summary, table of the shear runs)."""
     from soilstudy.study import Point
 
     seeds = [next_seed() for _ in range(ext.seeds)]
     damping = {"numerical_damping": ext.numerical_damping}
-    points = [Point(f"bonds {s:g} Pa", contact, seed, {**damping, "bond_strength_Pa": s})
-              for s in ext.bond_strengths_Pa for seed in seeds]
+    models = [("hertz_mindlin", "Hertz-Mindlin", 0.0), ("linear", "linear law, no bonds", LINEAR_BASELINE_Pa)] + \
+        [("bonded", f"bonds {s:g} Pa", s) for s in ext.bond_strengths_Pa]
+    points = [Point(label, contact, seed, {**damping, "bond_strength_Pa": s}) for _, label, s in models for seed in seeds]
     done = runner.evaluate("extension", points, tests=("shear",))  # a failed run is retried once, as elsewhere
-    rows = [{"bond_strength_Pa": pr.point.extra["bond_strength_Pa"], "seed": pr.point.seed,
-             "cohesion_kPa": pr.responses["cohesion_kPa"], "friction_angle_deg": pr.responses["friction_angle_deg"],
+    kind = {label: m for m, label, _ in models}
+    rows = [{"model": kind[pr.point.label], "bond_strength_Pa": pr.point.extra["bond_strength_Pa"],
+             "seed": pr.point.seed, "cohesion_kPa": pr.responses["cohesion_kPa"],
+             "friction_angle_deg": pr.responses["friction_angle_deg"],
              "bonds_made": pr.runs["shear"].metrics.get("bonds_made"), "missing": "; ".join(pr.missing)}
             for pr in done]
     table = pd.DataFrame(rows)
     rec = {"bond_strengths_Pa": ext.bond_strengths_Pa, "seeds": seeds, "numerical_damping": ext.numerical_damping,
-           "anchored_base": ext.anchored_base, "target_cohesion_kPa": target.value}
+           "anchored_base": ext.anchored_base, "target_cohesion_kPa": target.value,
+           "target_cohesion_se_kPa": target.se, "linear_baseline_Pa": LINEAR_BASELINE_Pa, "shares": shares(table)}
+    on_line = table[table["model"] != "hertz_mindlin"]
     try:
-        cal = calibrate(table["bond_strength_Pa"], table["cohesion_kPa"], target.value, target.se)
+        cal = calibrate(on_line["bond_strength_Pa"].where(on_line["model"] == "bonded", 0.0),
+                        on_line["cohesion_kPa"], target.value, target.se)
     except ValueError as exc:
         rec["calibration_failed"] = str(exc)
         return rec, table
     rec["calibration"] = cal.__dict__
     if cal.strength_Pa <= 0:
         rec["calibration_failed"] = (f"the line meets the lab's cohesion at sigma_b = {cal.strength_Pa:.3g} Pa: "
-                                     "the unbonded soil is already as cohesive")
+                                     "the soil without bonds is already as cohesive")
         return rec, table
     seed = ridge_seed if ridge_seed is not None else next_seed()
     runner.progress.start("extension (bonded ridge)", 1)

@@ -167,6 +167,29 @@ def ridge_section(series_csv, path) -> Path:
     return _save(fig, path)
 
 
+def bond_calibration(table, calibration: dict | None, target_kPa: float, target_se_kPa: float, path) -> Path:
+    """Cohesion of the extension's shear runs against the bond strength: the linear-law runs at 0,
+    the bonded ones, the least-squares line, the Hertz-Mindlin runs beside the axis and the lab's
+    cohesion with its 95 % band (2 se)."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    on_line = table[table["model"] != "hertz_mindlin"]
+    x = np.where(on_line["model"] == "bonded", on_line["bond_strength_Pa"], 0.0) / 1e3
+    ax.plot(x, on_line["cohesion_kPa"], "o", label="bonded (linear law at 0)")
+    hm = table[table["model"] == "hertz_mindlin"]
+    xmax = max(float(np.nanmax(x)), 1e-9)
+    ax.plot(np.full(len(hm), -0.04 * xmax), hm["cohesion_kPa"], "s", color="grey", label="Hertz-Mindlin")
+    ax.axhspan(target_kPa - 2 * target_se_kPa, target_kPa + 2 * target_se_kPa, color="tab:green", alpha=0.15)
+    ax.axhline(target_kPa, color="tab:green", lw=1, label=f"lab {target_kPa:.1f} kPa")
+    if calibration:
+        xs = np.linspace(0, max(xmax, calibration["strength_Pa"] / 1e3), 50)
+        ax.plot(xs, calibration["intercept_kPa"] + 1e3 * calibration["slope_kPa_per_Pa"] * xs, "-", color="tab:blue",
+                lw=1, label=f"line: sigma_b = {calibration['strength_Pa'] / 1e3:.4g} kPa")
+    ax.set_xlabel("bond strength sigma_b (kPa)")
+    ax.set_ylabel("cohesion, Mohr-Coulomb intercept (kPa)")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
 def simulation_figures(res, out_dir) -> list[Path]:
     out_dir = Path(out_dir)
     test = res.params["test"]

@@ -50,7 +50,8 @@ def rekey(runs_dir: Path, old_scripts: Path, dry_run: bool = False) -> list[Outc
         if not (d / "result.json").exists():
             out.append(Outcome(d.name, None, "unfinished (no result.json)"))
             continue
-        if d.name == f"{test}-{simulate.params_hash(doc)}":
+        new_key = f"{test}-{simulate.params_hash(doc)}"
+        if d.name == new_key:
             out.append(Outcome(d.name, None, "already keyed under the current scripts"))
             continue
         try:
@@ -71,7 +72,7 @@ def rekey(runs_dir: Path, old_scripts: Path, dry_run: bool = False) -> list[Outc
         except simulate.ParameterError as exc:
             out.append(Outcome(d.name, None, f"its document no longer validates: {exc}"))
             continue
-        target = d.with_name(f"{test}-{simulate.params_hash(doc)}")
+        target = d.with_name(new_key)
         if target.exists():
             out.append(Outcome(d.name, None, f"{target.name} exists already"))
             continue

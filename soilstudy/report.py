@@ -287,10 +287,32 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
     L = ["", "## 7. Extension: a bonded soil", "",
          "The Hertz-Mindlin model has no cohesion with a reach (its adhesion acts only while grains overlap). "
          "The extension bonds the grains in contact with brittle bonds of strength sigma_b (`yade_scripts/bonds.py`, "
-         f"numerical damping {ex['numerical_damping']:g}). Bonded direct-shear runs at the optimum (seeds "
-         f"{', '.join(str(s) for s in ex['seeds'])} at every strength) give the cohesion against sigma_b; the "
-         f"least-squares line is solved for the lab's {ex['target_cohesion_kPa']:.2f} kPa.", "",
+         f"numerical damping {ex['numerical_damping']:g}); its soil-soil contacts are YADE's cohesive-frictional "
+         "ones, which are linear. To tell the contact law's share of the cohesion from the bonds', the shear test at "
+         f"the optimum is run on the same specimens (seeds {', '.join(str(s) for s in ex['seeds'])}) three ways: "
+         "Hertz-Mindlin with the same damping, the linear law with bonds that hold nothing "
+         f"(sigma_b = {ex['linear_baseline_Pa']:g} Pa, every bond broken by the first shear) and bonded at each "
+         "strength. The least-squares line through the linear runs (at sigma_b = 0) and the bonded ones is solved "
+         f"for the lab's {ex['target_cohesion_kPa']:.2f} kPa.", "",
          md_table(res.tables["extension_shear"].round(4)), ""]
+    if ex.get("shares"):
+        name = {"hertz_mindlin": "Hertz-Mindlin", "linear": "linear law, no bonds", "bonded": "bonded"}
+        ref = {"hertz_mindlin": "", "linear": "the contact law (linear − Hertz-Mindlin)", "bonded": "the bonds (bonded − linear)"}
+
+        def num(v, fmt="{:.1f}"):
+            return fmt.format(v) if v is not None else "–"
+
+        L += ["Cohesion by model, over the seeds; the share is the mean of the seed-by-seed differences:", "",
+              "| model | sigma_b (Pa) | runs | c mean (kPa) | c sd (kPa) | share of | share mean (kPa) | share sd (kPa) |",
+              "|---|---|---|---|---|---|---|---|"]
+        L += [f"| {name[s['model']]} | {s['bond_strength_Pa']:g} | {s['n']} | {num(s['cohesion_mean_kPa'])} | "
+              f"{num(s['cohesion_sd_kPa'])} | {ref[s['model']]} | {num(s['minus_reference_mean_kPa'])} | "
+              f"{num(s['minus_reference_sd_kPa'])} |" for s in ex["shares"]]
+        L += [""]
+    if len(res.tables["extension_shear"]):
+        p = plots.bond_calibration(res.tables["extension_shear"], ex.get("calibration"), ex["target_cohesion_kPa"],
+                                   ex["target_cohesion_se_kPa"], fig / "bond_calibration.png")
+        L += [f"![bond calibration]({p.relative_to(out)})", ""]
     if "calibration_failed" in ex:
         return L + [f"No bond strength calibrated: {ex['calibration_failed']}.", ""]
     c = ex["calibration"]

@@ -6,16 +6,17 @@ from pathlib import Path
 
 import pytest
 
-from soilstudy import mohr_coulomb, simulate
+from soilstudy import extension, mohr_coulomb, simulate
 
 yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
                           reason="Debian's yade package is not installed (make test installs it)")
 BONDED = {"bond_strength_Pa": 1e5, "numerical_damping": 0.2}
 
 
-def _pair(test, overrides, tmp_path):
-    """The same seed without bonds and with them, side by side."""
-    docs = [simulate.build_params(test, "smoke", 1), simulate.build_params(test, "smoke", 1, overrides=overrides)]
+def _pair(test, overrides, tmp_path, first=None):
+    """The same seed without bonds (or with ``first``) and with ``overrides``, side by side."""
+    docs = [simulate.build_params(test, "smoke", 1, overrides=first),
+            simulate.build_params(test, "smoke", 1, overrides=overrides)]
     with ThreadPoolExecutor(max_workers=2) as ex:
         out = list(ex.map(lambda kd: simulate.run(test, kd[1], timeout=900, run_dir=tmp_path / str(kd[0])),
                           enumerate(docs)))
@@ -53,11 +54,16 @@ def test_bonds_hold_up_the_ridge_that_hertz_mindlin_lets_slump(tmp_path):
 @pytest.mark.yade
 @yade
 def test_bonds_give_the_shear_specimen_a_cohesion(tmp_path):
-    free, bonded = _pair("shear", BONDED, tmp_path)
+    # against the same linear contact law with bonds that hold nothing (extension.LINEAR_BASELINE_Pa),
+    # so that the rise is the bonds' and not the change from Hertz-Mindlin contacts
+    linear = {"bond_strength_Pa": extension.LINEAR_BASELINE_Pa, "numerical_damping": 0.2}
+    free, bonded = _pair("shear", {"bond_strength_Pa": 1e6, "numerical_damping": 0.2}, tmp_path, first=linear)
     fits = [mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"]) for r in (free, bonded)]
-    assert all(b > f for f, b in zip(free.metrics["peak_shear_stress_kPa"], bonded.metrics["peak_shear_stress_kPa"],
-                                     strict=True))
-    assert fits[1].cohesion_kPa - fits[0].cohesion_kPa > 30
-    m = bonded.metrics
-    assert m["bonds_made"] > 0 and free.metrics["bonds_made"] == 0
+    assert all(b > f + 10 for f, b in zip(free.metrics["peak_shear_stress_kPa"],
+                                          bonded.metrics["peak_shear_stress_kPa"], strict=True))
+    assert fits[1].cohesion_kPa - fits[0].cohesion_kPa > 15
+    m, n = bonded.metrics, free.metrics
+    assert m["bonds_made"] > m["particles"]  # bonded at rest: over two bonds per grain, not a loose skeleton
+    assert m["bond_settle_steps"] >= 4 * 500
     assert all(ld["bonds_at_end"] < m["bonds_made"] for ld in m["loads"])  # shearing breaks bonds
+    assert all(ld["bonds_at_end"] < 0.05 * n["bonds_made"] for ld in n["loads"])  # bonds of nothing: all but gone

@@ -11,6 +11,7 @@ from soilstudy import extension, simulate, study
 from soilstudy.measured import Target
 
 HERE = Path(__file__).resolve().parent
+BONDS_SHARE_MIN_KPA = 10.0  # smoke cell, the tiny study's contact values and shear displacement
 
 
 def test_a_planted_line_gives_back_its_bond_strength():
@@ -49,6 +50,31 @@ def test_no_line_no_strength():
         extension.calibrate([1e4, 1e5], [30.0, float("nan")], 20.0)
 
 
+def test_shares_split_the_cohesion_into_the_law_and_the_bonds_seed_by_seed():
+    import pandas as pd
+
+    seeds = [11, 12, 13]
+    hm, lin = [40.0, 44.0, 48.0], [60.0, 71.0, 69.0]  # the law adds 20, 27, 21 kPa
+    rows = [{"model": "hertz_mindlin", "bond_strength_Pa": 0.0, "seed": s, "cohesion_kPa": c}
+            for s, c in zip(seeds, hm, strict=True)]
+    rows += [{"model": "linear", "bond_strength_Pa": extension.LINEAR_BASELINE_Pa, "seed": s, "cohesion_kPa": c}
+             for s, c in zip(seeds, lin, strict=True)]
+    rows += [{"model": "bonded", "bond_strength_Pa": 1e6, "seed": s, "cohesion_kPa": c + 10 * k}
+             for k, (s, c) in enumerate(zip(seeds, lin, strict=True))]  # the bonds add 0, 10, 20 kPa
+    rows += [{"model": "bonded", "bond_strength_Pa": 3e6, "seed": s, "cohesion_kPa": c}
+             for s, c in zip(seeds, [100.0, float("nan"), 110.0], strict=True)]  # a failed run: left out of its pair
+    sh = {(s["model"], s["bond_strength_Pa"]): s for s in extension.shares(pd.DataFrame(rows[::-1]))}
+    assert sh["hertz_mindlin", 0.0]["cohesion_mean_kPa"] == pytest.approx(44.0)
+    assert sh["hertz_mindlin", 0.0]["minus_reference_mean_kPa"] is None
+    law = sh["linear", extension.LINEAR_BASELINE_Pa]
+    assert law["minus_reference_mean_kPa"] == pytest.approx(68 / 3) and law["n"] == 3
+    assert law["minus_reference_sd_kPa"] == pytest.approx(np.std([20, 27, 21], ddof=1))
+    assert sh["bonded", 1e6]["minus_reference_mean_kPa"] == pytest.approx(10.0)
+    assert sh["bonded", 1e6]["minus_reference_sd_kPa"] == pytest.approx(10.0)
+    b3 = sh["bonded", 3e6]
+    assert b3["n"] == 2 and b3["minus_reference_mean_kPa"] == pytest.approx(((100 - 60) + (110 - 69)) / 2)
+
+
 @pytest.mark.yade
 @pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
                     reason="Debian's yade package is not installed (make test installs it)")
@@ -65,16 +91,23 @@ def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
         return extension.run(cfg.extension, runner, study._contact(cfg, {}), lambda: next(seeds), None, t, 0.5695)
 
     rec, table = stage(-1e6)  # a cohesion no bond strength gives: calibrated, and no ridge
-    assert list(table["bond_strength_Pa"]) == [3e4, 1e5] and (table["missing"] == "").all()
-    assert table["cohesion_kPa"].is_monotonic_increasing  # the stronger bond, the more cohesion
-    assert (table["bonds_made"] > 0).all()
-    assert "the unbonded soil is already as cohesive" in rec["calibration_failed"] and "ridge" not in rec
+    (s_b,) = cfg.extension.bond_strengths_Pa
+    assert list(table["model"]) == ["hertz_mindlin", "linear", "bonded"] and (table["missing"] == "").all()
+    assert list(table["bond_strength_Pa"]) == [0.0, extension.LINEAR_BASELINE_Pa, s_b]
+    hm, lin, bonded = table.to_dict("records")
+    assert hm["bonds_made"] == 0 and lin["bonds_made"] > 0
+    assert bonded["bonds_made"] > 1000  # the specimen bonded at rest: more bonds than grains (924)
+    sh = {s["model"]: s for s in rec["shares"]}
+    assert sh["bonded"]["minus_reference_mean_kPa"] == pytest.approx(bonded["cohesion_kPa"] - lin["cohesion_kPa"])
+    assert sh["bonded"]["minus_reference_mean_kPa"] > BONDS_SHARE_MIN_KPA  # the bonds add a cohesion of their own
+    assert "the soil without bonds is already as cohesive" in rec["calibration_failed"] and "ridge" not in rec
     executed = runner.executed
-    # a cohesion between the two strengths' gives a strength between them, and a bonded ridge that stands
-    rec, table2 = stage(float(table["cohesion_kPa"].mean()))
+    # a cohesion between the linear law's and the bonded one's gives a strength below s_b, and a ridge that stands
+    rec, _ = stage(0.5 * (lin["cohesion_kPa"] + bonded["cohesion_kPa"]))
     assert runner.executed == executed + 1  # only the ridge ran
     cal = rec["calibration"]
-    assert cal["n"] == 2 and 3e4 < cal["strength_Pa"] < 1e5 and cal["interpolated"]
+    assert cal["n"] == 2 and 0 < cal["strength_Pa"] < s_b and cal["interpolated"]
+    assert cal["strength_Pa"] == pytest.approx(0.5 * s_b, rel=1e-6)  # two points: the line halves it
     rb = rec["ridge"]
     assert rb["status"] == "ok", rb["reason"]
     assert rb["seed"] == 501  # the ridge had no seed of its own here: the next one

@@ -51,9 +51,11 @@ def _variant(tmp_path, edit, name="cfg.toml"):
     (lambda t: t.replace('fidelity = "smoke"', 'fidelity = "ultra"'), "fidelity"),
     (lambda t: t.replace("max_factors = 3", "max_factors = 0"), "max_factors must be at least 1"),
     (lambda t: t.replace("max_factors = 3\n", ""), "'max_factors' is missing"),
-    (lambda t: t.replace("bond_strengths_Pa = [3e4, 1e5]", "bond_strengths_Pa = [1e5, 3e4]"), "ascending"),
+    (lambda t: t.replace("bond_strengths_Pa = [1e6]", "bond_strengths_Pa = [1e6, 3e4]"), "ascending"),
     (lambda t: t.replace("numerical_damping = 0.2", "numerical_damping = 2"), r"numerical_damping must lie in \[0, 0.9\]"),
     (lambda t: t.replace("anchored_base = true\n", ""), r"\[extension\]: missing key\(s\) anchored_base"),
+    (lambda t: "extension = 3\n" + t[:t.index("[extension]")], r"\[extension\] must be a table"),
+    (lambda t: t.replace("bond_strengths_Pa = [1e6]", "bond_strengths_Pa = [1e-6, 3e4]"), "above 0.001 Pa"),
 ])
 def test_bad_config_fails_before_any_run(tmp_path, edit, msg):
     p = _variant(tmp_path, edit)
@@ -148,8 +150,11 @@ def test_whole_chain_at_smoke(chain):
         assert c["n"] == 1 and c["mean"] is not None
     assert 0 < s["confirmation"]["repose_angle_deg"]["mean"] < 90
     assert s["ridge"]["status"] == "ok" and 0 < s["ridge"]["height_after_m"] < 1
-    ex = s["extension"]  # the bonded soil: two strengths, one seed, then the ridge on the ridge's seed
-    assert len(res.tables["extension_shear"]) == 2 and (folder / "extension_shear.csv").exists()
+    ex = s["extension"]  # Hertz-Mindlin, the linear law and the bonded soil on one seed, then the ridge on its seed
+    models = list(res.tables["extension_shear"]["model"])
+    assert models == ["hertz_mindlin", "linear"] + ["bonded"] * len(ex["bond_strengths_Pa"])
+    assert (folder / "extension_shear.csv").exists() and (folder / "figures" / "bond_calibration.png").exists()
+    assert [sh["model"] for sh in ex["shares"]] == models
     assert "calibration" in ex or "calibration_failed" in ex
     if "ridge" in ex:
         assert ex["ridge"]["seed"] == s["ridge"]["seed"]

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import math
 
+import contact
+
 SHEAR_TO_NORMAL = 0.3  # ks / kn of the bonded contacts
 ROLLING_STIFFNESS = 1.0  # kr = ROLLING_STIFFNESS * ks * r^2
 
@@ -60,11 +62,36 @@ def install(sc):
                                    ns["Law2_ScGeom6D_CohFrictPhys_CohesionMoment"](useIncrementalForm=True,
                                                                                    always_use_moment_law=True)]
     m = sc.doc["material"]
-    young = 2 * m["shear_modulus_Pa"] * (1 + m["poisson"])
-    dt_p = 0.5 * sc.r_min * math.sqrt(m["particle_density_kg_m3"] / young)
+    dt_p = 0.5 * sc.r_min * math.sqrt(m["particle_density_kg_m3"] / contact.young(m["shear_modulus_Pa"], m["poisson"]))
     if dt_p < sc.dt:
         sc.dt = O.dt = dt_p
     return ip2
+
+
+SETTLE_CHUNK = 500  # steps between two counts of the contacts while a packing settles
+SETTLE_TOL = 0.02  # settled: the soil-soil contacts changed by less than this share over a chunk
+SETTLE_MAX_CHUNKS = 40
+
+
+def contacts(O, grains: set) -> int:
+    """The real contacts between two of ``grains``."""
+    return sum(1 for i in O.interactions if i.isReal and i.id1 in grains and i.id2 in grains)
+
+
+def settle(O, grains: set) -> tuple[int, int]:
+    """Step until the contacts among ``grains`` stop changing; returns (steps, contacts).
+
+    A packing just disturbed (the shear specimen, trimmed after its filling under 10 g) rings:
+    bonded at once, the smoke specimen had 255 soil-soil contacts among 924 grains, 2000 steps
+    later 1460, so six in seven of its later contacts were never bonded.
+    """
+    i0, n = O.iter, contacts(O, grains)
+    for k in range(SETTLE_MAX_CHUNKS):
+        contact.advance(O, SETTLE_CHUNK)
+        n, last = contacts(O, grains), n
+        if k >= 3 and abs(n - last) <= SETTLE_TOL * max(n, 1):
+            break
+    return O.iter - i0, n
 
 
 def bond_now(O, ip2) -> int:

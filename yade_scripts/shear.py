@@ -8,7 +8,8 @@ free top platen. Not YADE's KinemCNLEngine, which is a simple-shear box.
    compacted specimen), trimmed at the ring height (``sample_height_m``), and given the
    particle density at which the specimen has the measured bulk density
    (rho_p = bulk density / solid fraction); then their real friction is switched on. With
-   ``bonds.bond_strength_Pa`` > 0 the grains in contact are then bonded (``bonds.py``). This
+   ``bonds.bond_strength_Pa`` > 0 the specimen is left to come to rest (its contacts no longer
+   changing) and the grains in contact are then bonded (``bonds.py``). This
    packing is kept in memory and every vertical stress starts from it.
 2. Consolidation: the platen, free to move vertically, carries sigma x area
    (a ForceEngine); it has settled when its speed is below 1 % of the shear speed.
@@ -181,7 +182,10 @@ def run(ns, doc):
             both = i.id1 in spheres and i.id2 in spheres
             smooth = any(O.bodies[k].material.id == sc.smooth for k in (i.id1, i.id2))
             i.phys.tangensOfFrictionAngle = tan_ss if both else (0.0 if smooth else tan_st)
-    n_bonds = bonds.bond_now(O, bond_ip2) if bonded else 0  # the specimen as cut: a bonded soil
+    settle_steps = 0
+    if bonded:  # the specimen as cut, come to rest (bonds.settle): a bonded soil
+        settle_steps, _ = bonds.settle(O, spheres)
+    n_bonds = bonds.bond_now(O, bond_ip2) if bonded else 0
     z_top = max(O.bodies[i].state.pos[2] + O.bodies[i].shape.radius for i in ids)
     platen = utils.wall((0, 0, z_top + 0.1 * d[0]), axis=2, sense=-1, material=sc.steel)
     pid = O.bodies.append(platen)
@@ -316,7 +320,7 @@ def run(ns, doc):
     metrics = {
         "loads": results, "particles": len(ids), "sample_mass_kg": mass, "solid_fraction": solid_fraction,
         "particle_density_kg_m3": rho_p, "bulk_density_kg_m3": mass / (area * H),
-        "filled_height_m": filled_height, "timestep_s": sc.dt, "bonds_made": n_bonds,
+        "filled_height_m": filled_height, "timestep_s": sc.dt, "bonds_made": n_bonds, "bond_settle_steps": settle_steps,
         "normal_stress_kPa": [r["normal_stress_kPa"] for r in results],
         "peak_shear_stress_kPa": [r["peak_shear_stress_kPa"] for r in results],
         "apparatus_peak_shear_stress_kPa": [r["apparatus_peak_shear_stress_kPa"] for r in results],
