@@ -30,7 +30,6 @@ KEYS = {"bond_strengths_Pa", "seeds", "numerical_damping", "anchored_base"}
 # A bond strength that holds nothing (1e-12 N on a 1 mm radius): the bonded model's linear contact
 # law with every bond broken by the first shear. A strength of 0 would mean Hertz-Mindlin.
 LINEAR_BASELINE_Pa = 1e-6
-MODELS = ("hertz_mindlin", "linear", "bonded")  # the rows of the stage's table, in this order
 
 
 @dataclass
@@ -76,12 +75,18 @@ class Calibration:
     strength_Pa: float  # the bond strength at which the line meets the lab's cohesion
     strength_se_Pa: float  # delta method: the line's covariance and the lab cohesion's se
     interpolated: bool  # inside the strengths simulated
+    # The check on the line's form: sigma_b read off the broken line through the mean cohesion at each
+    # strength, between the two strengths whose means lie either side of the lab's cohesion. None when
+    # no pair of neighbours, or more than one, does.
+    bracketed_strength_Pa: float | None = None
 
     def summary(self) -> str:
         where = "inside" if self.interpolated else "OUTSIDE"
+        check = (f"; between its neighbours {self.bracketed_strength_Pa:.4g} Pa"
+                 if self.bracketed_strength_Pa is not None else "")
         return (f"c = {self.intercept_kPa:.2f} + {1e3 * self.slope_kPa_per_Pa:.4f} sigma_b/kPa (R2 {self.r2:.3f}, "
                 f"n = {self.n}): sigma_b = {self.strength_Pa:.4g} Pa (se {self.strength_se_Pa:.2g}), {where} "
-                "the strengths simulated")
+                f"the strengths simulated{check}")
 
 
 def calibrate(strengths, cohesions, target_kPa: float, target_se_kPa: float = 0.0) -> Calibration:
@@ -99,7 +104,27 @@ def calibrate(strengths, cohesions, target_kPa: float, target_se_kPa: float = 0.
     cov = fit.cov_params() if len(x) > 2 else np.zeros((2, 2))  # two points: a line with no residual
     var = (cov[0, 0] + s * s * cov[1, 1] + 2 * s * cov[0, 1] + target_se_kPa ** 2) / (b * b)
     return Calibration(a, b, float(fit.rsquared), int(len(x)), float(s), float(math.sqrt(max(var, 0.0))),
-                       bool(x.min() <= s <= x.max()))
+                       bool(x.min() <= s <= x.max()), _bracketed(x, y, target_kPa))
+
+
+def _bracketed(x: np.ndarray, y: np.ndarray, target_kPa: float) -> float | None:
+    """The strength at which the broken line through the mean cohesion of each strength meets the target,
+    if it meets it once (between one pair of neighbouring strengths)."""
+    xs = np.unique(x)
+    means = np.array([y[x == v].mean() for v in xs])
+    lo = np.flatnonzero((means[:-1] - target_kPa) * (means[1:] - target_kPa) <= 0)
+    lo = [i for i in lo if means[i + 1] != means[i]]
+    if len(lo) != 1:
+        return None
+    i = lo[0]
+    return float(xs[i] + (target_kPa - means[i]) * (xs[i + 1] - xs[i]) / (means[i + 1] - means[i]))
+
+
+def line_points(table: pd.DataFrame) -> pd.DataFrame:
+    """The runs the line is fitted to, with their place on it: ``strength_Pa`` is a bonded run's sigma_b
+    and 0 for the linear law without bonds; the Hertz-Mindlin runs are not on the line."""
+    on_line = table[table["model"] != "hertz_mindlin"]
+    return on_line.assign(strength_Pa=on_line["bond_strength_Pa"].where(on_line["model"] == "bonded", 0.0))
 
 
 def _paired(table: pd.DataFrame, model: str, strength: float, base: pd.Series | None) -> dict:
@@ -144,10 +169,9 @@ def run(ext: ExtensionConfig, runner, contact: dict, next_seed, ridge_seed: int 
     rec = {"bond_strengths_Pa": ext.bond_strengths_Pa, "seeds": seeds, "numerical_damping": ext.numerical_damping,
            "anchored_base": ext.anchored_base, "target_cohesion_kPa": target.value,
            "target_cohesion_se_kPa": target.se, "linear_baseline_Pa": LINEAR_BASELINE_Pa, "shares": shares(table)}
-    on_line = table[table["model"] != "hertz_mindlin"]
+    on_line = line_points(table)
     try:
-        cal = calibrate(on_line["bond_strength_Pa"].where(on_line["model"] == "bonded", 0.0),
-                        on_line["cohesion_kPa"], target.value, target.se)
+        cal = calibrate(on_line["strength_Pa"], on_line["cohesion_kPa"], target.value, target.se)
     except ValueError as exc:
         rec["calibration_failed"] = str(exc)
         return rec, table

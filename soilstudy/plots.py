@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy import stats  # noqa: E402
 
+from soilstudy.extension import line_points  # noqa: E402
 from soilstudy.mohr_coulomb import MohrCoulombFit  # noqa: E402
 from soilstudy.rsm import RSMFit  # noqa: E402
 from soilstudy.screening import ScreeningResult  # noqa: E402
@@ -172,8 +173,8 @@ def bond_calibration(table, calibration: dict | None, target_kPa: float, target_
     the bonded ones, the least-squares line, the Hertz-Mindlin runs beside the axis and the lab's
     cohesion with its 95 % band (2 se)."""
     fig, ax = plt.subplots(figsize=(6, 4))
-    on_line = table[table["model"] != "hertz_mindlin"]
-    x = np.where(on_line["model"] == "bonded", on_line["bond_strength_Pa"], 0.0) / 1e3
+    on_line = line_points(table)
+    x = on_line["strength_Pa"].to_numpy() / 1e3
     ax.plot(x, on_line["cohesion_kPa"], "o", label="bonded (linear law at 0)")
     hm = table[table["model"] == "hertz_mindlin"]
     xmax = max(float(np.nanmax(x)), 1e-9)

@@ -320,6 +320,10 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
           f"{c['n']} runs): **sigma_b = {c['strength_Pa']:.4g} Pa** (se {c['strength_se_Pa']:.2g} Pa), "
           + ("inside the strengths simulated." if c["interpolated"] else
              "**outside the strengths simulated** (extrapolated: widen bond_strengths_Pa)."), ""]
+    if c.get("bracketed_strength_Pa") is not None:
+        L[-2] += (f" The check on the line's form: between the two strengths whose mean cohesions lie either side "
+                  f"of the lab's, the broken line through the means gives sigma_b = {c['bracketed_strength_Pa']:.4g} Pa "
+                  f"({100 * (c['bracketed_strength_Pa'] / c['strength_Pa'] - 1):+.0f} % from the line's).")
     rb = ex.get("ridge")
     if not rb:
         return L

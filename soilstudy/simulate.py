@@ -14,6 +14,7 @@ launcher opens a console on TCP 9000 and an XML-RPC server on 21000, on all inte
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import importlib.util
 import json
@@ -245,21 +246,26 @@ def script_version(test: str, scripts: Path = SCRIPTS) -> str:
 
 def script_files(test: str, scripts: Path = SCRIPTS) -> list[str]:
     """The files of ``script_version``, in a fixed order: the script, its local imports depth-first, the schema."""
-    import ast
-
     order: list[str] = []
 
     def visit(name: str):
         if name in order or not (scripts / name).exists():
             return
         order.append(name)
-        for node in ast.walk(ast.parse((scripts / name).read_text())):
-            if isinstance(node, ast.Import):
-                for a in node.names:
-                    visit(f"{a.name}.py")
+        for module in _imports((scripts / name).read_bytes()):
+            visit(f"{module}.py")
     visit(f"{_script_name(test)}.py")
     schema = f"schema_{test}.py"  # older scripts kept every schema in params.py
     return order + [schema] if (scripts / schema).exists() else order
+
+
+@functools.lru_cache(maxsize=256)
+def _imports(source: bytes) -> tuple[str, ...]:
+    """The modules a script's ``import`` statements name, kept by the script's text: parsing the
+    scripts again at every key took most of the key's time."""
+    import ast
+
+    return tuple(a.name for node in ast.walk(ast.parse(source)) if isinstance(node, ast.Import) for a in node.names)
 
 
 def _script_name(test: str) -> str:

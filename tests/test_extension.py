@@ -21,9 +21,23 @@ def test_a_planted_line_gives_back_its_bond_strength():
     assert cal.strength_Pa == pytest.approx(5e4, rel=1e-9)
     assert cal.intercept_kPa == pytest.approx(5.0) and cal.slope_kPa_per_Pa == pytest.approx(4e-4)
     assert cal.interpolated and cal.strength_se_Pa == pytest.approx(0.0, abs=1e-3)
+    assert cal.bracketed_strength_Pa == pytest.approx(5e4, rel=1e-9)  # on a straight line the two agree
     # the lab cohesion's own uncertainty: se(sigma_b) = se(c_lab) / slope when the line is exact
     assert extension.calibrate(s, c, 25.0, target_se_kPa=2.0).strength_se_Pa == pytest.approx(2.0 / 4e-4)
     assert not extension.calibrate(s, c, target_kPa=200.0).interpolated  # beyond 1e5 Pa: said so
+
+
+def test_a_bent_response_is_read_between_its_neighbours_beside_the_line():
+    # cohesion steeper below 3e5 Pa than above: the line through all four misses the lower pair
+    s = [0.0, 3e5, 1e6, 3e6, 0.0, 3e5]
+    c = [6.0, 42.0, 77.0, 189.0, 6.4, 40.8]
+    cal = extension.calibrate(s, c, target_kPa=32.3)
+    # by hand: the means at 0 and 3e5 Pa are 6.2 and 41.4 kPa; (32.3 - 6.2) / (41.4 - 6.2) * 3e5
+    assert cal.bracketed_strength_Pa == pytest.approx(26.1 / 35.2 * 3e5, rel=1e-9)
+    assert cal.strength_Pa > 1.1 * cal.bracketed_strength_Pa  # the line's answer differs: the form matters
+    assert extension.calibrate(s, c, target_kPa=500.0).bracketed_strength_Pa is None  # no neighbours around it
+    wavy = extension.calibrate([0, 1, 2, 3], [0.0, 10.0, 5.0, 20.0], target_kPa=7.0)
+    assert wavy.bracketed_strength_Pa is None  # the means cross the target three times: no single answer
 
 
 def test_the_calibration_se_is_the_delta_method_of_the_least_squares_line():
@@ -73,6 +87,19 @@ def test_shares_split_the_cohesion_into_the_law_and_the_bonds_seed_by_seed():
     assert sh["bonded", 1e6]["minus_reference_sd_kPa"] == pytest.approx(10.0)
     b3 = sh["bonded", 3e6]
     assert b3["n"] == 2 and b3["minus_reference_mean_kPa"] == pytest.approx(((100 - 60) + (110 - 69)) / 2)
+
+
+def test_the_line_puts_the_linear_law_at_zero_and_leaves_hertz_mindlin_off_it():
+    import pandas as pd
+
+    table = pd.DataFrame([{"model": "hertz_mindlin", "bond_strength_Pa": 0.0, "cohesion_kPa": 5.0},
+                          {"model": "linear", "bond_strength_Pa": extension.LINEAR_BASELINE_Pa, "cohesion_kPa": 6.0},
+                          {"model": "bonded", "bond_strength_Pa": 3e5, "cohesion_kPa": 41.0},
+                          {"model": "bonded", "bond_strength_Pa": 1e6, "cohesion_kPa": 77.0}])
+    on = extension.line_points(table)
+    assert list(on["model"]) == ["linear", "bonded", "bonded"]
+    assert list(on["strength_Pa"]) == [0.0, 3e5, 1e6]
+    assert list(table.columns) == ["model", "bond_strength_Pa", "cohesion_kPa"]  # the table itself is not changed
 
 
 @pytest.mark.yade

@@ -2,6 +2,7 @@
 
 import fcntl
 import json
+import os
 import shutil
 
 import pytest
@@ -34,6 +35,26 @@ def test_a_test_schema_changes_the_version_of_that_test_alone(tmp_path):
         assert simulate.script_version(t, old) == simulate.script_version(t)
     old2 = _old_scripts(tmp_path / "2", {"params.py": "a common key"})
     assert all(simulate.script_version(t, old2) != simulate.script_version(t) for t in simulate.TESTS)
+
+
+def test_the_version_follows_the_scripts_text_even_at_the_same_size_and_instant(tmp_path):
+    old = _old_scripts(tmp_path, {})
+    before = simulate.script_version("shear", old)
+    assert before == simulate.script_version("shear")
+    st = (old / "bonds.py").stat()
+    text = (old / "bonds.py").read_text()
+    assert "SETTLE_CHUNK = 500" in text
+    (old / "bonds.py").write_text(text.replace("SETTLE_CHUNK = 500", "SETTLE_CHUNK = 600"))
+    os.utime(old / "bonds.py", ns=(st.st_atime_ns, st.st_mtime_ns))  # same size, same mtime: only the text differs
+    assert (old / "bonds.py").stat().st_size == st.st_size
+    assert simulate.script_version("shear", old) != before
+    # a new local import is followed into the module it names
+    (old / "extra_helper.py").write_text("X = 1\n")
+    (old / "bonds.py").write_text("import extra_helper\n" + text)
+    with_import = simulate.script_version("shear", old)
+    assert "extra_helper.py" in simulate.script_files("shear", old)
+    (old / "extra_helper.py").write_text("X = 2\n")
+    assert simulate.script_version("shear", old) != with_import
 
 
 def test_a_validation_change_keeps_the_runs_and_a_script_change_does_not(tmp_path):
