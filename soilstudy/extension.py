@@ -111,13 +111,10 @@ def _bracketed(x: np.ndarray, y: np.ndarray, target_kPa: float) -> float | None:
     """The strength at which the broken line through the mean cohesion of each strength meets the target,
     if it meets it once (between one pair of neighbouring strengths)."""
     xs = np.unique(x)
-    means = np.array([y[x == v].mean() for v in xs])
-    lo = np.flatnonzero((means[:-1] - target_kPa) * (means[1:] - target_kPa) <= 0)
-    lo = [i for i in lo if means[i + 1] != means[i]]
-    if len(lo) != 1:
-        return None
-    i = lo[0]
-    return float(xs[i] + (target_kPa - means[i]) * (xs[i + 1] - xs[i]) / (means[i + 1] - means[i]))
+    d = np.array([y[x == v].mean() for v in xs]) - target_kPa
+    hits = list(xs[d == 0])  # a mean on the target is one meeting, not one for each of its two pairs
+    hits += [xs[i] - d[i] * (xs[i + 1] - xs[i]) / (d[i + 1] - d[i]) for i in np.flatnonzero(d[:-1] * d[1:] < 0)]
+    return float(hits[0]) if len(hits) == 1 else None
 
 
 def line_points(table: pd.DataFrame) -> pd.DataFrame:

@@ -316,14 +316,14 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
     if "calibration_failed" in ex:
         return L + [f"No bond strength calibrated: {ex['calibration_failed']}.", ""]
     c = ex["calibration"]
+    check = "" if c.get("bracketed_strength_Pa") is None else (
+        f" The check on the line's form: between the two strengths whose mean cohesions lie either side of the "
+        f"lab's, the broken line through the means gives sigma_b = {c['bracketed_strength_Pa']:.4g} Pa "
+        f"({100 * (c['bracketed_strength_Pa'] / c['strength_Pa'] - 1):+.0f} % from the line's).")
     L += [f"c = {c['intercept_kPa']:.2f} kPa + {1e3 * c['slope_kPa_per_Pa']:.4f} sigma_b / kPa (R² {c['r2']:.3f}, "
           f"{c['n']} runs): **sigma_b = {c['strength_Pa']:.4g} Pa** (se {c['strength_se_Pa']:.2g} Pa), "
           + ("inside the strengths simulated." if c["interpolated"] else
-             "**outside the strengths simulated** (extrapolated: widen bond_strengths_Pa)."), ""]
-    if c.get("bracketed_strength_Pa") is not None:
-        L[-2] += (f" The check on the line's form: between the two strengths whose mean cohesions lie either side "
-                  f"of the lab's, the broken line through the means gives sigma_b = {c['bracketed_strength_Pa']:.4g} Pa "
-                  f"({100 * (c['bracketed_strength_Pa'] / c['strength_Pa'] - 1):+.0f} % from the line's).")
+             "**outside the strengths simulated** (extrapolated: widen bond_strengths_Pa).") + check, ""]
     rb = ex.get("ridge")
     if not rb:
         return L

@@ -38,6 +38,8 @@ def test_a_bent_response_is_read_between_its_neighbours_beside_the_line():
     assert extension.calibrate(s, c, target_kPa=500.0).bracketed_strength_Pa is None  # no neighbours around it
     wavy = extension.calibrate([0, 1, 2, 3], [0.0, 10.0, 5.0, 20.0], target_kPa=7.0)
     assert wavy.bracketed_strength_Pa is None  # the means cross the target three times: no single answer
+    on_a_mean = extension.calibrate([0, 1, 2], [0.0, 10.0, 20.0], target_kPa=10.0)
+    assert on_a_mean.bracketed_strength_Pa == 1.0  # the target on a mean: that strength, met once
 
 
 def test_the_calibration_se_is_the_delta_method_of_the_least_squares_line():
