@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 import statsmodels.api as sm
+from scipy import stats
 
 from soilstudy.errors import ConfigError
 
@@ -79,13 +80,18 @@ class Calibration:
     # strength, between the two strengths whose means lie either side of the lab's cohesion. None when
     # no pair of neighbours, or more than one, does.
     bracketed_strength_Pa: float | None = None
+    # Fieller's 95 % interval for sigma_b (the strengths whose line value is within t * its se of the lab's
+    # cohesion), None when it is unbounded (the slope is not told from zero at 95 %) or the line has no residual
+    strength_ci95_Pa: tuple[float, float] | None = None
 
     def summary(self) -> str:
         where = "inside" if self.interpolated else "OUTSIDE"
         check = (f"; between its neighbours {self.bracketed_strength_Pa:.4g} Pa"
                  if self.bracketed_strength_Pa is not None else "")
+        ci = ("" if self.n <= 2 else "; 95 % unbounded" if self.strength_ci95_Pa is None
+              else "; 95 % {:.3g} to {:.3g} Pa".format(*self.strength_ci95_Pa))
         return (f"c = {self.intercept_kPa:.2f} + {1e3 * self.slope_kPa_per_Pa:.4f} sigma_b/kPa (R2 {self.r2:.3f}, "
-                f"n = {self.n}): sigma_b = {self.strength_Pa:.4g} Pa (se {self.strength_se_Pa:.2g}), {where} "
+                f"n = {self.n}): sigma_b = {self.strength_Pa:.4g} Pa (se {self.strength_se_Pa:.2g}{ci}), {where} "
                 f"the strengths simulated{check}")
 
 
@@ -103,8 +109,27 @@ def calibrate(strengths, cohesions, target_kPa: float, target_se_kPa: float = 0.
     s = (target_kPa - a) / b
     cov = fit.cov_params() if len(x) > 2 else np.zeros((2, 2))  # two points: a line with no residual
     var = (cov[0, 0] + s * s * cov[1, 1] + 2 * s * cov[0, 1] + target_se_kPa ** 2) / (b * b)
+    ci = _fieller(a, b, cov, len(x) - 2, target_kPa, target_se_kPa) if len(x) > 2 else None
     return Calibration(a, b, float(fit.rsquared), int(len(x)), float(s), float(math.sqrt(max(var, 0.0))),
-                       bool(x.min() <= s <= x.max()), _bracketed(x, y, target_kPa))
+                       bool(x.min() <= s <= x.max()), _bracketed(x, y, target_kPa), ci)
+
+
+def _fieller(a: float, b: float, cov: np.ndarray, df: int, target: float, target_se: float,
+             level: float = 0.95) -> tuple[float, float] | None:
+    """Fieller's interval for the x at which a + b x = target: the x with (a + b x - target)^2 <= t^2 var,
+    var = var(a + b x) + target_se^2 (the lab's se taken as known, t on the line's residual df).
+
+    The delta method's se assumes the slope is known well; with the specimen's scatter of the bonded
+    cell it is not, and the ratio's distribution is then skewed or has no finite bounds, which only
+    this interval shows. None when the set is unbounded (b^2 <= t^2 var(b))."""
+    t2 = stats.t.ppf(0.5 + level / 2, df) ** 2
+    A = b * b - t2 * cov[1, 1]
+    if not A > 0:
+        return None
+    B = 2 * ((a - target) * b - t2 * cov[0, 1])
+    C = (a - target) ** 2 - t2 * (cov[0, 0] + target_se ** 2)
+    r = math.sqrt(max(B * B - 4 * A * C, 0.0))  # >= 0: the point estimate lies inside
+    return (float((-B - r) / (2 * A)), float((-B + r) / (2 * A)))
 
 
 def _bracketed(x: np.ndarray, y: np.ndarray, target_kPa: float) -> float | None:

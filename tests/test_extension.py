@@ -57,6 +57,43 @@ def test_the_calibration_se_is_the_delta_method_of_the_least_squares_line():
     assert cal.strength_se_Pa == pytest.approx(se, rel=1e-6)
 
 
+def test_fiellers_interval_covers_the_planted_strength_95_times_in_100():
+    # the study's layout (the linear law at 0 and three strengths, two seeds) with a scatter that leaves
+    # the slope known to about 20 %: the interval is bounded, and holds the true sigma_b at its level
+    rng = np.random.default_rng(11)
+    s = np.repeat([0.0, 1e5, 3e5, 1e6], 2)
+    truth = (32.3 - 6.0) / 7e-5
+    n, held, unbounded = 2000, 0, 0
+    for _ in range(n):
+        ci = extension.calibrate(s, 6.0 + 7e-5 * s + rng.normal(0, 15.0, s.size), 32.3).strength_ci95_Pa
+        unbounded += ci is None
+        held += ci is None or ci[0] <= truth <= ci[1]
+    assert unbounded < 0.02 * n
+    assert 0.935 <= held / n <= 0.965  # 3 binomial sd about 0.95; z instead of t on 6 df gives about 0.92
+
+
+def test_fiellers_interval_is_unbounded_exactly_when_the_slope_is_not_significant():
+    import statsmodels.api as sm
+    rng = np.random.default_rng(3)
+    s = np.repeat([0.0, 1e5, 3e5, 1e6], 2)
+    seen = set()
+    for _ in range(200):
+        c = 6.0 + 7e-5 * s + rng.normal(0, 38.0, s.size)  # the bonded cell's specimen scatter
+        if np.polyfit(s, c, 1)[0] <= 0:
+            continue  # no rising line: no strength at all
+        p = sm.OLS(c, sm.add_constant(s)).fit().pvalues[1]
+        cal = extension.calibrate(s, c, 32.3, target_se_kPa=3.0)
+        seen.add(p < 0.05)
+        assert (cal.strength_ci95_Pa is None) == (p >= 0.05)
+        if cal.strength_ci95_Pa is not None:
+            lo, hi = cal.strength_ci95_Pa
+            assert lo < cal.strength_Pa < hi
+            narrower = extension.calibrate(s, c, 32.3).strength_ci95_Pa  # the lab's se widens it
+            assert lo < narrower[0] and narrower[1] < hi
+    assert seen == {True, False}  # both cases met
+    assert extension.calibrate([0.0, 1e5], [6.0, 13.0], 10.0).strength_ci95_Pa is None  # two points: no residual
+
+
 def test_no_line_no_strength():
     with pytest.raises(ValueError, match="a line needs two"):
         extension.calibrate([3e4, 3e4], [10.0, 12.0], 20.0)
