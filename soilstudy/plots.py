@@ -170,8 +170,8 @@ def ridge_section(series_csv, path) -> Path:
 
 def bond_calibration(table, calibration: dict | None, target_kPa: float, target_se_kPa: float, path) -> Path:
     """Cohesion of the extension's shear runs against the bond strength: the linear-law runs at 0,
-    the bonded ones, the least-squares line, the Hertz-Mindlin runs beside the axis and the lab's
-    cohesion with its 95 % band (2 se)."""
+    the bonded ones, the least-squares line, the Hertz-Mindlin runs beside the axis, the lab's
+    cohesion with its 95 % band (2 se) and sigma_b's 95 % interval where it is bounded."""
     fig, ax = plt.subplots(figsize=(6, 4))
     on_line = line_points(table)
     x = on_line["strength_Pa"].to_numpy() / 1e3
@@ -185,6 +185,11 @@ def bond_calibration(table, calibration: dict | None, target_kPa: float, target_
         xs = np.linspace(0, max(xmax, calibration["strength_Pa"] / 1e3), 50)
         ax.plot(xs, calibration["intercept_kPa"] + 1e3 * calibration["slope_kPa_per_Pa"] * xs, "-", color="tab:blue",
                 lw=1, label=f"line: sigma_b = {calibration['strength_Pa'] / 1e3:.4g} kPa")
+        if calibration.get("strength_ci95_Pa"):
+            lo, hi = (v / 1e3 for v in calibration["strength_ci95_Pa"])
+            ax.errorbar([calibration["strength_Pa"] / 1e3], [target_kPa], fmt="none", capsize=4, color="tab:blue",
+                        xerr=[[calibration["strength_Pa"] / 1e3 - lo], [hi - calibration["strength_Pa"] / 1e3]],
+                        label="sigma_b, 95 % (Fieller)")
     ax.set_xlabel("bond strength sigma_b (kPa)")
     ax.set_ylabel("cohesion, Mohr-Coulomb intercept (kPa)")
     ax.legend(fontsize=8)

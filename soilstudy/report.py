@@ -320,10 +320,16 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
         f" The check on the line's form: between the two strengths whose mean cohesions lie either side of the "
         f"lab's, the broken line through the means gives sigma_b = {c['bracketed_strength_Pa']:.4g} Pa "
         f"({100 * (c['bracketed_strength_Pa'] / c['strength_Pa'] - 1):+.0f} % from the line's).")
+    ci = c.get("strength_ci95_Pa")
+    interval = ("" if c["n"] <= 2 else
+                " Fieller's 95 % interval is unbounded: at this scatter the line's slope is not told from zero, "
+                "so the runs do not bound sigma_b (more seeds would)." if ci is None else
+                f" Fieller's 95 % interval (the lab's se included): {ci[0]:.3g} to {ci[1]:.3g} Pa"
+                + (" (below zero: no lower bound from the runs)." if ci[0] < 0 else "."))
     L += [f"c = {c['intercept_kPa']:.2f} kPa + {1e3 * c['slope_kPa_per_Pa']:.4f} sigma_b / kPa (R² {c['r2']:.3f}, "
-          f"{c['n']} runs): **sigma_b = {c['strength_Pa']:.4g} Pa** (se {c['strength_se_Pa']:.2g} Pa), "
+          f"{c['n']} runs): **sigma_b = {c['strength_Pa']:.4g} Pa** (delta-method se {c['strength_se_Pa']:.2g} Pa), "
           + ("inside the strengths simulated." if c["interpolated"] else
-             "**outside the strengths simulated** (extrapolated: widen bond_strengths_Pa).") + check, ""]
+             "**outside the strengths simulated** (extrapolated: widen bond_strengths_Pa).") + interval + check, ""]
     rb = ex.get("ridge")
     if not rb:
         return L

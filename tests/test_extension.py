@@ -94,6 +94,38 @@ def test_fiellers_interval_is_unbounded_exactly_when_the_slope_is_not_significan
     assert extension.calibrate([0.0, 1e5], [6.0, 13.0], 10.0).strength_ci95_Pa is None  # two points: no residual
 
 
+def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strength(tmp_path):
+    from types import SimpleNamespace
+
+    import pandas as pd
+
+    from soilstudy import report
+
+    def block(cohesions_seed2):
+        rows = [{"model": m, "bond_strength_Pa": s, "seed": seed, "cohesion_kPa": c}
+                for seed, cs in ((1, [4.0, 6.2, 30.0, 41.4, 77.4]), (2, cohesions_seed2))
+                for (m, s), c in zip([("hertz_mindlin", 0.0), ("linear", extension.LINEAR_BASELINE_Pa),
+                                      ("bonded", 1e5), ("bonded", 3e5), ("bonded", 1e6)], cs, strict=True)]
+        table = pd.DataFrame(rows)
+        on_line = extension.line_points(table)
+        cal = extension.calibrate(on_line["strength_Pa"], on_line["cohesion_kPa"], 32.31, 1.13)
+        ex = {"numerical_damping": 0.2, "seeds": [1, 2], "linear_baseline_Pa": extension.LINEAR_BASELINE_Pa,
+              "target_cohesion_kPa": 32.31, "target_cohesion_se_kPa": 1.13, "shares": extension.shares(table),
+              "calibration": cal.__dict__, "anchored_base": True}
+        res = SimpleNamespace(extension=ex, tables={"extension_shear": table}, ridge={})
+        (tmp_path / "figures").mkdir(exist_ok=True)
+        return cal, "\n".join(report._extension_block(res, tmp_path, tmp_path / "figures"))
+
+    cal, text = block([5.0, 3.0, 20.0, 4.3, 70.0])  # a clear rise: the interval is bounded
+    lo, hi = cal.strength_ci95_Pa
+    assert 0 < lo < cal.strength_Pa < hi
+    assert f"{lo:.3g} to {hi:.3g} Pa." in text and "no lower bound" not in text
+    cal, text = block([5.0, 3.0, 60.0, 4.3, 20.0])  # seed 2 falls at the top: the slope is lost in the scatter
+    assert cal.strength_ci95_Pa is None and "interval is unbounded" in text
+    cal, text = block([5.0, 30.0, 35.0, 20.0, 80.0])  # linear runs near the lab: the lower end falls below 0
+    assert cal.strength_ci95_Pa[0] < 0 and "no lower bound from the runs" in text
+
+
 def test_no_line_no_strength():
     with pytest.raises(ValueError, match="a line needs two"):
         extension.calibrate([3e4, 3e4], [10.0, 12.0], 20.0)
