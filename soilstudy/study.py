@@ -29,6 +29,7 @@ import pandas as pd
 
 from soilstudy import desirability, doe, extension, measured, mohr_coulomb, rsm, screening, simulate
 from soilstudy.errors import ConfigError, SoilstudyError
+from soilstudy.jsonio import jsonable
 
 ROOT = Path(__file__).resolve().parent.parent
 RESPONSES = ("repose_angle_deg", "friction_angle_deg", "cohesion_kPa")
@@ -245,9 +246,10 @@ class Progress:
         msg = (f"[{self.stage}] {self.done}/{self.total} runs, {self.failed} failed, "
                f"elapsed {elapsed / 60:.1f} min, stage time left {eta} ({self.workers} workers)")
         print(msg, file=self.stream, flush=True)
-        (self.folder / "progress.json").write_text(json.dumps(
+        # strict JSON for other tools: an unknown time left is null, not NaN
+        (self.folder / "progress.json").write_text(json.dumps(jsonable(
             {"stage": self.stage, "done": self.done, "total": self.total, "failed": self.failed,
-             "elapsed_s": elapsed, "stage_left_s": left}))
+             "elapsed_s": elapsed, "stage_left_s": left}), allow_nan=False))
 
 
 class Runner:

@@ -2,7 +2,6 @@
 with real YADE runs at smoke fidelity on a small study (tests/data/tiny_study.toml)."""
 
 import json
-import math
 import os
 import shutil
 import signal
@@ -94,10 +93,13 @@ def test_progress_estimate_ignores_reused_runs(tmp_path):
     p.start("screening", 10)
     for _ in range(4):  # found in the folder: no time
         p.tick(None, True)
-    assert math.isnan(json.loads((tmp_path / "progress.json").read_text())["stage_left_s"])
+    def strict(text):  # NaN is not JSON: jq and JavaScript refuse it
+        return json.loads(text, parse_constant=lambda c: pytest.fail(f"progress.json holds {c}"))
+
+    assert strict((tmp_path / "progress.json").read_text())["stage_left_s"] is None
     p.tick(300.0, True)
     p.tick(100.0, False)
-    info = json.loads((tmp_path / "progress.json").read_text())
+    info = strict((tmp_path / "progress.json").read_text())
     assert (info["done"], info["failed"]) == (6, 1)
     assert info["stage_left_s"] == pytest.approx(2 * 200.0)  # 4 runs left on 2 workers at 200 s each
 
