@@ -216,7 +216,9 @@ def _path_and_surface(res, out, fig, tg) -> list[str]:
           "", md_table(res.tables["path"].round(4)), "", f"Chosen: step {res.path_choice}.", ""]
     if "surface" not in res.tables:
         return L
-    L += ["## 3. Response surfaces", "", "Factors and ranges: " + ", ".join(
+    L += ["## 3. Response surfaces", "", "Factors and ranges (one path step, "
+          f"{res.cfg.path_step:g} coded units of the screening, either side of the chosen step in every factor, "
+          "cut at the physical limits): " + ", ".join(
               f"{f.name} [{f.low:.4g}, {f.high:.4g}]" for f in res.surface_space.factors) + ".", "",
           md_table(res.tables["surface"].round(4)), ""]
     for r, f in res.fits.items():

@@ -499,6 +499,25 @@ def carry_forward(screens: dict, symbols: Sequence[str], max_factors: int) -> tu
     return ([f for f in symbols if f in kept], [f for f in symbols if f in sig and f not in kept])
 
 
+def surface_space(screen: doe.FactorSpace, names: Sequence[str], centre: dict, step: float) -> doe.FactorSpace:
+    """The response surface's region: one path step (``step`` coded units of the screening design)
+    either side of ``centre`` in every factor carried forward, cut at the physical limits.
+
+    The same coded width for every factor, as the screening had: the path moves a factor in
+    proportion to its gradient, so the paper's rule (the neighbouring steps as the levels) would
+    give a factor the path barely moves a range too narrow for any effect to show (the standard
+    study's first surface spanned 0.022 J/m2 of surface energy, whose whole screening effect of
+    15 deg on the repose angle would be 0.3 deg there, against a pure-error sd of 1.6 deg).
+    """
+    fs = []
+    for n in names:
+        f = screen[n]
+        half = step * f.half_range
+        lo, hi = LIMITS[n]
+        fs.append(doe.Factor(n, f.symbol, max(centre[n] - half, lo), min(centre[n] + half, hi), f.unit, f.description))
+    return doe.FactorSpace(tuple(fs))
+
+
 def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     res = StudyResult(cfg, folder)
     seed = [cfg.seed]
@@ -572,19 +591,11 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     centre = {n: float(pres.loc[res.path_choice, n]) for n in res.significant}
     if cfg.stop_after == "path":
         return _finish(res, runner)
-    # 3. surface around the chosen step: +/- one path increment (a quarter of the screening
-    # range for a factor the path does not move)
-    delta = path.attrs.get("delta_coded", {})
-    fs = []
-    for n, s in zip(res.significant, sig, strict=True):
-        f = sspace[n]
-        half = abs(delta.get(s, 0.0)) * f.half_range or 0.25 * f.half_range
-        lo, hi = LIMITS[n]
-        low, high = max(centre[n] - half, lo), min(centre[n] + half, hi)
-        fs.append(doe.Factor(n, s, low, high, f.unit, f.description))
-    sspace2 = doe.FactorSpace(tuple(fs))
+    # 3. surface around the chosen step
+    sspace2 = surface_space(sspace, res.significant, centre, cfg.path_step)
     res.surface_space = sspace2
     stage("surface")
+    fs = sspace2.factors
     k = len(fs)
     if k >= 3:
         sdesign = doe.box_behnken(sspace2, center=cfg.centre_points, seed=cfg.seed)
@@ -681,7 +692,7 @@ def _finish(res: StudyResult, runner: Runner) -> StudyResult:
                         "study_wall_s": wall, "simulating_wall_s": runner.execute_seconds,
                         "pipeline_s": wall - runner.execute_seconds,
                         "parallel_speedup": runner.yade_seconds / runner.execute_seconds
-                        if runner.execute_seconds > 0 else None,
+                        if runner.executed and runner.execute_seconds > 0 else None,  # none when nothing ran
                         "stage_runs": runner.stage_runs}
     runner.save_starts()
     res.runner_stats["starts"] = runner.starts

@@ -367,3 +367,37 @@ def test_dask_gives_the_same_results_as_local(tmp_path, resumed_screening):
     assert len(stored) >= 16 and dask.runner_stats["executed"] == len(stored)
     cols = list(study.RESPONSES)
     assert local.tables["plackett_burman"][cols].equals(dask.tables["plackett_burman"][cols])
+
+
+def test_the_surface_spans_one_path_step_in_every_factor_so_a_minor_factor_shows():
+    # a path led by soil friction that barely moves surface energy (the standard study's moved it
+    # 0.022 coded units a step against soil friction's 0.5); a planted surface-energy effect of 12 deg
+    # over the screening range, in the Box-Behnken's noise of 1.5 deg (the study's pure error)
+    import numpy as np
+
+    from soilstudy import doe, rsm
+    cfg = study.load_config(HERE.parent / "study.toml")
+    screen = cfg.space.subset(["friction_soil", "rolling_soil", "surface_energy"])
+    path = doe.steepest_path({"X2": -20.0, "X3": -8.0, "X4": 0.9}, screen, step=0.5, n_steps=2, limits=study.LIMITS)
+    centre = {n: float(path.loc[2, n]) for n in screen.names}
+    region = study.surface_space(screen, screen.names, centre, 0.5)
+    for f in region.factors:  # a path step (0.5 coded) either side: half the screening's width
+        g = screen[f.name]
+        assert f.high - f.low == pytest.approx((g.high - g.low) / 2, rel=1e-9)
+        assert (f.low + f.high) / 2 == pytest.approx(centre[f.name], rel=1e-9)
+    friction = region["friction_soil"]  # the path's step 2: 0.55 - 2 * 0.175
+    assert friction.low == pytest.approx(0.025) and friction.high == pytest.approx(0.375)
+    wide = study.surface_space(screen, ["friction_soil"], {"friction_soil": 0.1}, 1.0)["friction_soil"]
+    assert (wide.low, wide.high) == (0.0, pytest.approx(0.45))  # cut at the physical limit, not moved
+
+    design = doe.box_behnken(region, center=5, seed=1)
+    per_j = 12.0 / (screen["surface_energy"].high - screen["surface_energy"].low)
+    found = 0
+    for seed in range(40):
+        noise = np.random.default_rng(seed).normal(0, 1.5, len(design))
+        y = 30 + 40 * design["friction_soil"] + per_j * design["surface_energy"] + noise
+        fit = rsm.fit(design.assign(repose=y), "repose", region, order="quadratic")
+        found += fit.anova.loc["C", "p"] < 0.05
+    # surface energy spans 0.5 J/m2 here: its 6 deg shows in nearly every replicate; across the
+    # path's own increment (0.045 coded units, 0.0225 J/m2: 0.27 deg) it showed in 3 of the 40 (tried)
+    assert found >= 36
