@@ -171,23 +171,44 @@ def shares(table: pd.DataFrame) -> list[dict]:
     return out + [_paired(table, "bonded", float(s), by_seed["linear"]) for s in strengths]
 
 
-def run(ext: ExtensionConfig, runner, contact: dict, next_seed, ridge_seed: int | None, target, ridge_measured_m):
-    """The extension's runs and analysis: (record for the summary, table of the shear runs)."""
+def shear_points(ext: ExtensionConfig, contact: dict, seeds: list[int]) -> list:
+    """The extension's shear runs at ``contact``: each model and strength on every seed."""
     from soilstudy.study import Point
 
-    seeds = [next_seed() for _ in range(ext.seeds)]
     damping = {"numerical_damping": ext.numerical_damping}
-    models = [("hertz_mindlin", "Hertz-Mindlin", 0.0), ("linear", "linear law, no bonds", LINEAR_BASELINE_Pa)] + \
+    return [Point(label, contact, seed, {**damping, "bond_strength_Pa": s}) for _, label, s in _models(ext)
+            for seed in seeds]
+
+
+def _models(ext: ExtensionConfig) -> list[tuple[str, str, float]]:
+    return [("hertz_mindlin", "Hertz-Mindlin", 0.0), ("linear", "linear law, no bonds", LINEAR_BASELINE_Pa)] + \
         [("bonded", f"bonds {s:g} Pa", s) for s in ext.bond_strengths_Pa]
-    points = [Point(label, contact, seed, {**damping, "bond_strength_Pa": s}) for _, label, s in models for seed in seeds]
+
+
+def run(ext: ExtensionConfig, runner, contact: dict, next_seed, ridge_seed: int | None, target, ridge_measured_m):
+    """The extension's runs and analysis: (record for the summary, table of the shear runs)."""
+    points = shear_points(ext, contact, [next_seed() for _ in range(ext.seeds)])
+    rec, table, rdoc = calibrate_on_shear(ext, runner, points, contact,
+                                          lambda: ridge_seed if ridge_seed is not None else next_seed(), target)
+    if rdoc is not None:
+        runner.progress.start("extension (bonded ridge)", 1)
+        add_ridge(rec, runner._execute([rdoc], "extension")[0], runner, ridge_measured_m)
+    return rec, table
+
+
+def calibrate_on_shear(ext: ExtensionConfig, runner, points: list, contact: dict, ridge_seed, target):
+    """Run the shear ``points`` and calibrate sigma_b on the lab's cohesion: (record, table of the
+    shear runs, document of the bonded ridge, or None when there is no strength to simulate).
+    ``ridge_seed()`` gives the ridge's seed, asked for only when there is a ridge to run."""
     done = runner.evaluate("extension", points, tests=("shear",))  # a failed run is retried once, as elsewhere
-    kind = {label: m for m, label, _ in models}
+    kind = {label: m for m, label, _ in _models(ext)}
     rows = [{"model": kind[pr.point.label], "bond_strength_Pa": pr.point.extra["bond_strength_Pa"],
              "seed": pr.point.seed, "cohesion_kPa": pr.responses["cohesion_kPa"],
              "friction_angle_deg": pr.responses["friction_angle_deg"],
              "bonds_made": pr.runs["shear"].metrics.get("bonds_made"), "missing": "; ".join(pr.missing)}
             for pr in done]
     table = pd.DataFrame(rows)
+    seeds = list(dict.fromkeys(p.seed for p in points))
     rec = {"bond_strengths_Pa": ext.bond_strengths_Pa, "seeds": seeds, "numerical_damping": ext.numerical_damping,
            "anchored_base": ext.anchored_base, "target_cohesion_kPa": target.value,
            "target_cohesion_se_kPa": target.se, "linear_baseline_Pa": LINEAR_BASELINE_Pa, "shares": shares(table)}
@@ -196,23 +217,27 @@ def run(ext: ExtensionConfig, runner, contact: dict, next_seed, ridge_seed: int 
         cal = calibrate(on_line["strength_Pa"], on_line["cohesion_kPa"], target.value, target.se)
     except ValueError as exc:
         rec["calibration_failed"] = str(exc)
-        return rec, table
+        return rec, table, None
     rec["calibration"] = cal.__dict__
     if cal.strength_Pa <= 0:
         rec["calibration_failed"] = (f"the line meets the lab's cohesion at sigma_b = {cal.strength_Pa:.3g} Pa: "
                                      "the soil without bonds is already as cohesive")
-        return rec, table
-    seed = ridge_seed if ridge_seed is not None else next_seed()
-    runner.progress.start("extension (bonded ridge)", 1)
-    rdoc = runner.doc("ridge", contact, seed, extra={**damping, "bond_strength_Pa": cal.strength_Pa,
+        return rec, table, None
+    seed = ridge_seed()
+    rec["ridge"] = {"seed": seed}
+    rdoc = runner.doc("ridge", contact, seed, extra={"numerical_damping": ext.numerical_damping,
+                                                     "bond_strength_Pa": cal.strength_Pa,
                                                      "anchored_base": ext.anchored_base})
-    rr = runner._execute([rdoc], "extension")[0]
+    return rec, table, rdoc
+
+
+def add_ridge(rec: dict, rr, runner, ridge_measured_m: float):
+    """The bonded ridge's run ``rr`` into the extension's record."""
     runner.note_warnings("extension", "bonded ridge", "ridge", rr)
-    rec["ridge"] = {"status": rr.status, "reason": rr.reason, "seed": seed, "measured_m": ridge_measured_m,
-                    "run_dir": rr.run_dir}
+    rec["ridge"].update({"status": rr.status, "reason": rr.reason, "measured_m": ridge_measured_m,
+                         "run_dir": rr.run_dir})
     if rr.ok:
         m = rr.metrics
         rec["ridge"].update({k: m[k] for k in ("height_moulded_m", "height_before_m", "height_after_m", "bonds_made",
                                                "bonds_before_scraper", "bonds_at_end", "anchored_clumps")})
         rec["ridge"]["relative_error_pct"] = 100 * abs(m["height_after_m"] - ridge_measured_m) / ridge_measured_m
-    return rec, table

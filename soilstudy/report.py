@@ -154,7 +154,9 @@ def study_report(res) -> Path:
     rs = res.runner_stats
     sr = rs.get("stage_runs", {})
     L += ["", "## Time", "", "YADE time: the process time of the runs each stage used, whichever start of the study "
-          "ran them; wall time: this start's.", "",
+          "ran them; wall time: this start's. The runs at the optimum (the extension's, the ridge's, the "
+          "confirmation's) are started together, so that no worker waits at the end of a stage: from the extension "
+          "on, a stage's wall time is how long the pipeline waited for its last run, not what the stage cost.", "",
           "| stage | runs | YADE time (min) | wall time, this start (min) |", "|---|---|---|---|"] + \
          [f"| {k} | {sr.get(k, {}).get('runs', 0)} | {sr.get(k, {}).get('yade_s', 0.0) / 60:.1f} | {v / 60:.1f} |"
           for k, v in res.timings.items()]

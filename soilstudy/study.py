@@ -260,6 +260,8 @@ class Runner:
         self.runs_dir = folder / "runs"
         self.runs_dir.mkdir(parents=True, exist_ok=True)
         self.client = client
+        self._pool: ThreadPoolExecutor | None = None  # local workers, kept across the stages
+        self._inflight: dict[Path, object] = {}  # run folder -> future of a run not yet collected
         if scheduler and client is None:
             from distributed import Client
 
@@ -321,44 +323,72 @@ class Runner:
         used["yade_s"] += sum(r.wall_time_s for r in out)
         return out
 
+    def ahead(self, docs: list[dict]):
+        """Start the runs of ``docs`` now, for a later stage to collect (``_execute`` finds them in
+        flight by their folder), so that no worker waits while a stage waits for its last run."""
+        for doc in docs:
+            key = self._run_dir(doc)
+            if key not in self._inflight and self.cached(doc) is None:
+                self._inflight[key] = self._submit(doc)
+
+    def _submit(self, doc: dict):
+        run_dir = self._run_dir(doc)
+        if self.client is not None:
+            return self.client.submit(simulate.run, doc["test"], doc, timeout=self.cfg.timeout_s,
+                                      run_dir=str(run_dir), pure=False)
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.cfg.workers)
+        return self._pool.submit(simulate.run, doc["test"], doc, timeout=self.cfg.timeout_s, run_dir=run_dir)
+
     def _execute_all(self, docs: list[dict]) -> list[simulate.SimResult]:
         out: list = [None] * len(docs)
-        todo = []
+        waiting: dict = {}  # future -> (its folder, the indices of docs it answers)
         for k, doc in enumerate(docs):
-            hit = self.cached(doc)
+            key = self._run_dir(doc)
+            hit = None if key in self._inflight else self.cached(doc)  # a run started ahead is counted as run
             if hit is not None:
                 out[k] = hit
                 self.reused += 1
                 self.progress.tick(None, hit.ok)
-            else:
-                todo.append(k)
-
-        def one(k):
-            doc = docs[k]
-            return simulate.run(doc["test"], doc, timeout=self.cfg.timeout_s, run_dir=self._run_dir(doc))
-
+                continue
+            if key not in self._inflight:
+                self._inflight[key] = self._submit(doc)
+            waiting.setdefault(self._inflight[key], (key, []))[1].append(k)
         if self.client is not None:
-            from distributed import as_completed as dask_completed
-
-            futs = {self.client.submit(simulate.run, docs[k]["test"], docs[k], timeout=self.cfg.timeout_s,
-                                       run_dir=str(self._run_dir(docs[k])), pure=False): k for k in todo}
-            for f in dask_completed(list(futs)):
-                out[futs[f]] = f.result()
-                self._account(out[futs[f]])
+            from distributed import as_completed as completed
         else:
-            ex = ThreadPoolExecutor(self.cfg.workers)
-            try:
-                futs = {ex.submit(one, k): k for k in todo}
-                for f in as_completed(futs):
-                    out[futs[f]] = f.result()
-                    self._account(out[futs[f]])
-            except BaseException:  # Ctrl-C, a signal: start nothing more, end the running YADE processes
-                simulate.stop_runs()  # a worker about to start its process now does not start it
-                ex.shutdown(wait=True, cancel_futures=True)  # quick: the killed runs return at once
-                simulate.allow_runs()
-                raise
-            ex.shutdown()
+            completed = as_completed
+        try:
+            for f in completed(list(waiting)):
+                key, ks = waiting[f]
+                res = f.result()
+                del self._inflight[key]
+                for k in ks:
+                    out[k] = res
+                self._account(res)
+        except BaseException:  # Ctrl-C, a signal: start nothing more, end the running YADE processes
+            self.stop()
+            raise
         return out
+
+    def stop(self):
+        """End the runs in flight (those started ahead too) and start no more."""
+        if self._pool is not None:
+            simulate.stop_runs()  # a worker about to start its process now does not start it
+            self._pool.shutdown(wait=True, cancel_futures=True)  # quick: the killed runs return at once
+            simulate.allow_runs()
+            self._pool = None
+        elif self.client is not None and self._inflight:
+            self.client.cancel(list(self._inflight.values()))
+        self._inflight.clear()
+
+    def close(self):
+        """The study is over: runs started ahead that no stage collected (it failed first) are ended."""
+        if self._inflight:
+            self.stop()
+        elif self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
     def _account(self, res):
         self.executed += 1
@@ -471,7 +501,11 @@ def run_study(cfg: StudyConfig, folder: str | Path | None = None, scheduler: str
     lock.write(str(os.getpid()))
     lock.flush()
     try:
-        return _run(cfg, folder, Runner(cfg, folder, scheduler, client))
+        runner = Runner(cfg, folder, scheduler, client)
+        try:
+            return _run(cfg, folder, runner)
+        finally:
+            runner.close()
     finally:
         fcntl.flock(lock, fcntl.LOCK_UN)
         lock.close()
@@ -636,10 +670,29 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
         sspace2.symbols, to_nat, region=cfg.region, seed=cfg.seed)
     if cfg.stop_after == "surface":
         return _finish(res, runner)
-    # 4. confirmation
-    stage("confirmation")
+    # 4-6. The optimum's runs: the confirmation, the ridge and the extension. They are started together,
+    # so that no worker waits at the end of a stage: the extension's shear runs first (its bonded ridge
+    # waits for their calibration), then the ridge; the confirmation's runs after the bonded ridge, beside
+    # it. The seeds are drawn in the order of the stages: confirmation, ridge, extension.
     opt_contact = _contact(cfg, res.optimum.natural)
     cpoints = [Point(f"confirm{j + 1}", opt_contact, next_seed()) for j in range(cfg.confirm_seeds)]
+    do_ridge = cfg.ridge and cfg.stop_after in ("ridge", "extension")
+    do_ext = cfg.extension is not None and cfg.stop_after == "extension"
+    ridge_seed = next_seed() if do_ridge else None
+    rdoc = runner.doc("ridge", opt_contact, ridge_seed) if do_ridge else None
+    ext_points = extension.shear_points(cfg.extension, opt_contact, [next_seed() for _ in range(cfg.extension.seeds)]) \
+        if do_ext else []
+    runner.ahead([runner.doc("shear", p.contact, p.seed, p.extra) for p in ext_points] + ([rdoc] if do_ridge else []))
+    bdoc = None
+    if do_ext:
+        stage("extension")
+        res.extension, res.tables["extension_shear"], bdoc = extension.calibrate_on_shear(
+            cfg.extension, runner, ext_points, opt_contact,
+            lambda: ridge_seed if ridge_seed is not None else next_seed(), cfg.targets["cohesion_kPa"])
+        if bdoc is not None:
+            runner.ahead([bdoc])
+    runner.ahead([runner.doc(t, p.contact, p.seed, p.extra) for p in cpoints for t in ("repose", "shear")])
+    stage("confirmation")
     cres = runner.evaluate("confirmation", cpoints)
     ctab = pd.DataFrame([{**pr.responses, "seed": pr.point.seed, "missing": "; ".join(pr.missing)} for pr in cres])
     res.tables["confirmation"] = ctab
@@ -655,15 +708,12 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
             "predicted": float(pi["mean"]), "pi_lower": float(pi["pi_lower"]), "pi_upper": float(pi["pi_upper"]),
         }
     # 5. verification on the ridge
-    ridge_seed = None
-    if cfg.ridge and cfg.stop_after in ("ridge", "extension"):
+    ridge_data = measured.load_ridge(cfg.measured_dir)
+    if do_ridge:
         stage("ridge")
         runner.progress.start("ridge", 1)
-        ridge_seed = next_seed()
-        rdoc = runner.doc("ridge", opt_contact, ridge_seed)
         rr = runner._execute([rdoc], "ridge")[0]
         runner.note_warnings("ridge", "optimum", "ridge", rr)
-        ridge_data = measured.load_ridge(cfg.measured_dir)
         res.ridge = {"status": rr.status, "reason": rr.reason, "seed": ridge_seed, "measured_m": ridge_data["remaining_height"],
                      **({k: rr.metrics[k] for k in ("height_moulded_m", "height_before_m", "height_after_m")}
                         if rr.ok else {}),
@@ -671,13 +721,13 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
         if rr.ok:
             res.ridge["relative_error_pct"] = 100 * abs(rr.metrics["height_after_m"] - ridge_data["remaining_height"]) \
                 / ridge_data["remaining_height"]
-    # 6. the model's extension: a bonded soil, calibrated on the lab's cohesion, verified on the ridge
-    if cfg.extension is not None and cfg.stop_after == "extension":
-        stage("extension")
-        res.extension, res.tables["extension_shear"] = extension.run(
-            cfg.extension, runner, opt_contact, next_seed, ridge_seed, cfg.targets["cohesion_kPa"],
-            measured.load_ridge(cfg.measured_dir)["remaining_height"])
-        if res.extension.get("ridge", {}).get("run_dir"):
+    # 6. the model's extension: the ridge with the bonds calibrated on the lab's cohesion
+    if bdoc is not None:
+        stage("extension (bonded ridge)")
+        runner.progress.start("extension (bonded ridge)", 1)
+        extension.add_ridge(res.extension, runner._execute([bdoc], "extension (bonded ridge)")[0], runner,
+                            ridge_data["remaining_height"])
+        if res.extension["ridge"].get("run_dir"):
             res.extension["ridge"]["run_dir"] = os.path.relpath(res.extension["ridge"]["run_dir"], folder)
     return _finish(res, runner)
 

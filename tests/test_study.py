@@ -167,6 +167,23 @@ def test_whole_chain_at_smoke(chain):
 
 
 @yade
+def test_the_runs_at_the_optimum_keep_both_workers_busy(chain):
+    # the ridge (and the bonded ridge) used to run alone, one worker idle; now the runs at the optimum
+    # start together, so another run is in flight for most of a ridge's time (params.json is written
+    # when a run starts, result.json when it ends)
+    _, folder, _ = chain
+    s = json.loads((folder / "summary.json").read_text())
+    spans = {d.name: ((d / "params.json").stat().st_mtime, (d / "result.json").stat().st_mtime)
+             for d in (folder / "runs").iterdir() if (d / "result.json").exists()}
+    ridges = [s["ridge"]["run_dir"]] + ([s["extension"]["ridge"]["run_dir"]] if "ridge" in s["extension"] else [])
+    for run in ridges:
+        name = Path(run).name
+        a, b = spans[name]
+        beside = [max(0.0, min(b, d) - max(a, c)) for n, (c, d) in spans.items() if n != name]
+        assert sum(beside) > 0.5 * (b - a), f"{name} ran alone for more than half its time"
+
+
+@yade
 def test_every_warning_of_the_runs_used_is_in_the_report(chain):
     import csv
 
