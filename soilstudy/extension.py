@@ -31,6 +31,7 @@ KEYS = {"bond_strengths_Pa", "seeds", "numerical_damping", "anchored_base"}
 # A bond strength that holds nothing (1e-12 N on a 1 mm radius): the bonded model's linear contact
 # law with every bond broken by the first shear. A strength of 0 would mean Hertz-Mindlin.
 LINEAR_BASELINE_Pa = 1e-6
+RIDGE_STAGE = "extension (bonded ridge)"  # the stage the bonded ridge is counted under, in the study too
 
 
 @dataclass
@@ -191,8 +192,7 @@ def run(ext: ExtensionConfig, runner, contact: dict, next_seed, ridge_seed: int 
     rec, table, rdoc = calibrate_on_shear(ext, runner, points, contact,
                                           lambda: ridge_seed if ridge_seed is not None else next_seed(), target)
     if rdoc is not None:
-        runner.progress.start("extension (bonded ridge)", 1)
-        add_ridge(rec, runner._execute([rdoc], "extension")[0], runner, ridge_measured_m)
+        run_ridge(rec, rdoc, runner, ridge_measured_m)
     return rec, table
 
 
@@ -231,9 +231,10 @@ def calibrate_on_shear(ext: ExtensionConfig, runner, points: list, contact: dict
     return rec, table, rdoc
 
 
-def add_ridge(rec: dict, rr, runner, ridge_measured_m: float):
-    """The bonded ridge's run ``rr`` into the extension's record."""
-    runner.note_warnings("extension", "bonded ridge", "ridge", rr)
+def run_ridge(rec: dict, rdoc: dict, runner, ridge_measured_m: float):
+    """The bonded ridge's run ``rdoc`` (started ahead or not), as the stage ``RIDGE_STAGE``, into the
+    extension's record."""
+    rr = runner.collect(rdoc, RIDGE_STAGE, "bonded ridge")
     rec["ridge"].update({"status": rr.status, "reason": rr.reason, "measured_m": ridge_measured_m,
                          "run_dir": rr.run_dir})
     if rr.ok:

@@ -396,11 +396,21 @@ class Runner:
         self.progress.tick(res.wall_time_s, res.ok)
         self.save_starts()
 
+    def docs(self, points: Sequence[Point], tests=("repose", "shear")) -> list[dict]:
+        """The parameter documents of ``points``: each point's ``tests`` in turn."""
+        return [self.doc(t, p.contact, p.seed, p.extra) for p in points for t in tests]
+
+    def collect(self, doc: dict, stage: str, label: str) -> simulate.SimResult:
+        """The one run of ``doc`` (started ahead or not) as the whole of ``stage``, its warnings noted."""
+        self.progress.start(stage, 1)
+        r = self._execute([doc], stage)[0]
+        self.note_warnings(stage, label, doc["test"], r)
+        return r
+
     def evaluate(self, stage: str, points: Sequence[Point], tests=("repose", "shear")) -> list[PointResult]:
         """Responses of each point; a failed run is retried once with another seed."""
         self.progress.start(stage, len(points) * len(tests))
-        docs = [self.doc(t, p.contact, p.seed, p.extra) for p in points for t in tests]
-        results = self._execute(docs, stage)
+        results = self._execute(self.docs(points, tests), stage)
         by_point = [dict(zip(tests, results[i * len(tests):(i + 1) * len(tests)], strict=True))
                     for i in range(len(points))]
         retry = [(i, t) for i, runs in enumerate(by_point) for t, r in runs.items() if not r.ok]
@@ -682,7 +692,7 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     rdoc = runner.doc("ridge", opt_contact, ridge_seed) if do_ridge else None
     ext_points = extension.shear_points(cfg.extension, opt_contact, [next_seed() for _ in range(cfg.extension.seeds)]) \
         if do_ext else []
-    runner.ahead([runner.doc("shear", p.contact, p.seed, p.extra) for p in ext_points] + ([rdoc] if do_ridge else []))
+    runner.ahead(runner.docs(ext_points, ("shear",)) + ([rdoc] if do_ridge else []))
     bdoc = None
     if do_ext:
         stage("extension")
@@ -691,7 +701,7 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
             lambda: ridge_seed if ridge_seed is not None else next_seed(), cfg.targets["cohesion_kPa"])
         if bdoc is not None:
             runner.ahead([bdoc])
-    runner.ahead([runner.doc(t, p.contact, p.seed, p.extra) for p in cpoints for t in ("repose", "shear")])
+    runner.ahead(runner.docs(cpoints))
     stage("confirmation")
     cres = runner.evaluate("confirmation", cpoints)
     ctab = pd.DataFrame([{**pr.responses, "seed": pr.point.seed, "missing": "; ".join(pr.missing)} for pr in cres])
@@ -711,9 +721,7 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     ridge_data = measured.load_ridge(cfg.measured_dir)
     if do_ridge:
         stage("ridge")
-        runner.progress.start("ridge", 1)
-        rr = runner._execute([rdoc], "ridge")[0]
-        runner.note_warnings("ridge", "optimum", "ridge", rr)
+        rr = runner.collect(rdoc, "ridge", "optimum")
         res.ridge = {"status": rr.status, "reason": rr.reason, "seed": ridge_seed, "measured_m": ridge_data["remaining_height"],
                      **({k: rr.metrics[k] for k in ("height_moulded_m", "height_before_m", "height_after_m")}
                         if rr.ok else {}),
@@ -723,10 +731,8 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
                 / ridge_data["remaining_height"]
     # 6. the model's extension: the ridge with the bonds calibrated on the lab's cohesion
     if bdoc is not None:
-        stage("extension (bonded ridge)")
-        runner.progress.start("extension (bonded ridge)", 1)
-        extension.add_ridge(res.extension, runner._execute([bdoc], "extension (bonded ridge)")[0], runner,
-                            ridge_data["remaining_height"])
+        stage(extension.RIDGE_STAGE)
+        extension.run_ridge(res.extension, bdoc, runner, ridge_data["remaining_height"])
         if res.extension["ridge"].get("run_dir"):
             res.extension["ridge"]["run_dir"] = os.path.relpath(res.extension["ridge"]["run_dir"], folder)
     return _finish(res, runner)

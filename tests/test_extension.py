@@ -203,6 +203,10 @@ def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
     # a cohesion between the linear law's and the bonded one's gives a strength below s_b, and a ridge that stands
     rec, _ = stage(0.5 * (lin["cohesion_kPa"] + bonded["cohesion_kPa"]))
     assert runner.executed == executed + 1  # only the ridge ran
+    # the ridge is counted under a stage of its own, as in the study's time table; the shear runs (asked
+    # for twice) under the extension's
+    assert runner.stage_runs[extension.RIDGE_STAGE]["runs"] == 1 and runner.stage_runs["extension"]["runs"] == 6
+    assert runner.stage_runs[extension.RIDGE_STAGE]["yade_s"] > 0
     cal = rec["calibration"]
     assert cal["n"] == 2 and 0 < cal["strength_Pa"] < s_b and cal["interpolated"]
     assert cal["strength_Pa"] == pytest.approx(0.5 * s_b, rel=1e-6)  # two points: the line halves it
