@@ -141,6 +141,33 @@ class Optimum:
         return "\n".join(lines)
 
 
+GOAL_SET_D = 0.95  # goal_set's default: each goal's d at least this
+GOAL_SET_N = 2 ** 14  # and the size of its sample of the region
+
+
+def goal_set(models: Mapping[str, Callable[[np.ndarray], np.ndarray]], goals: Sequence[Goal],
+             symbols: Sequence[str], to_natural: Callable[[np.ndarray], dict[str, float]],
+             d_min: float = GOAL_SET_D, region: str = "cube", radius: float | None = None, n: int = GOAL_SET_N,
+             seed: int = 0) -> pd.DataFrame:
+    """The settings the ``goals`` cannot tell apart: the points of a scrambled Sobol sample of the
+    region (``n`` of them, cube or sphere as in ``optimize_desirability``) at which every goal's d is
+    at least ``d_min``. One row per point: the coded factors, their natural values (``to_natural``)
+    and the prediction of every model in ``models``, the goals' and any other."""
+    k = len(symbols)
+    if radius is None:
+        radius = 1.0 if region == "cube" else float(np.sqrt(2.0))
+    x = (qmc.Sobol(k, scramble=True, seed=seed).random(n) * 2 - 1) * radius
+    if region == "sphere":
+        x = x[np.linalg.norm(x, axis=1) <= radius]
+    keep = np.ones(len(x), dtype=bool)
+    for g in goals:
+        keep &= g.d(models[g.response](x)) >= d_min
+    x = x[keep]
+    nat = pd.DataFrame([to_natural(row) for row in x], columns=list(to_natural(np.zeros(k))))
+    return pd.concat([pd.DataFrame(x, columns=[f"{s}_coded" for s in symbols]), nat,
+                      pd.DataFrame({r: m(x) if len(x) else [] for r, m in models.items()})], axis=1)
+
+
 def optimize_desirability(models: Mapping[str, Callable[[np.ndarray], np.ndarray]], goals: Sequence[Goal],
                           symbols: Sequence[str], to_natural: Callable[[np.ndarray], dict[str, float]],
                           region: str = "cube", radius: float | None = None, n_starts: int = 20,

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from soilstudy import plots
+from soilstudy import plots, rsm
+from soilstudy.desirability import GOAL_SET_D, GOAL_SET_N
 from soilstudy.paper import RESPONSE_LABEL, RESPONSES, PaperAnalysis
 from soilstudy.screening import format_anova
 
@@ -24,6 +25,36 @@ def on_edge(opt, tol: float = 0.99) -> list[str]:
     if not opt or opt.region != "cube":
         return []
     return [k for k, c in zip(opt.natural, opt.coded.values(), strict=True) if abs(c) >= tol]
+
+
+def _weak_lines(res, table: pd.DataFrame) -> list[str]:
+    """What the optimum's d is worth for a goal whose model is weak, and which settings the other goals
+    leave open (the study's ``goal_set`` table)."""
+    o = res.optimum
+    weak = rsm.weak_models(res.fits, list(o.d))
+    L = []
+    for r in weak:
+        f, y = res.fits[r], table[r].dropna()
+        L += [f"The model of {r} predicts no better than the mean of its runs (model p = "
+              f"{f.anova.loc['Model', 'p']:.3g}, predicted R² {f.stats['pred_r2']:.3g}; its {len(y)} runs "
+              f"{y.min():.4g} to {y.max():.4g}, mean {y.mean():.4g}, residual std. dev. {f.stats['std_dev']:.3g}). "
+              f"Its predicted {o.predictions[r]:.4g} at the optimum (d = {o.d[r]:.3f}) is the fit of the runs' "
+              "scatter, not an effect of the factors: where the other goals are met along a line or a surface "
+              "of settings, this goal picks the point on it by that scatter. Its value at the optimum is "
+              "for the confirmation runs to tell.", ""]
+    gs = res.tables.get("goal_set")
+    if not weak or gs is None:
+        return L
+    others = ", ".join(r for r in o.d if r not in weak)
+    if not len(gs):
+        return L + [f"Without the weak goals, no setting of the {GOAL_SET_N} sampled meets the others ({others}) "
+                    f"at d ≥ {GOAL_SET_D:g}.", ""]
+    span = "; ".join(f"{f.name} {gs[f.name].min():.4g} to {gs[f.name].max():.4g} (of {f.low:.4g} to {f.high:.4g})"
+                     for f in res.surface_space.factors)
+    there = "; ".join(f"{r} is predicted {gs[r].min():.4g} to {gs[r].max():.4g} there" for r in weak)
+    return L + [f"Without the weak goals, the others ({others}) are met, each at d ≥ {GOAL_SET_D:g}, at {len(gs)} of "
+                f"the {GOAL_SET_N} settings sampled (`goal_set.csv`): {span}. A factor that spans most of its "
+                f"range there is not calibrated by these goals; {there}.", ""]
 
 
 def _shown(path: Path) -> str:
@@ -237,6 +268,7 @@ def _path_and_surface(res, out, fig, tg) -> list[str]:
         L += [f"{len(edge)} of {len(o.coded)} factors at the edge of the design region ({', '.join(edge)}): the "
               "search stopped at the boundary, so a better setting may lie outside the region explored; "
               "a design moved or widened in that direction is the next experiment.", ""]
+    L += _weak_lines(res, res.tables["surface"])
     L += ["For comparison, the paper's larger-is-better index (its Eq. 8) maximised on the same runs:", "", "```",
           res.paper_optimum.summary(), "```", ""]
     if "confirmation" not in res.tables:
@@ -383,6 +415,7 @@ def _write_study(res, out: Path, L: list[str]) -> Path:
         "significant": res.significant, "path_choice": res.path_choice,
         "optimum": o.natural if o else None, "desirability": o.D if o else None, "optimum_on_edge": on_edge(o),
         "predictions": o.predictions if o else None,
+        "weak_models": rsm.weak_models(res.fits, list(o.d)) if o else [],  # goals whose model predicts no better than the mean
         "paper_index_optimum": res.paper_optimum.natural if res.paper_optimum else None,
         "confirmation": res.confirmation, "ridge": res.ridge, "extension": res.extension,
         "missing": res.missing, "notes": res.notes, "timings_s": res.timings, "runs": res.runner_stats,

@@ -260,6 +260,13 @@ class RSMFit:
         return "\n".join(lines)
 
 
+def weak_models(fits: Mapping[str, RSMFit], responses: Sequence[str], alpha: float = 0.05) -> list[str]:
+    """The ``responses`` whose model predicts no better than the mean of its runs: the model's F test
+    not significant at ``alpha``, or a negative predicted R² (Design-Expert's warning)."""
+    return [r for r in responses if r in fits and (not fits[r].anova.loc["Model", "p"] < alpha
+                                                   or not fits[r].stats["pred_r2"] >= 0)]
+
+
 def _pure_error(x: np.ndarray, y: np.ndarray, blocks: np.ndarray | None) -> tuple[float, int]:
     keys = [tuple(np.round(r, 9)) + ((blocks[i],) if blocks is not None else ()) for i, r in enumerate(x)]
     groups: dict = {}

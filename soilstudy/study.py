@@ -670,6 +670,12 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
 
     res.optimum = desirability.optimize_desirability({r: f.predict_coded for r, f in res.fits.items()}, goals,
                                                      sspace2.symbols, to_nat, region=cfg.region, seed=cfg.seed)
+    # the settings that the goals of the models that predict (the others' d rests on scatter) cannot tell apart
+    weak = rsm.weak_models(res.fits, RESPONSES)
+    if weak and len(weak) < len(RESPONSES):
+        res.tables["goal_set"] = desirability.goal_set(
+            {r: f.predict_coded for r, f in res.fits.items()}, [g for g in goals if g.response not in weak],
+            sspace2.symbols, to_nat, region=cfg.region, seed=cfg.seed)
     # the paper's larger-is-better index, for comparison
     idx = desirability.paper_index(scomplete, RESPONSES)
     idx_fit = rsm.fit(scomplete.assign(evaluation_index=idx.to_numpy()), "evaluation_index", sspace2,

@@ -58,3 +58,17 @@ def test_optimizer_finds_known_target_in_cube_and_sphere():
 def test_bad_goals(text, msg):
     with pytest.raises(AnalysisError, match=msg):
         ds.parse_goal(text)
+
+
+def test_the_goal_set_pins_the_factors_the_goals_see_and_leaves_the_others_open():
+    # y1 sees only A, y2 only B; C is in neither, so two target goals at 0 leave C free over the cube
+    models = {"y1": lambda x: 10 * x[:, 0], "y2": lambda x: 10 * x[:, 1], "y3": lambda x: 5 + x[:, 2]}
+    goals = [ds.Goal("y1", "target", -10, 10, target=0), ds.Goal("y2", "target", -10, 10, target=0)]
+    gs = ds.goal_set(models, goals, ["A", "B", "C"], lambda x: {"a": 2 * x[0], "b": x[1], "c": x[2]})
+    # d >= 0.95 is |y| <= 0.5: |A|, |B| <= 0.05 (0.25 % of the cube's 16384 points: about 41)
+    assert 20 < len(gs) < 80
+    assert gs["A_coded"].abs().max() <= 0.05 and gs["B_coded"].abs().max() <= 0.05
+    assert gs["C_coded"].min() < -0.8 and gs["C_coded"].max() > 0.8
+    assert np.allclose(gs["a"], 2 * gs["A_coded"]) and np.allclose(gs["y3"], 5 + gs["C_coded"])  # every model's prediction
+    assert len(ds.goal_set(models, goals + [ds.Goal("y3", "target", 4, 8, target=7.9)], ["A", "B", "C"],
+                           lambda x: {"a": x[0], "b": x[1], "c": x[2]})) == 0  # y3 <= 6 in the cube: none

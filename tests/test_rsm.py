@@ -141,3 +141,15 @@ def test_steepest_first_order_and_errors():
     with pytest.raises(AnalysisError, match="missing|no value"):
         rsm.fit(df.assign(y=[1, 2, np.nan, 4, 5, 6]), "y", rsm.space_from_ranges(["x1", "x2"], [-1, -1], [1, 1]),
                 order="linear")
+
+
+def test_weak_models_are_those_that_predict_no_better_than_the_mean():
+    space = rsm.space_from_ranges(["a", "b", "c"], [0, 0, 0], [1, 1, 1])
+    design = doe.box_behnken(space, center=5)
+    rng = np.random.default_rng(3)
+    x = space.coded(design)[space.symbols].to_numpy()
+    df = design.assign(effect=5 + 4 * x[:, 0] + rng.normal(0, 1, len(x)),  # planted: 4 per coded unit of a
+                       noise=rng.normal(0, 1, len(x)))  # nothing but scatter
+    fits = {r: rsm.fit(df, r, space) for r in ("effect", "noise")}
+    assert fits["noise"].anova.loc["Model", "p"] > 0.05 and fits["effect"].anova.loc["Model", "p"] < 1e-4
+    assert rsm.weak_models(fits, ["effect", "noise", "absent"]) == ["noise"]

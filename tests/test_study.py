@@ -3,6 +3,7 @@ with real YADE runs at smoke fidelity on a small study (tests/data/tiny_study.to
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -418,3 +419,38 @@ def test_the_surface_spans_one_path_step_in_every_factor_so_a_minor_factor_shows
     # surface energy spans 0.5 J/m2 here: its 6 deg shows in nearly every replicate; across the
     # path's own increment (0.045 coded units, 0.0225 J/m2: 0.27 deg) it showed in 3 of the 40 (tried)
     assert found >= 36
+
+
+def test_the_report_says_which_goal_rests_on_scatter_and_which_factors_the_others_leave_open():
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from soilstudy import desirability, doe, report, rsm
+
+    space = rsm.space_from_ranges(["a", "b", "c"], [0, 0, 0], [1, 1, 1])
+    design = doe.box_behnken(space, center=5)
+    x = space.coded(design)[space.symbols].to_numpy()
+    rng = np.random.default_rng(3)
+    table = design.assign(effect=5 + 4 * x[:, 0] + rng.normal(0, 0.3, len(x)), noise=rng.normal(0, 1, len(x)))
+    fits = {r: rsm.fit(table, r, space) for r in ("effect", "noise")}
+    goals = [desirability.Goal("effect", "target", 0, 10, target=6), desirability.Goal("noise", "target", -3, 3, target=0)]
+
+    def to_nat(v):
+        return {f.name: float(f.to_natural(u)) for f, u in zip(space.factors, v, strict=True)}
+
+    models = {r: f.predict_coded for r, f in fits.items()}
+    opt = desirability.optimize_desirability(models, goals, space.symbols, to_nat)
+    gs = desirability.goal_set(models, goals[:1], space.symbols, to_nat)
+    res = SimpleNamespace(optimum=opt, fits=fits, tables={"goal_set": gs}, surface_space=space)
+    text = "\n".join(report._weak_lines(res, table))
+    assert "The model of noise predicts no better than the mean" in text and "The model of effect" not in text
+    # effect = 6 pins a near coded 0.25 (natural 0.625; the fitted model's terms in b, c and the squares,
+    # all scatter, widen the band), and b and c are left open over their whole range
+    a_lo, a_hi = (float(v) for v in re.search(r"a (\S+) to (\S+) \(of 0 to 1\)", text).groups())
+    assert a_lo < 0.625 < a_hi and a_hi - a_lo < 0.25
+    for f in ("b", "c"):
+        lo, hi = (float(v) for v in re.search(rf"; {f} (\S+) to (\S+) \(of 0 to 1\)", text).groups())
+        assert lo < 0.05 and hi > 0.95
+    assert "Without the weak goals" not in "\n".join(report._weak_lines(
+        SimpleNamespace(optimum=opt, fits=fits, tables={}, surface_space=space), table))
