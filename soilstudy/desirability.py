@@ -145,6 +145,20 @@ GOAL_SET_D = 0.95  # goal_set's default: each goal's d at least this
 GOAL_SET_N = 2 ** 14  # and the size of its sample of the region
 
 
+def _region_sample(k: int, region: str, radius: float | None, n: int, seed: int) -> tuple[np.ndarray, float]:
+    """A scrambled Sobol sample of ``n`` points of the coded region, cube (every factor within
+    [-radius, radius], default 1) or sphere (the points of that cube within ``radius`` of the centre,
+    default sqrt(2)), and the radius used."""
+    if region not in ("cube", "sphere"):
+        raise AnalysisError("region must be 'cube' or 'sphere'")
+    if radius is None:
+        radius = 1.0 if region == "cube" else float(np.sqrt(2.0))
+    x = (qmc.Sobol(k, scramble=True, seed=seed).random(n) * 2 - 1) * radius
+    if region == "sphere":
+        x = x[np.linalg.norm(x, axis=1) <= radius]
+    return x, radius
+
+
 def goal_set(models: Mapping[str, Callable[[np.ndarray], np.ndarray]], goals: Sequence[Goal],
              symbols: Sequence[str], to_natural: Callable[[np.ndarray], dict[str, float]],
              d_min: float = GOAL_SET_D, region: str = "cube", radius: float | None = None, n: int = GOAL_SET_N,
@@ -154,11 +168,7 @@ def goal_set(models: Mapping[str, Callable[[np.ndarray], np.ndarray]], goals: Se
     at least ``d_min``. One row per point: the coded factors, their natural values (``to_natural``)
     and the prediction of every model in ``models``, the goals' and any other."""
     k = len(symbols)
-    if radius is None:
-        radius = 1.0 if region == "cube" else float(np.sqrt(2.0))
-    x = (qmc.Sobol(k, scramble=True, seed=seed).random(n) * 2 - 1) * radius
-    if region == "sphere":
-        x = x[np.linalg.norm(x, axis=1) <= radius]
+    x, _ = _region_sample(k, region, radius, n, seed)
     keep = np.ones(len(x), dtype=bool)
     for g in goals:
         keep &= g.d(models[g.response](x)) >= d_min
@@ -181,22 +191,16 @@ def optimize_desirability(models: Mapping[str, Callable[[np.ndarray], np.ndarray
     Multi-start: the best of a scrambled Sobol sample are polished by SLSQP.
     """
     k = len(symbols)
-    if region not in ("cube", "sphere"):
-        raise AnalysisError("region must be 'cube' or 'sphere'")
     for g in goals:
         if g.response not in models:
             raise AnalysisError(f"goal for {g.response!r} has no fitted model; models: {', '.join(models)}")
-    if radius is None:
-        radius = 1.0 if region == "cube" else float(np.sqrt(2.0))
+    rng_pts, radius = _region_sample(k, region, radius, 2048, seed)
     imp = [g.importance for g in goals]
 
     def D(x):
         x = np.atleast_2d(x)
         return overall([g.d(models[g.response](x)) for g in goals], imp)
 
-    rng_pts = (qmc.Sobol(k, scramble=True, seed=seed).random(2048) * 2 - 1) * radius
-    if region == "sphere":
-        rng_pts = rng_pts[np.linalg.norm(rng_pts, axis=1) <= radius]
     vals = D(rng_pts)
     starts = rng_pts[np.argsort(vals)[::-1][:n_starts]]
     bounds = [(-radius, radius)] * k

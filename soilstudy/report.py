@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from soilstudy import plots, rsm
+from soilstudy import plots
 from soilstudy.desirability import GOAL_SET_D, GOAL_SET_N
 from soilstudy.paper import RESPONSE_LABEL, RESPONSES, PaperAnalysis
 from soilstudy.screening import format_anova
@@ -27,11 +27,43 @@ def on_edge(opt, tol: float = 0.99) -> list[str]:
     return [k for k, c in zip(opt.natural, opt.coded.values(), strict=True) if abs(c) >= tol]
 
 
+EDGE_OPEN_SPAN = 1.0  # a factor the predicting goals leave open: its goal set spans half its coded range
+
+
+def edge_left_open(res) -> list[str]:
+    """The factors of the optimum on the edge (``on_edge``) that the goals of the models that predict leave
+    open: their values in the study's ``goal_set`` span at least half of the coded range, so the weak goals'
+    scatter, not an effect, put the optimum on that edge."""
+    gs = res.tables.get("goal_set")
+    if gs is None or not len(gs):
+        return []
+    symbol = {f.name: f.symbol for f in res.surface_space.factors}
+    return [n for n in on_edge(res.optimum) if np.ptp(gs[f"{symbol[n]}_coded"]) >= EDGE_OPEN_SPAN]
+
+
+def _edge_lines(res) -> list[str]:
+    o, edge = res.optimum, on_edge(res.optimum)
+    if not edge:
+        return []
+    left_open = edge_left_open(res)
+    pinned = [n for n in edge if n not in left_open]
+    L = [f"{len(edge)} of {len(o.coded)} factors at the edge of the design region ({', '.join(edge)})."]
+    if pinned:
+        L.append(f"For {', '.join(pinned)} the search stopped at the boundary, so a better setting may lie outside "
+                 "the region explored; a design moved or widened in that direction is the next experiment.")
+    if left_open:
+        gs = res.tables["goal_set"]
+        span = ", ".join(f"{n} {gs[n].min():.4g} to {gs[n].max():.4g}" for n in left_open)
+        L.append(f"For {', '.join(left_open)} the edge is not a finding: the goals whose models predict are met "
+                 f"across most of its range ({span}; `goal_set.csv`), and the weak models' scatter (below) picked "
+                 "the edge. A wider design would not calibrate it; a test that responds to it would.")
+    return [" ".join(L), ""]
+
+
 def _weak_lines(res, table: pd.DataFrame) -> list[str]:
     """What the optimum's d is worth for a goal whose model is weak, and which settings the other goals
     leave open (the study's ``goal_set`` table)."""
-    o = res.optimum
-    weak = rsm.weak_models(res.fits, list(o.d))
+    o, weak = res.optimum, res.weak
     L = []
     for r in weak:
         f, y = res.fits[r], table[r].dropna()
@@ -55,6 +87,14 @@ def _weak_lines(res, table: pd.DataFrame) -> list[str]:
     return L + [f"Without the weak goals, the others ({others}) are met, each at d ≥ {GOAL_SET_D:g}, at {len(gs)} of "
                 f"the {GOAL_SET_N} settings sampled (`goal_set.csv`): {span}. A factor that spans most of its "
                 f"range there is not calibrated by these goals; {there}.", ""]
+
+
+def _near_words(rs: dict) -> str:
+    n = rs.get("reused_near", 0)
+    if not n:
+        return ""
+    return (f" {n} of the reused runs were stored for settings that differ from the ones computed here in their "
+            f"last digits (at most {rs['reused_near_max_rel']:.1g} relative; `soilstudy.runstore`).")
 
 
 def _shown(path: Path) -> str:
@@ -164,7 +204,7 @@ def study_report(res) -> Path:
     L = [f"# Calibration study `{cfg.name}` ({cfg.fidelity} fidelity)", "",
          f"Config `{cfg.path.name}`, measured data `{_shown(cfg.measured_dir)}`. Simulations: {res.runner_stats['executed']} run, "
          f"{res.runner_stats['reused']} reused from earlier starts; YADE time {res.runner_stats['yade_wall_s'] / 60:.1f} min, "
-         f"study wall time {res.runner_stats['study_wall_s'] / 60:.1f} min.", "",
+         f"study wall time {res.runner_stats['study_wall_s'] / 60:.1f} min." + _near_words(res.runner_stats), "",
          "## Targets (from the lab data)", "", "| response | value | se | 95 % CI | goal limits |", "|---|---|---|---|---|"]
     for r, t in cfg.targets.items():
         lo, hi = cfg.goals[r]
@@ -263,11 +303,7 @@ def _path_and_surface(res, out, fig, tg) -> list[str]:
             L += [f"(contour figure failed: {exc})", ""]
     o = res.optimum
     L += ["## 4. Optimum by desirability", "", "Two-sided target goals at the measured values:", "", "```", o.summary(), "```", ""]
-    edge = on_edge(o)
-    if edge:
-        L += [f"{len(edge)} of {len(o.coded)} factors at the edge of the design region ({', '.join(edge)}): the "
-              "search stopped at the boundary, so a better setting may lie outside the region explored; "
-              "a design moved or widened in that direction is the next experiment.", ""]
+    L += _edge_lines(res)
     L += _weak_lines(res, res.tables["surface"])
     L += ["For comparison, the paper's larger-is-better index (its Eq. 8) maximised on the same runs:", "", "```",
           res.paper_optimum.summary(), "```", ""]
@@ -415,7 +451,8 @@ def _write_study(res, out: Path, L: list[str]) -> Path:
         "significant": res.significant, "path_choice": res.path_choice,
         "optimum": o.natural if o else None, "desirability": o.D if o else None, "optimum_on_edge": on_edge(o),
         "predictions": o.predictions if o else None,
-        "weak_models": rsm.weak_models(res.fits, list(o.d)) if o else [],  # goals whose model predicts no better than the mean
+        "optimum_edge_left_open": edge_left_open(res) if o else [],
+        "weak_models": res.weak,  # goals whose model predicts no better than the mean
         "paper_index_optimum": res.paper_optimum.natural if res.paper_optimum else None,
         "confirmation": res.confirmation, "ridge": res.ridge, "extension": res.extension,
         "missing": res.missing, "notes": res.notes, "timings_s": res.timings, "runs": res.runner_stats,

@@ -27,7 +27,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from soilstudy import desirability, doe, extension, measured, mohr_coulomb, rsm, screening, simulate
+from soilstudy import (
+    desirability,
+    doe,
+    extension,
+    measured,
+    mohr_coulomb,
+    rsm,
+    runstore,
+    screening,
+    simulate,
+)
 from soilstudy.errors import ConfigError, SoilstudyError
 from soilstudy.jsonio import jsonable
 
@@ -259,6 +269,7 @@ class Runner:
         self.cfg, self.folder = cfg, folder
         self.runs_dir = folder / "runs"
         self.runs_dir.mkdir(parents=True, exist_ok=True)
+        self.store = runstore.RunStore(self.runs_dir)
         self.client = client
         self._pool: ThreadPoolExecutor | None = None  # local workers, kept across the stages
         self._inflight: dict[Path, object] = {}  # run folder -> future of a run not yet collected
@@ -303,7 +314,7 @@ class Runner:
                                      overrides={**self.cfg.overrides.get(test, {}), **(extra or {})})
 
     def _run_dir(self, doc) -> Path:
-        return self.runs_dir / f"{doc['test']}-{simulate.params_hash(doc)}"
+        return self.store.folder(doc)
 
     def cached(self, doc) -> simulate.SimResult | None:
         d = self._run_dir(doc)
@@ -488,6 +499,7 @@ class StudyResult:
     path_choice: int | None = None
     surface_space: doe.FactorSpace | None = None
     fits: dict = field(default_factory=dict)
+    weak: list = field(default_factory=list)  # responses whose model predicts no better than the mean (rsm.weak_models)
     optimum: desirability.Optimum | None = None
     paper_optimum: desirability.Optimum | None = None
     confirmation: dict = field(default_factory=dict)
@@ -668,14 +680,14 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     def to_nat(x):
         return {f.name: float(f.to_natural(v)) for f, v in zip(sspace2.factors, x, strict=True)}
 
-    res.optimum = desirability.optimize_desirability({r: f.predict_coded for r, f in res.fits.items()}, goals,
-                                                     sspace2.symbols, to_nat, region=cfg.region, seed=cfg.seed)
+    models = {r: f.predict_coded for r, f in res.fits.items()}
+    res.optimum = desirability.optimize_desirability(models, goals, sspace2.symbols, to_nat, region=cfg.region,
+                                                     seed=cfg.seed)
     # the settings that the goals of the models that predict (the others' d rests on scatter) cannot tell apart
-    weak = rsm.weak_models(res.fits, RESPONSES)
-    if weak and len(weak) < len(RESPONSES):
-        res.tables["goal_set"] = desirability.goal_set(
-            {r: f.predict_coded for r, f in res.fits.items()}, [g for g in goals if g.response not in weak],
-            sspace2.symbols, to_nat, region=cfg.region, seed=cfg.seed)
+    res.weak = rsm.weak_models(res.fits, RESPONSES)
+    if res.weak and len(res.weak) < len(RESPONSES):
+        res.tables["goal_set"] = desirability.goal_set(models, [g for g in goals if g.response not in res.weak],
+                                                       sspace2.symbols, to_nat, region=cfg.region, seed=cfg.seed)
     # the paper's larger-is-better index, for comparison
     idx = desirability.paper_index(scomplete, RESPONSES)
     idx_fit = rsm.fit(scomplete.assign(evaluation_index=idx.to_numpy()), "evaluation_index", sspace2,
@@ -755,7 +767,10 @@ def _finish(res: StudyResult, runner: Runner) -> StudyResult:
                         "pipeline_s": wall - runner.execute_seconds,
                         "parallel_speedup": runner.yade_seconds / runner.execute_seconds
                         if runner.executed and runner.execute_seconds > 0 else None,  # none when nothing ran
-                        "stage_runs": runner.stage_runs}
+                        "stage_runs": runner.stage_runs,
+                        # stored runs reused for documents that differ in their last digits (runstore)
+                        "reused_near": len(runner.store.near),
+                        "reused_near_max_rel": max(runner.store.near.values(), default=0.0)}
     runner.save_starts()
     res.runner_stats["starts"] = runner.starts
     from soilstudy import report
