@@ -27,7 +27,7 @@ from scipy import stats
 
 from soilstudy.errors import ConfigError
 
-KEYS = {"bond_strengths_Pa", "seeds", "numerical_damping", "anchored_base"}
+KEYS = {"bond_strengths_Pa", "seeds", "numerical_damping", "anchored_base", "anchored_ends"}
 # A bond strength that holds nothing (1e-12 N on a 1 mm radius): the bonded model's linear contact
 # law with every bond broken by the first shear. A strength of 0 would mean Hertz-Mindlin.
 LINEAR_BASELINE_Pa = 1e-6
@@ -40,6 +40,7 @@ class ExtensionConfig:
     seeds: int
     numerical_damping: float
     anchored_base: bool
+    anchored_ends: bool
 
 
 def parse(table: dict, where: str) -> ExtensionConfig:
@@ -63,9 +64,11 @@ def parse(table: dict, where: str) -> ExtensionConfig:
     d = table["numerical_damping"]
     if not isinstance(d, int | float) or isinstance(d, bool) or not 0 <= d <= 0.9:
         raise ConfigError(f"{where} [extension] numerical_damping must lie in [0, 0.9] (got {d!r})")
-    if not isinstance(table["anchored_base"], bool):
-        raise ConfigError(f"{where} [extension] anchored_base must be true or false")
-    return ExtensionConfig([float(v) for v in s], int(table["seeds"]), float(d), table["anchored_base"])
+    for k in ("anchored_base", "anchored_ends"):
+        if not isinstance(table[k], bool):
+            raise ConfigError(f"{where} [extension] {k} must be true or false (got {table[k]!r})")
+    return ExtensionConfig([float(v) for v in s], int(table["seeds"]), float(d), table["anchored_base"],
+                           table["anchored_ends"])
 
 
 @dataclass
@@ -192,7 +195,9 @@ def run(ext: ExtensionConfig, runner, contact: dict, next_seed, ridge_seed: int 
     rec, table, rdoc = calibrate_on_shear(ext, runner, points, contact,
                                           lambda: ridge_seed if ridge_seed is not None else next_seed(), target)
     if rdoc is not None:
-        run_ridge(rec, rdoc, runner, ridge_measured_m)
+        hdoc = reference_doc(ext, runner, contact, rec["ridge"]["seed"])
+        runner.ahead([rdoc] + ([hdoc] if hdoc else []))
+        run_ridge(rec, rdoc, runner, ridge_measured_m, hdoc)
     return rec, table
 
 
@@ -210,7 +215,7 @@ def calibrate_on_shear(ext: ExtensionConfig, runner, points: list, contact: dict
     table = pd.DataFrame(rows)
     seeds = list(dict.fromkeys(p.seed for p in points))
     rec = {"bond_strengths_Pa": ext.bond_strengths_Pa, "seeds": seeds, "numerical_damping": ext.numerical_damping,
-           "anchored_base": ext.anchored_base, "target_cohesion_kPa": target.value,
+           "anchored_base": ext.anchored_base, "anchored_ends": ext.anchored_ends, "target_cohesion_kPa": target.value,
            "target_cohesion_se_kPa": target.se, "linear_baseline_Pa": LINEAR_BASELINE_Pa, "shares": shares(table)}
     on_line = line_points(table)
     try:
@@ -227,18 +232,39 @@ def calibrate_on_shear(ext: ExtensionConfig, runner, points: list, contact: dict
     rec["ridge"] = {"seed": seed}
     rdoc = runner.doc("ridge", contact, seed, extra={"numerical_damping": ext.numerical_damping,
                                                      "bond_strength_Pa": cal.strength_Pa,
-                                                     "anchored_base": ext.anchored_base})
+                                                     "anchored_base": ext.anchored_base,
+                                                     "anchored_ends": ext.anchored_ends})
     return rec, table, rdoc
 
 
-def run_ridge(rec: dict, rdoc: dict, runner, ridge_measured_m: float):
-    """The bonded ridge's run ``rdoc`` (started ahead or not), as the stage ``RIDGE_STAGE``, into the
-    extension's record."""
-    rr = runner.collect(rdoc, RIDGE_STAGE, "bonded ridge")
-    rec["ridge"].update({"status": rr.status, "reason": rr.reason, "measured_m": ridge_measured_m,
-                         "run_dir": rr.run_dir})
+REFERENCE_RIDGE = "anchored_hertz_mindlin_ridge"  # the extension record's key of the reference ridge
+
+
+def reference_doc(ext: ExtensionConfig, runner, contact: dict, seed: int) -> dict | None:
+    """The Hertz-Mindlin ridge held as the bonded one is (``anchored_base``, ``anchored_ends``) on its
+    seed, so that the bonds' share of the change is told from the holding's; None when nothing is held
+    (the paper's ridge is that reference)."""
+    if not (ext.anchored_base or ext.anchored_ends):
+        return None
+    return runner.doc("ridge", contact, seed, extra={"anchored_base": ext.anchored_base,
+                                                     "anchored_ends": ext.anchored_ends})
+
+
+def run_ridge(rec: dict, rdoc: dict, runner, ridge_measured_m: float, hdoc: dict | None = None):
+    """The bonded ridge's run ``rdoc`` and the reference ridge's ``hdoc`` (``reference_doc``; started
+    ahead or not), as the stage ``RIDGE_STAGE``, into the extension's record."""
+    rec["ridge"].update(_ridge_record(runner.collect(rdoc, RIDGE_STAGE, "bonded ridge"), ridge_measured_m))
+    if hdoc is not None:
+        rec[REFERENCE_RIDGE] = {"seed": hdoc["seed"], **_ridge_record(
+            runner.collect(hdoc, RIDGE_STAGE, "anchored Hertz-Mindlin ridge"), ridge_measured_m)}
+
+
+def _ridge_record(rr, ridge_measured_m: float) -> dict:
+    out = {"status": rr.status, "reason": rr.reason, "measured_m": ridge_measured_m, "run_dir": rr.run_dir}
     if rr.ok:
         m = rr.metrics
-        rec["ridge"].update({k: m[k] for k in ("height_moulded_m", "height_before_m", "height_after_m", "bonds_made",
-                                               "bonds_before_scraper", "bonds_at_end", "anchored_clumps")})
-        rec["ridge"]["relative_error_pct"] = 100 * abs(m["height_after_m"] - ridge_measured_m) / ridge_measured_m
+        out.update({k: m[k] for k in ("height_moulded_m", "height_before_m", "height_after_m", "bonds_made",
+                                      "bonds_before_scraper", "bonds_at_end", "anchored_clumps")})
+        out["anchored_end_clumps"] = m.get("anchored_end_clumps", 0)  # runs of older scripts lack it
+        out["relative_error_pct"] = 100 * abs(m["height_after_m"] - ridge_measured_m) / ridge_measured_m
+    return out

@@ -12,6 +12,7 @@ import pandas as pd
 
 from soilstudy import plots
 from soilstudy.desirability import GOAL_SET_D, GOAL_SET_N
+from soilstudy.extension import REFERENCE_RIDGE
 from soilstudy.paper import RESPONSE_LABEL, RESPONSES, PaperAnalysis
 from soilstudy.screening import format_anova
 
@@ -410,19 +411,30 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
     rows = []
     if res.ridge.get("status") == "ok":
         rows.append(("Hertz-Mindlin (the paper's model)", res.ridge))
-    rows.append((f"bonded, sigma_b = {c['strength_Pa']:.3g} Pa" + (", anchored base" if ex["anchored_base"] else ""),
-                 rb))
-    L += [f"Ridge and scraper, seed {rb['seed']}" + (" for both models" if len(rows) > 1 else "") + ":", "",
+    held = [w for w, k in (("base", "anchored_base"), ("ends", "anchored_ends")) if ex.get(k)]
+    held = f", anchored {' and '.join(held)}" if held else ""
+    ref = ex.get(REFERENCE_RIDGE, {})
+    if ref.get("status") == "ok":
+        rows.append((f"Hertz-Mindlin{held}", ref))
+    rows.append((f"bonded, sigma_b = {c['strength_Pa']:.3g} Pa{held}", rb))
+    L += [f"Ridge and scraper, seed {rb['seed']}" + (" for every model" if len(rows) > 1 else "") + ":", "",
           "| model | moulded (m) | before the scraper (m) | after (m) | field after (m) | error |",
           "|---|---|---|---|---|---|"]
     L += [f"| {name} | {r['height_moulded_m']:.3f} | {r['height_before_m']:.3f} | {r['height_after_m']:.3f} | "
           f"{rb['measured_m']:.3f} | {r['relative_error_pct']:.1f} % |" for name, r in rows]
     L += ["", f"Bonds: {rb['bonds_made']} made in the mould, {rb['bonds_before_scraper']} intact before the scraper, "
-          f"{rb['bonds_at_end']} at the end; {rb['anchored_clumps']} aggregates anchored."]
-    if len(rows) > 1:
+          f"{rb['bonds_at_end']} at the end; {rb['anchored_clumps']} aggregates anchored"
+          + (f" ({rb['anchored_end_clumps']} of them at the ends)." if rb.get("anchored_end_clumps") else ".")]
+    if ref and ref.get("status") != "ok":
+        L += ["", f"The Hertz-Mindlin ridge held as the bonded one failed: {ref['reason']}."]
+    if res.ridge.get("status") == "ok":
         gain = res.ridge["relative_error_pct"] - rb["relative_error_pct"]
         L += ["", f"Error of the remaining height: {res.ridge['relative_error_pct']:.1f} % with the Hertz-Mindlin soil, "
-              f"{rb['relative_error_pct']:.1f} % bonded ({gain:+.1f} points)."]
+              f"{rb['relative_error_pct']:.1f} % bonded{held} ({gain:+.1f} points)"
+              + (f"; of the change, {res.ridge['relative_error_pct'] - ref['relative_error_pct']:+.1f} points are the "
+                 f"holding's (Hertz-Mindlin{held}: {ref['relative_error_pct']:.1f} %) and "
+                 f"{ref['relative_error_pct'] - rb['relative_error_pct']:+.1f} the bonds'." if ref.get("status") == "ok"
+                 else ".")]
     sec = out / rb["run_dir"] / "result.section.csv"
     if sec.exists():
         p = plots.ridge_section(sec, fig / "ridge_section_bonded.png")

@@ -119,7 +119,8 @@ FIDELITY = {
                   "geometry": {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6, "length_m": 0.3,
                                "scraper_length_m": 1.4, "scraper_height_m": 0.6, "scraper_radius_m": 0.4,
                                "scraper_depth_m": 0.3, "scraper_inclination_deg": 45.0,
-                               "speed_m_s": 5 / 3.6, "stations": 5, "anchored_base": False}},
+                               "speed_m_s": 5 / 3.6, "stations": 5, "anchored_base": False,
+                               "anchored_ends": False}},
         # standard: aggregates 3-4.5 cm (16 across the ridge's height, 21 across its top) over
         # 0.6 m of ridge, about 12 000 clumps; 2-3 cm over 1.2 m would be 80 000 clumps and,
         # by the smoke run's cost per clump-step, close to an hour of one core
@@ -127,7 +128,8 @@ FIDELITY = {
                      "geometry": {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6, "length_m": 0.6,
                                   "scraper_length_m": 1.4, "scraper_height_m": 0.6, "scraper_radius_m": 0.4,
                                   "scraper_depth_m": 0.3, "scraper_inclination_deg": 45.0,
-                                  "speed_m_s": 5 / 3.6, "stations": 5, "anchored_base": False}},
+                                  "speed_m_s": 5 / 3.6, "stations": 5, "anchored_base": False,
+                                  "anchored_ends": False}},
     },
 }
 for _t in ("contact", "ridge"):

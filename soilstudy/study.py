@@ -711,14 +711,15 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     ext_points = extension.shear_points(cfg.extension, opt_contact, [next_seed() for _ in range(cfg.extension.seeds)]) \
         if do_ext else []
     runner.ahead(runner.docs(ext_points, ("shear",)) + ([rdoc] if do_ridge else []))
-    bdoc = None
+    bdoc = hdoc = None
     if do_ext:
         stage("extension")
         res.extension, res.tables["extension_shear"], bdoc = extension.calibrate_on_shear(
             cfg.extension, runner, ext_points, opt_contact,
             lambda: ridge_seed if ridge_seed is not None else next_seed(), cfg.targets["cohesion_kPa"])
+        hdoc = None if bdoc is None else extension.reference_doc(cfg.extension, runner, opt_contact, bdoc["seed"])
         if bdoc is not None:
-            runner.ahead([bdoc])
+            runner.ahead([bdoc] + ([hdoc] if hdoc else []))
     runner.ahead(runner.docs(cpoints))
     stage("confirmation")
     cres = runner.evaluate("confirmation", cpoints)
@@ -750,9 +751,10 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     # 6. the model's extension: the ridge with the bonds calibrated on the lab's cohesion
     if bdoc is not None:
         stage(extension.RIDGE_STAGE)
-        extension.run_ridge(res.extension, bdoc, runner, ridge_data["remaining_height"])
-        if res.extension["ridge"].get("run_dir"):
-            res.extension["ridge"]["run_dir"] = os.path.relpath(res.extension["ridge"]["run_dir"], folder)
+        extension.run_ridge(res.extension, bdoc, runner, ridge_data["remaining_height"], hdoc)
+        for key in ("ridge", extension.REFERENCE_RIDGE):
+            if res.extension.get(key, {}).get("run_dir"):
+                res.extension[key]["run_dir"] = os.path.relpath(res.extension[key]["run_dir"], folder)
     return _finish(res, runner)
 
 

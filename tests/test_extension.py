@@ -101,7 +101,7 @@ def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strengt
 
     from soilstudy import report
 
-    def block(cohesions_seed2):
+    def block(cohesions_seed2, ridges=None):
         rows = [{"model": m, "bond_strength_Pa": s, "seed": seed, "cohesion_kPa": c}
                 for seed, cs in ((1, [4.0, 6.2, 30.0, 41.4, 77.4]), (2, cohesions_seed2))
                 for (m, s), c in zip([("hertz_mindlin", 0.0), ("linear", extension.LINEAR_BASELINE_Pa),
@@ -111,8 +111,9 @@ def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strengt
         cal = extension.calibrate(on_line["strength_Pa"], on_line["cohesion_kPa"], 32.31, 1.13)
         ex = {"numerical_damping": 0.2, "seeds": [1, 2], "linear_baseline_Pa": extension.LINEAR_BASELINE_Pa,
               "target_cohesion_kPa": 32.31, "target_cohesion_se_kPa": 1.13, "shares": extension.shares(table),
-              "calibration": cal.__dict__, "anchored_base": True}
-        res = SimpleNamespace(extension=ex, tables={"extension_shear": table}, ridge={})
+              "calibration": cal.__dict__, "anchored_base": True, "anchored_ends": True}
+        ex.update((ridges or {}).get("extension", {}))
+        res = SimpleNamespace(extension=ex, tables={"extension_shear": table}, ridge=(ridges or {}).get("paper", {}))
         (tmp_path / "figures").mkdir(exist_ok=True)
         return cal, "\n".join(report._extension_block(res, tmp_path, tmp_path / "figures"))
 
@@ -124,6 +125,25 @@ def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strengt
     assert cal.strength_ci95_Pa is None and "interval is unbounded" in text
     cal, text = block([5.0, 30.0, 35.0, 20.0, 80.0])  # linear runs near the lab: the lower end falls below 0
     assert cal.strength_ci95_Pa[0] < 0 and "no lower bound from the runs" in text
+
+    # the ridges: the paper's, the same held as the bonded one, the bonded one; the change in the error
+    # of the remaining height split into the holding's share and the bonds'
+    def ridge(after, **more):
+        return {"status": "ok", "seed": 38, "measured_m": 0.5, "height_moulded_m": 0.6, "height_before_m": 0.5,
+                "height_after_m": after, "relative_error_pct": 100 * abs(after - 0.5) / 0.5, "run_dir": "none", **more}
+
+    bonded = ridge(0.55, bonds_made=10, bonds_before_scraper=9, bonds_at_end=8, anchored_clumps=7,
+                   anchored_end_clumps=5)
+    _, text = block([5.0, 3.0, 20.0, 4.3, 70.0], {"paper": ridge(0.2), "extension": {
+        "ridge": bonded, extension.REFERENCE_RIDGE: ridge(0.3)}})
+    assert "| Hertz-Mindlin, anchored base and ends | 0.600 | 0.500 | 0.300 | 0.500 | 40.0 % |" in text
+    assert ("60.0 % with the Hertz-Mindlin soil, 10.0 % bonded, anchored base and ends (+50.0 points); of the "
+            "change, +20.0 points are the holding's (Hertz-Mindlin, anchored base and ends: 40.0 %) and +30.0 the "
+            "bonds'.") in text
+    assert "7 aggregates anchored (5 of them at the ends)." in text
+    _, text = block([5.0, 3.0, 20.0, 4.3, 70.0], {"paper": ridge(0.2), "extension": {
+        "ridge": bonded, extension.REFERENCE_RIDGE: {"status": "failed", "reason": "timed out"}}})
+    assert "held as the bonded one failed: timed out." in text and "(+50.0 points)." in text
 
 
 def test_no_line_no_strength():
@@ -202,10 +222,10 @@ def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
     executed = runner.executed
     # a cohesion between the linear law's and the bonded one's gives a strength below s_b, and a ridge that stands
     rec, _ = stage(0.5 * (lin["cohesion_kPa"] + bonded["cohesion_kPa"]))
-    assert runner.executed == executed + 1  # only the ridge ran
-    # the ridge is counted under a stage of its own, as in the study's time table; the shear runs (asked
+    assert runner.executed == executed + 2  # only the ridges ran: the bonded one and its Hertz-Mindlin reference
+    # the ridges are counted under a stage of their own, as in the study's time table; the shear runs (asked
     # for twice) under the extension's
-    assert runner.stage_runs[extension.RIDGE_STAGE]["runs"] == 1 and runner.stage_runs["extension"]["runs"] == 6
+    assert runner.stage_runs[extension.RIDGE_STAGE]["runs"] == 2 and runner.stage_runs["extension"]["runs"] == 6
     assert runner.stage_runs[extension.RIDGE_STAGE]["yade_s"] > 0
     cal = rec["calibration"]
     assert cal["n"] == 2 and 0 < cal["strength_Pa"] < s_b and cal["interpolated"]
@@ -216,4 +236,12 @@ def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
     doc = json.loads((Path(rb["run_dir"]) / "params.json").read_text())
     assert doc["bonds"]["bond_strength_Pa"] == pytest.approx(cal["strength_Pa"])
     assert doc["geometry"]["anchored_base"] is True and doc["bonds"]["numerical_damping"] == 0.2
+    assert doc["geometry"]["anchored_ends"] is True and rb["anchored_end_clumps"] > 0
     assert rb["height_before_m"] > 0.9 * doc["geometry"]["height_m"]  # bonded, it stands
+    # the reference: the same ridge, seed and holding without bonds
+    ref = rec[extension.REFERENCE_RIDGE]
+    assert ref["status"] == "ok", ref["reason"]
+    rdoc = json.loads((Path(ref["run_dir"]) / "params.json").read_text())
+    assert rdoc["seed"] == doc["seed"] and rdoc["bonds"]["bond_strength_Pa"] == 0.0 and ref["bonds_made"] == 0
+    assert rdoc["geometry"] == doc["geometry"] and rdoc["contact"] == doc["contact"]
+    assert ref["anchored_end_clumps"] > 0 and ref["height_before_m"] < rb["height_before_m"]

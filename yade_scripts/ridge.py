@@ -14,7 +14,9 @@
    With ``bonds.bond_strength_Pa`` > 0 the aggregates are bonded to each other as moulded
    (``bonds.py``), before the mould goes; with ``geometry.anchored_base`` the aggregates
    on the ground outside the blades' reach are held still, as the soil the field ridge
-   stands on (the model's ground is steel, on which a bonded ridge slides off whole).
+   stands on (the model's ground is steel, on which a bonded ridge slides off whole); with
+   ``geometry.anchored_ends`` so are those at the segment's two ends between the blades' paths,
+   as the ridge that runs on along the row (a free bonded segment is pushed off its base whole).
 3. Measurement: the ridge height (highest grain top within one grain of the ridge
    axis) at ``stations`` positions spread over the middle half of the ridge, before the
    blades arrive and after they have passed, and the cross-section (highest grain top in
@@ -174,14 +176,21 @@ def run(ns, doc):
         if not _inside_trapezoid(p[1], p[2], top, bottom, height, 0.5 * rad):
             O.bodies.erase(b.id, True)
             n_clumps -= 1
-    anchored = 0
-    if g["anchored_base"]:  # the ridge's soil goes on into the ground: its lowest aggregates do not move
-        y_free = bottom / 2 - g["scraper_depth_m"] - d[-1]  # outside the blades' reach
-        for b in O.bodies:
-            if b is not None and b.isClump and b.state.pos[2] < d[-1] and abs(b.state.pos[1]) < y_free:
-                b.state.blockedDOFs = "xyzXYZ"
-                b.state.vel = b.state.angVel = (0, 0, 0)
-                anchored += 1
+    # the ridge's soil goes on into the ground (anchored_base: its lowest aggregates do not move) and along
+    # the row (anchored_ends: nor do those within one aggregate of its two ends), in both cases only
+    # between the blades' paths, where the blades do not reach
+    y_free = bottom / 2 - g["scraper_depth_m"] - d[-1]
+    anchored = anchored_ends = 0
+    for b in O.bodies:
+        if b is None or not b.isClump or abs(b.state.pos[1]) >= y_free:
+            continue
+        base = g["anchored_base"] and b.state.pos[2] < d[-1]
+        end = g["anchored_ends"] and abs(b.state.pos[0]) > length / 2 - d[-1]
+        if base or end:
+            b.state.blockedDOFs = "xyzXYZ"
+            b.state.vel = b.state.angVel = (0, 0, 0)
+            anchored += 1
+            anchored_ends += bool(end) and not base
     n_bonds = bonds.bond_now(O, bond_ip2) if bonded else 0
     for i in mould_ids:
         O.bodies.erase(i)
@@ -230,7 +239,7 @@ def run(ns, doc):
         "height_moulded_m": h_moulded, "height_before_m": mean_before, "height_after_m": mean_after,
         "heights_before_m": before, "heights_after_m": after, "stations_m": stations,
         "clumps": n_clumps, "cut_time_s": t_cut, "timestep_s": sc.dt, "mean_overlap_ratio": ov_mean,
-        "anchored_clumps": anchored, "bonds_made": n_bonds, "bonds_before_scraper": bonds_before,
+        "anchored_clumps": anchored, "anchored_end_clumps": anchored_ends, "bonds_made": n_bonds, "bonds_before_scraper": bonds_before,
         "bonds_at_end": bonds.intact(O) if bonded else 0,
     }
     series = {"section": {"y_m": sec_before[0], "z_before_m": sec_before[1], "z_after_m": sec_after[1]},

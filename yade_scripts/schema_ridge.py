@@ -14,6 +14,7 @@ SECTIONS = {
         "speed_m_s": ("float", 1e-3, 100.0),
         "stations": ("int", 1, 100),
         "anchored_base": ("bool", None, None),  # the lowest aggregates beside the blades' paths held still
+        "anchored_ends": ("bool", None, None),  # and those at the segment's two ends, between the paths
     },
     "bonds": {  # bonds.py; a strength of 0 is the Hertz-Mindlin soil
         "bond_strength_Pa": ("float", 0.0, 1e9),
