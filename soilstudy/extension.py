@@ -195,9 +195,7 @@ def run(ext: ExtensionConfig, runner, contact: dict, next_seed, ridge_seed: int 
     rec, table, rdoc = calibrate_on_shear(ext, runner, points, contact,
                                           lambda: ridge_seed if ridge_seed is not None else next_seed(), target)
     if rdoc is not None:
-        hdoc = reference_doc(ext, runner, contact, rec["ridge"]["seed"])
-        runner.ahead([rdoc] + ([hdoc] if hdoc else []))
-        run_ridge(rec, rdoc, runner, ridge_measured_m, hdoc)
+        run_ridge(rec, rdoc, runner, ridge_measured_m, start_ridges(ext, runner, contact, rdoc))
     return rec, table
 
 
@@ -250,21 +248,35 @@ def reference_doc(ext: ExtensionConfig, runner, contact: dict, seed: int) -> dic
                                                      "anchored_ends": ext.anchored_ends})
 
 
+def start_ridges(ext: ExtensionConfig, runner, contact: dict, rdoc: dict) -> dict | None:
+    """Start the bonded ridge ``rdoc`` and its reference (``reference_doc``, on its seed) ahead;
+    returns the reference's document, or None when there is none."""
+    hdoc = reference_doc(ext, runner, contact, rdoc["seed"])
+    runner.ahead([rdoc] + ([hdoc] if hdoc else []))
+    return hdoc
+
+
 def run_ridge(rec: dict, rdoc: dict, runner, ridge_measured_m: float, hdoc: dict | None = None):
     """The bonded ridge's run ``rdoc`` and the reference ridge's ``hdoc`` (``reference_doc``; started
     ahead or not), as the stage ``RIDGE_STAGE``, into the extension's record."""
-    rec["ridge"].update(_ridge_record(runner.collect(rdoc, RIDGE_STAGE, "bonded ridge"), ridge_measured_m))
+    rec["ridge"].update(ridge_record(runner.collect(rdoc, RIDGE_STAGE, "bonded ridge"), ridge_measured_m))
     if hdoc is not None:
-        rec[REFERENCE_RIDGE] = {"seed": hdoc["seed"], **_ridge_record(
+        rec[REFERENCE_RIDGE] = {"seed": hdoc["seed"], **ridge_record(
             runner.collect(hdoc, RIDGE_STAGE, "anchored Hertz-Mindlin ridge"), ridge_measured_m)}
 
 
-def _ridge_record(rr, ridge_measured_m: float) -> dict:
+RIDGE_HEIGHTS = ("height_moulded_m", "height_before_m", "height_after_m")
+RIDGE_HOLDS = ("bonds_made", "bonds_before_scraper", "bonds_at_end", "anchored_clumps")
+
+
+def ridge_record(rr, ridge_measured_m: float, keys=RIDGE_HEIGHTS + RIDGE_HOLDS) -> dict:
+    """One ridge run for the summary: status, the measured height, the run's ``keys`` and its relative
+    error, when it ran."""
     out = {"status": rr.status, "reason": rr.reason, "measured_m": ridge_measured_m, "run_dir": rr.run_dir}
     if rr.ok:
         m = rr.metrics
-        out.update({k: m[k] for k in ("height_moulded_m", "height_before_m", "height_after_m", "bonds_made",
-                                      "bonds_before_scraper", "bonds_at_end", "anchored_clumps")})
-        out["anchored_end_clumps"] = m.get("anchored_end_clumps", 0)  # runs of older scripts lack it
+        out.update({k: m[k] for k in keys})
+        if "anchored_clumps" in keys:
+            out["anchored_end_clumps"] = m.get("anchored_end_clumps", 0)  # runs of older scripts lack it
         out["relative_error_pct"] = 100 * abs(m["height_after_m"] - ridge_measured_m) / ridge_measured_m
     return out

@@ -56,6 +56,7 @@ class RunStore:
         self.runs_dir, self.rtol = Path(runs_dir), rtol
         self._index: dict[str, list[tuple[Path, dict]]] | None = None  # test -> finished runs keyed as now
         self.near: dict[str, float] = {}  # folder name -> relative difference, for each run reused by nearness
+        self._scanned: dict[Path, Path] = {}  # key -> the folder the index gave it (one scan per document)
 
     def _key(self, doc: dict) -> Path:
         return self.runs_dir / f"{doc['test']}-{simulate.params_hash(doc)}"
@@ -78,6 +79,8 @@ class RunStore:
         key = self._key(doc)
         if (key / "result.json").exists():
             return key
+        if key in self._scanned:
+            return self._scanned[key]
         if self._index is None:  # the runs finished later by this study are found by their key
             self._index = self._build_index()
         best = None
@@ -86,6 +89,8 @@ class RunStore:
             if diff is not None and diff <= self.rtol and (best is None or diff < best[0]):
                 best = (diff, d)
         if best is None:
+            self._scanned[key] = key
             return key
         self.near[best[1].name] = best[0]
+        self._scanned[key] = best[1]
         return best[1]

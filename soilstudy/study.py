@@ -717,9 +717,7 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
         res.extension, res.tables["extension_shear"], bdoc = extension.calibrate_on_shear(
             cfg.extension, runner, ext_points, opt_contact,
             lambda: ridge_seed if ridge_seed is not None else next_seed(), cfg.targets["cohesion_kPa"])
-        hdoc = None if bdoc is None else extension.reference_doc(cfg.extension, runner, opt_contact, bdoc["seed"])
-        if bdoc is not None:
-            runner.ahead([bdoc] + ([hdoc] if hdoc else []))
+        hdoc = None if bdoc is None else extension.start_ridges(cfg.extension, runner, opt_contact, bdoc)
     runner.ahead(runner.docs(cpoints))
     stage("confirmation")
     cres = runner.evaluate("confirmation", cpoints)
@@ -740,21 +738,15 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     ridge_data = measured.load_ridge(cfg.measured_dir)
     if do_ridge:
         stage("ridge")
-        rr = runner.collect(rdoc, "ridge", "optimum")
-        res.ridge = {"status": rr.status, "reason": rr.reason, "seed": ridge_seed, "measured_m": ridge_data["remaining_height"],
-                     **({k: rr.metrics[k] for k in ("height_moulded_m", "height_before_m", "height_after_m")}
-                        if rr.ok else {}),
-                     "run_dir": os.path.relpath(rr.run_dir, folder) if rr.run_dir else None}  # the folder can move
-        if rr.ok:
-            res.ridge["relative_error_pct"] = 100 * abs(rr.metrics["height_after_m"] - ridge_data["remaining_height"]) \
-                / ridge_data["remaining_height"]
+        res.ridge = {"seed": ridge_seed, **extension.ridge_record(runner.collect(rdoc, "ridge", "optimum"),
+                                                                   ridge_data["remaining_height"], extension.RIDGE_HEIGHTS)}
     # 6. the model's extension: the ridge with the bonds calibrated on the lab's cohesion
     if bdoc is not None:
         stage(extension.RIDGE_STAGE)
         extension.run_ridge(res.extension, bdoc, runner, ridge_data["remaining_height"], hdoc)
-        for key in ("ridge", extension.REFERENCE_RIDGE):
-            if res.extension.get(key, {}).get("run_dir"):
-                res.extension[key]["run_dir"] = os.path.relpath(res.extension[key]["run_dir"], folder)
+    for rec in (res.ridge, res.extension.get("ridge", {}), res.extension.get(extension.REFERENCE_RIDGE, {})):
+        if rec.get("run_dir"):  # the folder can move
+            rec["run_dir"] = os.path.relpath(rec["run_dir"], folder)
     return _finish(res, runner)
 
 

@@ -49,3 +49,21 @@ def test_a_run_keyed_under_other_scripts_or_unfinished_is_not_reused(tmp_path):
     unfinished = _store(runs, doc)
     (unfinished / "result.json").unlink()
     assert runstore.RunStore(runs).folder(near) == runs / f"repose-{simulate.params_hash(near)}"
+
+
+def test_the_index_is_read_once_per_document_however_often_it_is_asked(tmp_path, monkeypatch):
+    runs = tmp_path / "runs"
+    for seed in (7, 8, 9):
+        _store(runs, simulate.build_params("repose", "smoke", seed, contact={"friction_soil": 0.1875}))
+    compared = []
+    real = runstore.difference
+    monkeypatch.setattr(runstore, "difference", lambda a, b: compared.append(b["seed"]) or real(a, b))
+    store = runstore.RunStore(runs)
+    near = simulate.build_params("repose", "smoke", 8, contact={"friction_soil": 0.1875 * (1 + 1e-9)})
+    new = simulate.build_params("repose", "smoke", 10, contact={"friction_soil": 0.1875})
+    answers = {store.folder(doc) for doc in (near, near, near)}
+    assert len(answers) == 1 and answers.pop().name.startswith("repose-")
+    assert sorted(compared) == [7, 8, 9]  # the three stored runs, each compared once
+    for _ in range(3):
+        assert store.folder(new) == runs / f"repose-{simulate.params_hash(new)}"
+    assert sorted(compared) == [7, 7, 8, 8, 9, 9]
