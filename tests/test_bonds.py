@@ -57,7 +57,9 @@ def test_bonds_give_the_shear_specimen_a_cohesion(tmp_path):
     # against the same linear contact law with bonds that hold nothing (extension.LINEAR_BASELINE_Pa),
     # so that the rise is the bonds' and not the change from Hertz-Mindlin contacts
     linear = {"bond_strength_Pa": extension.LINEAR_BASELINE_Pa, "numerical_damping": 0.2}
-    free, bonded = _pair("shear", {"bond_strength_Pa": 1e6, "numerical_damping": 0.2}, tmp_path, first=linear)
+    cell = {"box_diameter_m": 0.032, "shear_displacement_m": 0.0012}  # the tests' small cell (tiny_study.toml)
+    free, bonded = _pair("shear", {"bond_strength_Pa": 1e6, "numerical_damping": 0.2, **cell}, tmp_path,
+                         first={**linear, **cell})
     fits = [mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"]) for r in (free, bonded)]
     assert all(b > f + 10 for f, b in zip(free.metrics["peak_shear_stress_kPa"],
                                           bonded.metrics["peak_shear_stress_kPa"], strict=True))

@@ -214,7 +214,10 @@ def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
     assert list(table["bond_strength_Pa"]) == [0.0, extension.LINEAR_BASELINE_Pa, s_b]
     hm, lin, bonded = table.to_dict("records")
     assert hm["bonds_made"] == 0 and lin["bonds_made"] > 0
-    assert bonded["bonds_made"] > 1000  # the specimen bonded at rest: more bonds than grains (924)
+    grains = {json.loads((d / "params.json").read_text())["bonds"]["bond_strength_Pa"]:
+              json.loads((d / "result.json").read_text())["metrics"]["particles"]
+              for d in (tmp_path / "study" / "runs").glob("shear-*")}
+    assert bonded["bonds_made"] > grains[s_b]  # the specimen bonded at rest: more bonds than grains
     sh = {s["model"]: s for s in rec["shares"]}
     assert sh["bonded"]["minus_reference_mean_kPa"] == pytest.approx(bonded["cohesion_kPa"] - lin["cohesion_kPa"])
     assert sh["bonded"]["minus_reference_mean_kPa"] > BONDS_SHARE_MIN_KPA  # the bonds add a cohesion of their own

@@ -374,15 +374,25 @@ def test_failed_point_is_retried_recorded_and_reported(tmp_path):
 
 @yade
 def test_dask_gives_the_same_results_as_local(tmp_path, resumed_screening):
+    """Half the local study's runs, removed from a copy of its folder, are run again on a Dask
+    cluster: each comes back to the last digit, and so does the screening table."""
     from distributed import Client, LocalCluster
 
     cfg_path, _, _, local, _ = resumed_screening
     cfg = study.load_config(cfg_path)
+    shutil.copytree(local.folder, tmp_path / "dask", ignore=shutil.ignore_patterns(".lock"))
+    removed = sorted((tmp_path / "dask" / "runs").glob("*/result.json"))[::2]  # repose and shear runs alike
+    assert len({p.parent.name.split("-")[0] for p in removed}) == 2
+    local_results = {p.parent.name: json.loads(p.read_text()) for p in removed}
+    for p in removed:
+        shutil.rmtree(p.parent)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
             Client(cl) as client:
         dask = study.run_study(cfg, tmp_path / "dask", client=client)
-    stored = list((tmp_path / "dask").glob("runs/*/result.json"))  # 16 first attempts and any retries
-    assert len(stored) >= 16 and dask.runner_stats["executed"] == len(stored)
+    assert dask.runner_stats["executed"] == len(removed) >= 8
+    for name, before in local_results.items():
+        again = json.loads((tmp_path / "dask" / "runs" / name / "result.json").read_text())
+        assert (again["status"], again["metrics"]) == (before["status"], before["metrics"]), name
     cols = list(study.RESPONSES)
     assert local.tables["plackett_burman"][cols].equals(dask.tables["plackett_burman"][cols])
 
