@@ -10,9 +10,11 @@ calibrated optimum: Hertz-Mindlin with the extension's damping, the linear law w
 hold nothing (``LINEAR_BASELINE_Pa``: every bond breaks at the first shear), and the bonded soil
 at each sigma_b. The difference between the first two is the contact law's share of the cohesion,
 the rest the bonds'. The line c = a + b sigma_b (least squares) runs through the linear baseline
-(at sigma_b = 0) and the bonded runs, and is solved for the lab's cohesion. The ridge is then
-simulated with that sigma_b, on the same seed as the Hertz-Mindlin ridge, and the two remaining
-heights are set against the field's.
+(at sigma_b = 0) and the bonded runs, and is solved for the lab's cohesion. Its form is tested: when
+its lack of fit against the replicates' pure error is significant (the cohesion bends), sigma_b is
+read instead off the broken line through the mean cohesions, between the two strengths that bracket
+the lab's. The ridge is then simulated with that sigma_b, on the same seed as the Hertz-Mindlin
+ridge, and the two remaining heights are set against the field's.
 """
 
 from __future__ import annotations
@@ -87,6 +89,16 @@ class Calibration:
     # Fieller's 95 % interval for sigma_b (the strengths whose line value is within t * its se of the lab's
     # cohesion), None when it is unbounded (the slope is not told from zero at 95 %) or the line has no residual
     strength_ci95_Pa: tuple[float, float] | None = None
+    # the two neighbouring strengths whose mean cohesions lie either side of the lab's: they bound sigma_b
+    # whatever the form between them (None with bracketed_strength_Pa)
+    bracket_Pa: tuple[float, float] | None = None
+    # The line's lack of fit against the pure error of the replicated strengths: F, its two df and p.
+    # None when it cannot be tested (two strengths, no replicate, or replicates that agree exactly).
+    lack_of_fit: dict | None = None
+    # The strength the ridge is simulated with: the line's, or the broken line's when the line's lack of
+    # fit is significant (p < LACK_OF_FIT_ALPHA) and one pair of neighbours brackets the lab's cohesion
+    chosen_strength_Pa: float = math.nan
+    chosen_by: str = "line"
 
     def summary(self) -> str:
         where = "inside" if self.interpolated else "OUTSIDE"
@@ -94,9 +106,11 @@ class Calibration:
                  if self.bracketed_strength_Pa is not None else "")
         ci = ("" if self.n <= 2 else "; 95 % unbounded" if self.strength_ci95_Pa is None
               else "; 95 % {:.3g} to {:.3g} Pa".format(*self.strength_ci95_Pa))
+        lof = ("" if self.lack_of_fit is None else "; lack of fit F = {F:.3g} on ({df_lack_of_fit}, {df_pure_error}) "
+               "df, p = {p:.2g}".format(**self.lack_of_fit))
         return (f"c = {self.intercept_kPa:.2f} + {1e3 * self.slope_kPa_per_Pa:.4f} sigma_b/kPa (R2 {self.r2:.3f}, "
                 f"n = {self.n}): sigma_b = {self.strength_Pa:.4g} Pa (se {self.strength_se_Pa:.2g}{ci}), {where} "
-                f"the strengths simulated{check}")
+                f"the strengths simulated{check}{lof}; used: {self.chosen_strength_Pa:.4g} Pa ({self.chosen_by})")
 
 
 def calibrate(strengths, cohesions, target_kPa: float, target_se_kPa: float = 0.0) -> Calibration:
@@ -114,8 +128,28 @@ def calibrate(strengths, cohesions, target_kPa: float, target_se_kPa: float = 0.
     cov = fit.cov_params() if len(x) > 2 else np.zeros((2, 2))  # two points: a line with no residual
     var = (cov[0, 0] + s * s * cov[1, 1] + 2 * s * cov[0, 1] + target_se_kPa ** 2) / (b * b)
     ci = _fieller(a, b, cov, len(x) - 2, target_kPa, target_se_kPa) if len(x) > 2 else None
+    broken, bracket = _bracketed(x, y, target_kPa)
+    lof = _lack_of_fit(x, y, fit)
+    bent = lof is not None and lof["p"] < LACK_OF_FIT_ALPHA and broken is not None
     return Calibration(a, b, float(fit.rsquared), int(len(x)), float(s), float(math.sqrt(max(var, 0.0))),
-                       bool(x.min() <= s <= x.max()), _bracketed(x, y, target_kPa), ci)
+                       bool(x.min() <= s <= x.max()), broken, ci, bracket, lof,
+                       broken if bent else float(s), "broken line" if bent else "line")
+
+
+LACK_OF_FIT_ALPHA = 0.05  # the line is rejected for the broken line below this p of its lack of fit
+
+
+def _lack_of_fit(x: np.ndarray, y: np.ndarray, line) -> dict | None:
+    """The F test of the line against the model of one mean per strength (the pure error of the
+    replicates), as R's ``anova(line, cells)`` gives it; None where it cannot be tested."""
+    levels = np.unique(x)
+    if len(levels) < 3 or len(x) == len(levels):
+        return None
+    cells = sm.OLS(y, (x[:, None] == levels[None, :]).astype(float)).fit()
+    if not cells.ssr > 1e-12 * max(cells.centered_tss, 1e-300):  # replicates that agree to rounding
+        return None
+    F, p, df = cells.compare_f_test(line)
+    return {"F": float(F), "df_lack_of_fit": int(df), "df_pure_error": int(cells.df_resid), "p": float(p)}
 
 
 def _fieller(a: float, b: float, cov: np.ndarray, df: int, target: float, target_se: float,
@@ -136,14 +170,18 @@ def _fieller(a: float, b: float, cov: np.ndarray, df: int, target: float, target
     return (float((-B - r) / (2 * A)), float((-B + r) / (2 * A)))
 
 
-def _bracketed(x: np.ndarray, y: np.ndarray, target_kPa: float) -> float | None:
-    """The strength at which the broken line through the mean cohesion of each strength meets the target,
-    if it meets it once (between one pair of neighbouring strengths)."""
+def _bracketed(x: np.ndarray, y: np.ndarray, target_kPa: float):
+    """(the strength at which the broken line through the mean cohesion of each strength meets the target,
+    the two strengths around it) if it meets it once (between one pair of neighbours), else (None, None)."""
     xs = np.unique(x)
     d = np.array([y[x == v].mean() for v in xs]) - target_kPa
-    hits = list(xs[d == 0])  # a mean on the target is one meeting, not one for each of its two pairs
-    hits += [xs[i] - d[i] * (xs[i + 1] - xs[i]) / (d[i + 1] - d[i]) for i in np.flatnonzero(d[:-1] * d[1:] < 0)]
-    return float(hits[0]) if len(hits) == 1 else None
+    hits = [(v, (v, v)) for v in xs[d == 0]]  # a mean on the target is one meeting, not one for each of its pairs
+    hits += [(xs[i] - d[i] * (xs[i + 1] - xs[i]) / (d[i + 1] - d[i]), (xs[i], xs[i + 1]))
+             for i in np.flatnonzero(d[:-1] * d[1:] < 0)]
+    if len(hits) != 1:
+        return None, None
+    v, (lo, hi) = hits[0]
+    return float(v), (float(lo), float(hi))
 
 
 def line_points(table: pd.DataFrame) -> pd.DataFrame:
@@ -222,14 +260,14 @@ def calibrate_on_shear(ext: ExtensionConfig, runner, points: list, contact: dict
         rec["calibration_failed"] = str(exc)
         return rec, table, None
     rec["calibration"] = cal.__dict__
-    if cal.strength_Pa <= 0:
-        rec["calibration_failed"] = (f"the line meets the lab's cohesion at sigma_b = {cal.strength_Pa:.3g} Pa: "
-                                     "the soil without bonds is already as cohesive")
+    if cal.chosen_strength_Pa <= 0:
+        rec["calibration_failed"] = (f"the {cal.chosen_by} meets the lab's cohesion at sigma_b = "
+                                     f"{cal.chosen_strength_Pa:.3g} Pa: the soil without bonds is already as cohesive")
         return rec, table, None
     seed = ridge_seed()
     rec["ridge"] = {"seed": seed}
     rdoc = runner.doc("ridge", contact, seed, extra={"numerical_damping": ext.numerical_damping,
-                                                     "bond_strength_Pa": cal.strength_Pa,
+                                                     "bond_strength_Pa": cal.chosen_strength_Pa,
                                                      "anchored_base": ext.anchored_base,
                                                      "anchored_ends": ext.anchored_ends})
     return rec, table, rdoc

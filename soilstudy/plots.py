@@ -171,7 +171,8 @@ def ridge_section(series_csv, path) -> Path:
 def bond_calibration(table, calibration: dict | None, target_kPa: float, target_se_kPa: float, path) -> Path:
     """Cohesion of the extension's shear runs against the bond strength: the linear-law runs at 0,
     the bonded ones, the least-squares line, the Hertz-Mindlin runs beside the axis, the lab's
-    cohesion with its 95 % band (2 se) and sigma_b's 95 % interval where it is bounded."""
+    cohesion with its 95 % band (2 se) and sigma_b's 95 % interval where it is bounded; when the line's
+    lack of fit rejects it, the broken line through the means and the strength read off it."""
     fig, ax = plt.subplots(figsize=(6, 4))
     on_line = line_points(table)
     x = on_line["strength_Pa"].to_numpy() / 1e3
@@ -190,6 +191,12 @@ def bond_calibration(table, calibration: dict | None, target_kPa: float, target_
             ax.errorbar([calibration["strength_Pa"] / 1e3], [target_kPa], fmt="none", capsize=4, color="tab:blue",
                         xerr=[[calibration["strength_Pa"] / 1e3 - lo], [hi - calibration["strength_Pa"] / 1e3]],
                         label="sigma_b, 95 % (Fieller)")
+        if calibration.get("chosen_by") == "broken line":
+            levels = np.unique(x)
+            means = [on_line.loc[x == v, "cohesion_kPa"].mean() for v in levels]
+            ax.plot(levels, means, "--", color="tab:red", lw=1, label="broken line through the means")
+            ax.plot([calibration["chosen_strength_Pa"] / 1e3], [target_kPa], "*", color="tab:red", ms=10,
+                    label=f"used: sigma_b = {calibration['chosen_strength_Pa'] / 1e3:.4g} kPa")
     ax.set_xlabel("bond strength sigma_b (kPa)")
     ax.set_ylabel("cohesion, Mohr-Coulomb intercept (kPa)")
     ax.legend(fontsize=8)

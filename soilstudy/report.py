@@ -12,7 +12,7 @@ import pandas as pd
 
 from soilstudy import plots
 from soilstudy.desirability import GOAL_SET_D, GOAL_SET_N
-from soilstudy.extension import REFERENCE_RIDGE
+from soilstudy.extension import LACK_OF_FIT_ALPHA, REFERENCE_RIDGE
 from soilstudy.paper import RESPONSE_LABEL, RESPONSES, PaperAnalysis
 from soilstudy.screening import format_anova
 
@@ -391,8 +391,20 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
     c = ex["calibration"]
     check = "" if c.get("bracketed_strength_Pa") is None else (
         f" The check on the line's form: between the two strengths whose mean cohesions lie either side of the "
-        f"lab's, the broken line through the means gives sigma_b = {c['bracketed_strength_Pa']:.4g} Pa "
+        f"lab's ({c['bracket_Pa'][0]:.4g} and {c['bracket_Pa'][1]:.4g} Pa, which bound sigma_b whatever the form "
+        f"between them), the broken line through the means gives sigma_b = {c['bracketed_strength_Pa']:.4g} Pa "
         f"({100 * (c['bracketed_strength_Pa'] / c['strength_Pa'] - 1):+.0f} % from the line's).")
+    lof = c.get("lack_of_fit")
+    test = (" The line's lack of fit cannot be tested (it needs three strengths and replicated runs)."
+            if lof is None else
+            f" The line's lack of fit against the pure error of the replicated strengths: F = {lof['F']:.3g} on "
+            f"({lof['df_lack_of_fit']}, {lof['df_pure_error']}) df, p = {lof['p']:.2g}"
+            + (f" (below {LACK_OF_FIT_ALPHA:g}: the cohesion is not a line in sigma_b)." if
+               lof["p"] < LACK_OF_FIT_ALPHA else "."))
+    used = (f" **The ridge is simulated with the line's sigma_b = {c['chosen_strength_Pa']:.4g} Pa.**"
+            if c["chosen_by"] == "line" else
+            f" **The ridge is simulated with the broken line's sigma_b = {c['chosen_strength_Pa']:.4g} Pa**; the "
+            "line's value and its interval assume the form the test rejects.")
     ci = c.get("strength_ci95_Pa")
     interval = ("" if c["n"] <= 2 else
                 " Fieller's 95 % interval is unbounded: at this scatter the line's slope is not told from zero, "
@@ -402,7 +414,8 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
     L += [f"c = {c['intercept_kPa']:.2f} kPa + {1e3 * c['slope_kPa_per_Pa']:.4f} sigma_b / kPa (R² {c['r2']:.3f}, "
           f"{c['n']} runs): **sigma_b = {c['strength_Pa']:.4g} Pa** (delta-method se {c['strength_se_Pa']:.2g} Pa), "
           + ("inside the strengths simulated." if c["interpolated"] else
-             "**outside the strengths simulated** (extrapolated: widen bond_strengths_Pa).") + interval + check, ""]
+             "**outside the strengths simulated** (extrapolated: widen bond_strengths_Pa).") + interval + check
+          + test + used, ""]
     rb = ex.get("ridge")
     if not rb:
         return L
@@ -416,7 +429,7 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
     ref = ex.get(REFERENCE_RIDGE, {})
     if ref.get("status") == "ok":
         rows.append((f"Hertz-Mindlin{held}", ref))
-    rows.append((f"bonded, sigma_b = {c['strength_Pa']:.3g} Pa{held}", rb))
+    rows.append((f"bonded, sigma_b = {c['chosen_strength_Pa']:.3g} Pa{held}", rb))
     L += [f"Ridge and scraper, seed {rb['seed']}" + (" for every model" if len(rows) > 1 else "") + ":", "",
           "| model | moulded (m) | before the scraper (m) | after (m) | field after (m) | error |",
           "|---|---|---|---|---|---|"]

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from soilstudy import extension, simulate, study
 from soilstudy.measured import Target
@@ -40,6 +41,57 @@ def test_a_bent_response_is_read_between_its_neighbours_beside_the_line():
     assert wavy.bracketed_strength_Pa is None  # the means cross the target three times: no single answer
     on_a_mean = extension.calibrate([0, 1, 2], [0.0, 10.0, 20.0], target_kPa=10.0)
     assert on_a_mean.bracketed_strength_Pa == 1.0  # the target on a mean: that strength, met once
+
+
+def _lack_of_fit_by_hand(s, c):
+    """F of the line's lack of fit: (SSE - SS_pe) / (m - 2) over SS_pe / (n - m), m strengths, n runs."""
+    s, c = np.asarray(s, float), np.asarray(c, float)
+    X = np.column_stack([np.ones_like(s), s])
+    sse = np.sum((c - X @ np.linalg.lstsq(X, c, rcond=None)[0]) ** 2)
+    levels = np.unique(s)
+    ss_pe = sum(np.sum((c[s == v] - c[s == v].mean()) ** 2) for v in levels)
+    m, n = len(levels), len(s)
+    return ((sse - ss_pe) / (m - 2)) / (ss_pe / (n - m)), m - 2, n - m
+
+
+def test_a_cohesion_that_jumps_rejects_the_line_and_is_read_off_the_broken_line():
+    # the standard study's bonded cell at its optimum (seeds 39 and 40, kPa, rounded): flat to 1 MPa, then a jump
+    s = [0.0, 0.0, 1e5, 1e5, 3e5, 3e5, 1e6, 1e6, 3e6, 3e6]
+    c = [7.2, -1.9, 4.1, 5.5, 11.7, 1.2, 11.7, 16.3, 115.9, 112.8]
+    cal = extension.calibrate(s, c, target_kPa=32.31, target_se_kPa=1.13)
+    F, df1, df2 = _lack_of_fit_by_hand(s, c)
+    lof = cal.lack_of_fit
+    assert (lof["df_lack_of_fit"], lof["df_pure_error"]) == (df1, df2) == (3, 5)
+    assert lof["F"] == pytest.approx(F, rel=1e-9) and F > 10
+    assert lof["p"] == pytest.approx(stats.f.sf(F, 3, 5), rel=1e-6) and lof["p"] < 0.01
+    # the line puts sigma_b where the runs give about 14 kPa; the means at 1e6 and 3e6 Pa (14.0 and 114.35 kPa)
+    # bracket the lab's 32.31 kPa, and the broken line meets it at 1e6 + (32.31 - 14.0) / 100.35 * 2e6
+    assert cal.chosen_by == "broken line" and cal.bracket_Pa == (1e6, 3e6)
+    assert cal.chosen_strength_Pa == cal.bracketed_strength_Pa == pytest.approx(1e6 + 18.31 / 100.35 * 2e6)
+    assert cal.strength_Pa < 1e6 < cal.chosen_strength_Pa
+    assert "used: 1.365e+06 Pa (broken line)" in cal.summary() and "p = 0.00" in cal.summary()
+
+
+def test_the_lack_of_fit_test_rejects_a_true_line_about_one_time_in_twenty():
+    rng = np.random.default_rng(11)
+    s = np.repeat([0.0, 1e5, 3e5, 1e6], 2)
+    rejected = 0
+    for _ in range(400):
+        cal = extension.calibrate(s, 5.0 + 3e-5 * s + rng.normal(0, 4.0, s.size), target_kPa=20.0)
+        rejected += cal.chosen_by != "line"
+        assert (cal.lack_of_fit["p"] < extension.LACK_OF_FIT_ALPHA) == (cal.chosen_by == "broken line") \
+            or cal.bracketed_strength_Pa is None
+    assert 8 <= rejected <= 35  # 5 % of 400 is 20; binomial 99.9 % band about 7 to 36
+
+
+def test_the_line_is_kept_where_its_form_cannot_be_tested():
+    no_replicates = extension.calibrate([0.0, 1e5, 3e5, 1e6], [0.0, 1.0, 2.0, 80.0], target_kPa=40.0)
+    assert no_replicates.lack_of_fit is None and no_replicates.chosen_by == "line"
+    assert no_replicates.chosen_strength_Pa == no_replicates.strength_Pa
+    exact = extension.calibrate([0.0, 0.0, 1e5, 1e5, 1e6, 1e6], [0.0, 0.0, 1.0, 1.0, 80.0, 80.0], target_kPa=40.0)
+    assert exact.lack_of_fit is None and exact.chosen_by == "line"  # no pure error to test against
+    two = extension.calibrate([0.0, 0.0, 1e5, 1e5], [0.0, 1.0, 9.0, 10.0], target_kPa=5.0)
+    assert two.lack_of_fit is None and two.chosen_strength_Pa == pytest.approx(5e4)
 
 
 def test_the_calibration_se_is_the_delta_method_of_the_least_squares_line():
@@ -125,6 +177,12 @@ def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strengt
     assert cal.strength_ci95_Pa is None and "interval is unbounded" in text
     cal, text = block([5.0, 30.0, 35.0, 20.0, 80.0])  # linear runs near the lab: the lower end falls below 0
     assert cal.strength_ci95_Pa[0] < 0 and "no lower bound from the runs" in text
+    assert cal.chosen_by == "line" and f"simulated with the line's sigma_b = {cal.strength_Pa:.4g} Pa" in text
+    cal, text = block([4.0, 6.0, 31.0, 42.0, 78.0])  # seed 2 repeats seed 1's bend: the line's form is rejected
+    lof = cal.lack_of_fit
+    assert lof["p"] < 0.01 and f"F = {lof['F']:.3g} on (2, 4) df" in text and "is not a line in sigma_b" in text
+    assert cal.bracket_Pa == (1e5, 3e5) and "(1e+05 and 3e+05 Pa, which bound sigma_b" in text
+    assert f"simulated with the broken line's sigma_b = {cal.bracketed_strength_Pa:.4g} Pa" in text
 
     # the ridges: the paper's, the same held as the bonded one, the bonded one; the change in the error
     # of the remaining height split into the holding's share and the bonds'
@@ -144,6 +202,8 @@ def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strengt
     _, text = block([5.0, 3.0, 20.0, 4.3, 70.0], {"paper": ridge(0.2), "extension": {
         "ridge": bonded, extension.REFERENCE_RIDGE: {"status": "failed", "reason": "timed out"}}})
     assert "held as the bonded one failed: timed out." in text and "(+50.0 points)." in text
+    cal, text = block([4.0, 6.0, 31.0, 42.0, 78.0], {"paper": ridge(0.2), "extension": {"ridge": bonded}})
+    assert f"| bonded, sigma_b = {cal.bracketed_strength_Pa:.3g} Pa, anchored base and ends |" in text
 
 
 def test_no_line_no_strength():
@@ -237,7 +297,8 @@ def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
     assert rb["status"] == "ok", rb["reason"]
     assert rb["seed"] == 501  # the ridge had no seed of its own here: the next one
     doc = json.loads((Path(rb["run_dir"]) / "params.json").read_text())
-    assert doc["bonds"]["bond_strength_Pa"] == pytest.approx(cal["strength_Pa"])
+    assert cal["chosen_by"] == "line" and cal["lack_of_fit"] is None  # one seed: nothing to test the line with
+    assert doc["bonds"]["bond_strength_Pa"] == pytest.approx(cal["chosen_strength_Pa"])
     assert doc["geometry"]["anchored_base"] is True and doc["bonds"]["numerical_damping"] == 0.2
     assert doc["geometry"]["anchored_ends"] is True and rb["anchored_end_clumps"] > 0
     assert rb["height_before_m"] > 0.9 * doc["geometry"]["height_m"]  # bonded, it stands
