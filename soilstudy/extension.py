@@ -304,7 +304,8 @@ def run_ridge(rec: dict, rdoc: dict, runner, ridge_measured_m: float, hdoc: dict
 
 
 RIDGE_HEIGHTS = ("height_moulded_m", "height_before_m", "height_after_m")
-RIDGE_HOLDS = ("bonds_made", "bonds_before_scraper", "bonds_at_end", "anchored_clumps")
+RIDGE_HOLDS = ("bonds_made", "bonds_before_scraper", "bonds_at_end", "anchored_clumps", "anchored_end_clumps")
+RIDGE_DEFAULTS = {"anchored_end_clumps": 0}  # metrics that runs of older ridge scripts lack, and their value there
 
 
 def ridge_record(rr, ridge_measured_m: float, keys=RIDGE_HEIGHTS + RIDGE_HOLDS) -> dict:
@@ -313,8 +314,6 @@ def ridge_record(rr, ridge_measured_m: float, keys=RIDGE_HEIGHTS + RIDGE_HOLDS) 
     out = {"status": rr.status, "reason": rr.reason, "measured_m": ridge_measured_m, "run_dir": rr.run_dir}
     if rr.ok:
         m = rr.metrics
-        out.update({k: m[k] for k in keys})
-        if "anchored_clumps" in keys:
-            out["anchored_end_clumps"] = m.get("anchored_end_clumps", 0)  # runs of older scripts lack it
+        out.update({k: m.get(k, RIDGE_DEFAULTS[k]) if k in RIDGE_DEFAULTS else m[k] for k in keys})
         out["relative_error_pct"] = 100 * abs(m["height_after_m"] - ridge_measured_m) / ridge_measured_m
     return out

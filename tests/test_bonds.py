@@ -1,6 +1,7 @@
 """Bonded soil (yade_scripts/bonds.py): the extension that gives the model a cohesion with a reach."""
 
 import shutil
+import tomllib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -11,6 +12,9 @@ from soilstudy import extension, mohr_coulomb, simulate
 yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
                           reason="Debian's yade package is not installed (make test installs it)")
 BONDED = {"bond_strength_Pa": 1e5, "numerical_damping": 0.2}
+# the tests' small shear cell: its width and displacement from the tiny study's overrides
+SMALL_CELL = {k: v for k, v in tomllib.loads((Path(__file__).parent / "data" / "tiny_study.toml").read_text())
+              ["overrides"]["shear"].items() if k in ("box_diameter_m", "shear_displacement_m")}
 
 
 def _pair(test, overrides, tmp_path, first=None):
@@ -57,9 +61,9 @@ def test_bonds_give_the_shear_specimen_a_cohesion(tmp_path):
     # against the same linear contact law with bonds that hold nothing (extension.LINEAR_BASELINE_Pa),
     # so that the rise is the bonds' and not the change from Hertz-Mindlin contacts
     linear = {"bond_strength_Pa": extension.LINEAR_BASELINE_Pa, "numerical_damping": 0.2}
-    cell = {"box_diameter_m": 0.032, "shear_displacement_m": 0.0012}  # the tests' small cell (tiny_study.toml)
-    free, bonded = _pair("shear", {"bond_strength_Pa": 1e6, "numerical_damping": 0.2, **cell}, tmp_path,
-                         first={**linear, **cell})
+    assert set(SMALL_CELL) == {"box_diameter_m", "shear_displacement_m"}
+    free, bonded = _pair("shear", {"bond_strength_Pa": 1e6, "numerical_damping": 0.2, **SMALL_CELL}, tmp_path,
+                         first={**linear, **SMALL_CELL})
     fits = [mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"]) for r in (free, bonded)]
     assert all(b > f + 10 for f, b in zip(free.metrics["peak_shear_stress_kPa"],
                                           bonded.metrics["peak_shear_stress_kPa"], strict=True))

@@ -206,6 +206,26 @@ def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strengt
     assert f"| bonded, sigma_b = {cal.bracketed_strength_Pa:.3g} Pa, anchored base and ends |" in text
 
 
+def test_a_ridge_record_keeps_its_keys_and_fills_in_only_what_older_scripts_lacked():
+    from types import SimpleNamespace
+
+    heights = {"height_moulded_m": 0.6, "height_before_m": 0.5, "height_after_m": 0.4}
+    holds = {"bonds_made": 9, "bonds_before_scraper": 8, "bonds_at_end": 7, "anchored_clumps": 6}
+    old = SimpleNamespace(status="ok", reason="", ok=True, run_dir="r", metrics={**heights, **holds})
+    rec = extension.ridge_record(old, 0.5)
+    assert rec["anchored_end_clumps"] == 0 and rec["bonds_at_end"] == 7  # an older script's run: none at the ends
+    assert rec["relative_error_pct"] == pytest.approx(20.0)
+    new = SimpleNamespace(**{**old.__dict__, "metrics": {**heights, **holds, "anchored_end_clumps": 4}})
+    assert extension.ridge_record(new, 0.5)["anchored_end_clumps"] == 4
+    assert set(extension.ridge_record(new, 0.5, extension.RIDGE_HEIGHTS)) == {
+        "status", "reason", "measured_m", "run_dir", "relative_error_pct", *heights}  # the paper's ridge: heights only
+    with pytest.raises(KeyError, match="bonds_made"):  # a metric without a default is not made up
+        extension.ridge_record(SimpleNamespace(**{**old.__dict__, "metrics": heights}), 0.5)
+    failed = extension.ridge_record(SimpleNamespace(status="failed", reason="timed out", ok=False, run_dir="r",
+                                                    metrics={}), 0.5)
+    assert failed == {"status": "failed", "reason": "timed out", "measured_m": 0.5, "run_dir": "r"}
+
+
 def test_no_line_no_strength():
     with pytest.raises(ValueError, match="a line needs two"):
         extension.calibrate([3e4, 3e4], [10.0, 12.0], 20.0)
