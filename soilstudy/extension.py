@@ -20,7 +20,7 @@ ridge, and the two remaining heights are set against the field's.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import pandas as pd
@@ -28,6 +28,7 @@ import statsmodels.api as sm
 from scipy import stats
 
 from soilstudy.errors import ConfigError
+from soilstudy.lack_of_fit import lack_of_fit
 
 KEYS = {"bond_strengths_Pa", "seeds", "numerical_damping", "anchored_base", "anchored_ends"}
 # A bond strength that holds nothing (1e-12 N on a 1 mm radius): the bonded model's linear contact
@@ -99,6 +100,8 @@ class Calibration:
     # fit is significant (p < LACK_OF_FIT_ALPHA) and one pair of neighbours brackets the lab's cohesion
     chosen_strength_Pa: float = math.nan
     chosen_by: str = "line"
+    # the mean cohesion at each strength simulated, [(sigma_b in Pa, kPa), ...]: the broken line's vertices
+    strength_means_kPa: list[tuple[float, float]] | None = None
 
     def summary(self) -> str:
         where = "inside" if self.interpolated else "OUTSIDE"
@@ -128,28 +131,26 @@ def calibrate(strengths, cohesions, target_kPa: float, target_se_kPa: float = 0.
     cov = fit.cov_params() if len(x) > 2 else np.zeros((2, 2))  # two points: a line with no residual
     var = (cov[0, 0] + s * s * cov[1, 1] + 2 * s * cov[0, 1] + target_se_kPa ** 2) / (b * b)
     ci = _fieller(a, b, cov, len(x) - 2, target_kPa, target_se_kPa) if len(x) > 2 else None
-    broken, bracket = _bracketed(x, y, target_kPa)
+    levels = np.unique(x)
+    means = np.array([y[x == v].mean() for v in levels])
+    broken, bracket = _bracketed(levels, means, target_kPa)
     lof = _lack_of_fit(x, y, fit)
     bent = lof is not None and lof["p"] < LACK_OF_FIT_ALPHA and broken is not None
     return Calibration(a, b, float(fit.rsquared), int(len(x)), float(s), float(math.sqrt(max(var, 0.0))),
                        bool(x.min() <= s <= x.max()), broken, ci, bracket, lof,
-                       broken if bent else float(s), "broken line" if bent else "line")
+                       broken if bent else float(s), "broken line" if bent else "line",
+                       [(float(v), float(m)) for v, m in zip(levels, means, strict=True)])
 
 
 LACK_OF_FIT_ALPHA = 0.05  # the line is rejected for the broken line below this p of its lack of fit
 
 
 def _lack_of_fit(x: np.ndarray, y: np.ndarray, line) -> dict | None:
-    """The F test of the line against the model of one mean per strength (the pure error of the
-    replicates), as R's ``anova(line, cells)`` gives it; None where it cannot be tested."""
-    levels = np.unique(x)
-    if len(levels) < 3 or len(x) == len(levels):
-        return None
-    cells = sm.OLS(y, (x[:, None] == levels[None, :]).astype(float)).fit()
-    if not cells.ssr > 1e-12 * max(cells.centered_tss, 1e-300):  # replicates that agree to rounding
-        return None
-    F, p, df = cells.compare_f_test(line)
-    return {"F": float(F), "df_lack_of_fit": int(df), "df_pure_error": int(cells.df_resid), "p": float(p)}
+    """The line's lack of fit against one mean per strength (``lack_of_fit``); None where it cannot be
+    tested: fewer than three strengths, no replicate, or replicates that agree to rounding (an F against
+    no pure error is not a test of the form)."""
+    lof = lack_of_fit(x, y, line, LACK_OF_FIT_ALPHA) if len(np.unique(x)) >= 3 else None
+    return None if lof is None or lof.ss_pure_error == 0 else asdict(lof)
 
 
 def _fieller(a: float, b: float, cov: np.ndarray, df: int, target: float, target_se: float,
@@ -170,11 +171,11 @@ def _fieller(a: float, b: float, cov: np.ndarray, df: int, target: float, target
     return (float((-B - r) / (2 * A)), float((-B + r) / (2 * A)))
 
 
-def _bracketed(x: np.ndarray, y: np.ndarray, target_kPa: float):
-    """(the strength at which the broken line through the mean cohesion of each strength meets the target,
-    the two strengths around it) if it meets it once (between one pair of neighbours), else (None, None)."""
-    xs = np.unique(x)
-    d = np.array([y[x == v].mean() for v in xs]) - target_kPa
+def _bracketed(xs: np.ndarray, means: np.ndarray, target_kPa: float):
+    """(the strength at which the broken line through the mean cohesion ``means`` at the strengths ``xs``
+    (ascending) meets the target, the two strengths around it) if it meets it once (between one pair of
+    neighbours), else (None, None)."""
+    d = means - target_kPa
     hits = [(v, (v, v)) for v in xs[d == 0]]  # a mean on the target is one meeting, not one for each of its pairs
     hits += [(xs[i] - d[i] * (xs[i + 1] - xs[i]) / (d[i + 1] - d[i]), (xs[i], xs[i + 1]))
              for i in np.flatnonzero(d[:-1] * d[1:] < 0)]

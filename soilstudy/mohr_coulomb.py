@@ -15,20 +15,10 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import statsmodels.api as sm
-from scipy import optimize, stats
+from scipy import optimize
 
 from soilstudy.errors import AnalysisError
-
-
-@dataclass(frozen=True)
-class LackOfFit:
-    ss_lack_of_fit: float
-    df_lack_of_fit: int
-    ss_pure_error: float
-    df_pure_error: int
-    F: float
-    p: float
-    significant: bool
+from soilstudy.lack_of_fit import LackOfFit, lack_of_fit
 
 
 @dataclass(frozen=True)
@@ -104,26 +94,6 @@ def _levels(sigma: np.ndarray) -> np.ndarray:
     return np.unique(np.round(sigma, 9))
 
 
-def lack_of_fit(x: np.ndarray, y: np.ndarray, rss: float, n_params: int,
-                alpha: float = 0.05) -> LackOfFit | None:
-    """Lack-of-fit F test of a model with ``n_params`` parameters against pure error
-    from replicated x values; None when there are no replicates or no lack-of-fit df."""
-    keys = np.round(x, 9)
-    levels = np.unique(keys)
-    ss_pe = float(sum(((y[keys == k] - y[keys == k].mean()) ** 2).sum() for k in levels))
-    df_pe = len(y) - len(levels)
-    df_lof = len(levels) - n_params
-    if df_pe <= 0 or df_lof <= 0:
-        return None
-    ss_lof = max(rss - ss_pe, 0.0)
-    if ss_pe == 0:
-        F, p = (np.inf, 0.0) if ss_lof > 0 else (np.nan, 1.0)
-    else:
-        F = (ss_lof / df_lof) / (ss_pe / df_pe)
-        p = float(stats.f.sf(F, df_lof, df_pe))
-    return LackOfFit(ss_lof, df_lof, ss_pe, df_pe, float(F), p, bool(p < alpha))
-
-
 def _power_law(sigma: np.ndarray, tau: np.ndarray) -> tuple[float, float, float]:
     if np.any(tau <= 0):
         return np.nan, np.nan, np.nan
@@ -164,7 +134,7 @@ def fit(normal_stress_kPa, shear_stress_kPa, alpha: float = 0.05) -> MohrCoulomb
     notes = []
     if b <= 0:
         notes.append("the shear stress does not rise with the normal stress: no friction angle can be read")
-    lof = lack_of_fit(sigma, tau, float(res.ssr), 2, alpha)
+    lof = lack_of_fit(sigma, tau, res, alpha)
     curv = None
     if len(levels) >= 3 and len(sigma) >= 4:
         Xq = np.column_stack([X, sigma ** 2])

@@ -192,9 +192,8 @@ def bond_calibration(table, calibration: dict | None, target_kPa: float, target_
                         xerr=[[calibration["strength_Pa"] / 1e3 - lo], [hi - calibration["strength_Pa"] / 1e3]],
                         label="sigma_b, 95 % (Fieller)")
         if calibration.get("chosen_by") == "broken line":
-            levels = np.unique(x)
-            means = [on_line.loc[x == v, "cohesion_kPa"].mean() for v in levels]
-            ax.plot(levels, means, "--", color="tab:red", lw=1, label="broken line through the means")
+            levels, means = zip(*calibration["strength_means_kPa"], strict=True)
+            ax.plot(np.array(levels) / 1e3, means, "--", color="tab:red", lw=1, label="broken line through the means")
             ax.plot([calibration["chosen_strength_Pa"] / 1e3], [target_kPa], "*", color="tab:red", ms=10,
                     label=f"used: sigma_b = {calibration['chosen_strength_Pa'] / 1e3:.4g} kPa")
     ax.set_xlabel("bond strength sigma_b (kPa)")

@@ -29,6 +29,7 @@ from scipy import optimize, stats
 
 from soilstudy.doe import Factor, FactorSpace
 from soilstudy.errors import AnalysisError
+from soilstudy.lack_of_fit import lack_of_fit
 from soilstudy.screening import anova_rows, format_anova
 
 ORDERS = ("linear", "interaction", "quadratic")
@@ -267,15 +268,6 @@ def weak_models(fits: Mapping[str, RSMFit], responses: Sequence[str], alpha: flo
                                                    or not fits[r].stats["pred_r2"] >= 0)]
 
 
-def _pure_error(x: np.ndarray, y: np.ndarray, blocks: np.ndarray | None) -> tuple[float, int]:
-    keys = [tuple(np.round(r, 9)) + ((blocks[i],) if blocks is not None else ()) for i, r in enumerate(x)]
-    groups: dict = {}
-    for k, v in zip(keys, y, strict=True):
-        groups.setdefault(k, []).append(v)
-    ss = float(sum(((np.array(g) - np.mean(g)) ** 2).sum() for g in groups.values()))
-    return ss, len(y) - len(groups)
-
-
 def fit(df: pd.DataFrame, response: str, space: FactorSpace, order: str = "quadratic",
         block: str | None = None, coded: bool = False, letters: Sequence[str] | None = None,
         alpha: float = 0.05) -> RSMFit:
@@ -340,15 +332,13 @@ def fit(df: pd.DataFrame, response: str, space: FactorSpace, order: str = "quadr
         ss_t = float(res.tvalues[lab] ** 2 * mse)
         rows[lab] = _row(ss_t, 1, mse, df_e)
     rows["Residual"] = {"sum_sq": sse, "df": df_e, "mean_sq": mse, "F": np.nan, "p": np.nan}
-    ss_pe, df_pe = _pure_error(x, y, blocks)
-    if df_pe > 0 and df_e - df_pe > 0:
-        ss_lof = max(sse - ss_pe, 0.0)
-        df_lof = df_e - df_pe
-        ms_pe = ss_pe / df_pe
-        F = (ss_lof / df_lof) / ms_pe if ms_pe > 0 else np.inf
-        rows["Lack of fit"] = {"sum_sq": ss_lof, "df": df_lof, "mean_sq": ss_lof / df_lof, "F": F,
-                               "p": float(stats.f.sf(F, df_lof, df_pe)) if np.isfinite(F) else 0.0}
-        rows["Pure error"] = {"sum_sq": ss_pe, "df": df_pe, "mean_sq": ms_pe, "F": np.nan, "p": np.nan}
+    settings = pd.DataFrame(x) if blocks is None else pd.DataFrame(x).assign(block=blocks)
+    lof = lack_of_fit(settings, y, res, alpha)
+    if lof is not None:
+        rows["Lack of fit"] = {"sum_sq": lof.ss_lack_of_fit, "df": lof.df_lack_of_fit,
+                               "mean_sq": lof.ss_lack_of_fit / lof.df_lack_of_fit, "F": lof.F, "p": lof.p}
+        rows["Pure error"] = {"sum_sq": lof.ss_pure_error, "df": lof.df_pure_error,
+                              "mean_sq": lof.ss_pure_error / lof.df_pure_error, "F": np.nan, "p": np.nan}
     rows["Cor Total"] = {"sum_sq": sst, "df": n - 1, "mean_sq": np.nan, "F": np.nan, "p": np.nan}
     anova = pd.DataFrame(rows).T[["sum_sq", "df", "mean_sq", "F", "p"]].astype(float)
     h = res.get_influence().hat_matrix_diag

@@ -67,6 +67,8 @@ def test_a_cohesion_that_jumps_rejects_the_line_and_is_read_off_the_broken_line(
     # the line puts sigma_b where the runs give about 14 kPa; the means at 1e6 and 3e6 Pa (14.0 and 114.35 kPa)
     # bracket the lab's 32.31 kPa, and the broken line meets it at 1e6 + (32.31 - 14.0) / 100.35 * 2e6
     assert cal.chosen_by == "broken line" and cal.bracket_Pa == (1e6, 3e6)
+    assert [v for v, _ in cal.strength_means_kPa] == [0.0, 1e5, 3e5, 1e6, 3e6]
+    assert [m for _, m in cal.strength_means_kPa] == pytest.approx([2.65, 4.8, 6.45, 14.0, 114.35])
     assert cal.chosen_strength_Pa == cal.bracketed_strength_Pa == pytest.approx(1e6 + 18.31 / 100.35 * 2e6)
     assert cal.strength_Pa < 1e6 < cal.chosen_strength_Pa
     assert "used: 1.365e+06 Pa (broken line)" in cal.summary() and "p = 0.00" in cal.summary()
