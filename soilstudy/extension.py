@@ -13,7 +13,8 @@ the rest the bonds'. The line c = a + b sigma_b (least squares) runs through the
 (at sigma_b = 0) and the bonded runs, and is solved for the lab's cohesion. Its form is tested: when
 its lack of fit against the replicates' pure error is significant (the cohesion bends), sigma_b is
 read instead off the broken line through the mean cohesions, between the two strengths that bracket
-the lab's. The ridge is then simulated with that sigma_b, on the same seed as the Hertz-Mindlin
+the lab's, with the interval of strengths at which the broken line is not told from the lab's
+cohesion (by the pure error and the lab's se). The ridge is then simulated with that sigma_b, on the same seed as the Hertz-Mindlin
 ridge, and the two remaining heights are set against the field's.
 """
 
@@ -102,10 +103,14 @@ class Calibration:
     chosen_by: str = "line"
     # the mean cohesion at each strength simulated, [(sigma_b in Pa, kPa), ...]: the broken line's vertices
     strength_means_kPa: list[tuple[float, float]] | None = None
+    # 95 % interval for the broken line's sigma_b (``_broken_line_interval``): (low, high), an end None where
+    # the set reaches the strengths simulated; None without a bracket or a pure error to measure the scatter by
+    bracketed_ci95_Pa: tuple[float | None, float | None] | None = None
 
     def summary(self) -> str:
         where = "inside" if self.interpolated else "OUTSIDE"
         check = (f"; between its neighbours {self.bracketed_strength_Pa:.4g} Pa"
+                 + ("" if self.bracketed_ci95_Pa is None else f" (95 % {interval_text(self.bracketed_ci95_Pa)})")
                  if self.bracketed_strength_Pa is not None else "")
         ci = ("" if self.n <= 2 else "; 95 % unbounded" if self.strength_ci95_Pa is None
               else "; 95 % {:.3g} to {:.3g} Pa".format(*self.strength_ci95_Pa))
@@ -114,6 +119,13 @@ class Calibration:
         return (f"c = {self.intercept_kPa:.2f} + {1e3 * self.slope_kPa_per_Pa:.4f} sigma_b/kPa (R2 {self.r2:.3f}, "
                 f"n = {self.n}): sigma_b = {self.strength_Pa:.4g} Pa (se {self.strength_se_Pa:.2g}{ci}), {where} "
                 f"the strengths simulated{check}{lof}; used: {self.chosen_strength_Pa:.4g} Pa ({self.chosen_by})")
+
+
+def interval_text(ci: tuple[float | None, float | None]) -> str:
+    """An interval whose ends may be open: "a to b Pa", with "below/above the strengths simulated"."""
+    lo = "below the strengths simulated" if ci[0] is None else f"{ci[0]:.3g}"
+    hi = "above the strengths simulated" if ci[1] is None else f"{ci[1]:.3g} Pa"
+    return f"{lo} to {hi}"
 
 
 def calibrate(strengths, cohesions, target_kPa: float, target_se_kPa: float = 0.0) -> Calibration:
@@ -136,10 +148,13 @@ def calibrate(strengths, cohesions, target_kPa: float, target_se_kPa: float = 0.
     broken, bracket = _bracketed(levels, means, target_kPa)
     lof = _lack_of_fit(x, y, fit)
     bent = lof is not None and lof["p"] < LACK_OF_FIT_ALPHA and broken is not None
+    bci = None if broken is None or lof is None else _broken_line_interval(
+        levels, means, np.array([(x == v).sum() for v in levels]), lof["ss_pure_error"] / lof["df_pure_error"],
+        lof["df_pure_error"], broken, target_kPa, target_se_kPa)
     return Calibration(a, b, float(fit.rsquared), int(len(x)), float(s), float(math.sqrt(max(var, 0.0))),
                        bool(x.min() <= s <= x.max()), broken, ci, bracket, lof,
                        broken if bent else float(s), "broken line" if bent else "line",
-                       [(float(v), float(m)) for v, m in zip(levels, means, strict=True)])
+                       [(float(v), float(m)) for v, m in zip(levels, means, strict=True)], bci)
 
 
 LACK_OF_FIT_ALPHA = 0.05  # the line is rejected for the broken line below this p of its lack of fit
@@ -183,6 +198,33 @@ def _bracketed(xs: np.ndarray, means: np.ndarray, target_kPa: float):
         return None, None
     v, (lo, hi) = hits[0]
     return float(v), (float(lo), float(hi))
+
+
+def _broken_line_interval(xs: np.ndarray, means: np.ndarray, counts: np.ndarray, s2: float, df: int,
+                          estimate: float, target: float, target_se: float, level: float = 0.95,
+                          per_segment: int = 4001):
+    """The strengths around ``estimate`` at which the broken line through ``means`` is not told from the
+    target at ``level``: (m(x) - target)^2 <= t^2 var(m(x)), with m(x) = (1 - w) m_i + w m_{i+1} between
+    neighbours, var = (1 - w)^2 s2 / n_i + w^2 s2 / n_{i+1} + target_se^2 (``s2`` the pooled pure error on
+    ``df``). Fieller's test inverted, segment by segment, on a grid of ``per_segment`` points each; the
+    connected set holding the estimate, an end None where it reaches the first or last strength."""
+    t2 = stats.t.ppf(0.5 + level / 2, df) ** 2
+    w = np.linspace(0.0, 1.0, per_segment)
+    grid, inside = [], []
+    for i in range(len(xs) - 1):
+        m = (1 - w) * means[i] + w * means[i + 1]
+        var = s2 * ((1 - w) ** 2 / counts[i] + w ** 2 / counts[i + 1]) + target_se ** 2
+        grid.append(xs[i] + w * (xs[i + 1] - xs[i]))
+        inside.append((m - target) ** 2 <= t2 * var)
+    grid, inside = np.concatenate(grid), np.concatenate(inside)
+    k = int(np.argmin(np.abs(grid - estimate)))
+    lo = hi = k
+    while lo > 0 and inside[lo - 1]:
+        lo -= 1
+    while hi < len(grid) - 1 and inside[hi + 1]:
+        hi += 1
+    return (None if lo == 0 and inside[0] else float(grid[lo]),
+            None if hi == len(grid) - 1 and inside[-1] else float(grid[hi]))
 
 
 def line_points(table: pd.DataFrame) -> pd.DataFrame:

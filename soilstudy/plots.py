@@ -172,7 +172,7 @@ def bond_calibration(table, calibration: dict | None, target_kPa: float, target_
     """Cohesion of the extension's shear runs against the bond strength: the linear-law runs at 0,
     the bonded ones, the least-squares line, the Hertz-Mindlin runs beside the axis, the lab's
     cohesion with its 95 % band (2 se) and sigma_b's 95 % interval where it is bounded; when the line's
-    lack of fit rejects it, the broken line through the means and the strength read off it."""
+    lack of fit rejects it, the broken line through the means, the strength read off it and its 95 % interval."""
     fig, ax = plt.subplots(figsize=(6, 4))
     on_line = line_points(table)
     x = on_line["strength_Pa"].to_numpy() / 1e3
@@ -196,6 +196,10 @@ def bond_calibration(table, calibration: dict | None, target_kPa: float, target_
             ax.plot(np.array(levels) / 1e3, means, "--", color="tab:red", lw=1, label="broken line through the means")
             ax.plot([calibration["chosen_strength_Pa"] / 1e3], [target_kPa], "*", color="tab:red", ms=10,
                     label=f"used: sigma_b = {calibration['chosen_strength_Pa'] / 1e3:.4g} kPa")
+            ends = calibration.get("bracketed_ci95_Pa") or (None, None)
+            if None not in ends:  # an end the runs leave open is not drawn
+                ax.plot([v / 1e3 for v in ends], [target_kPa] * 2, "|-", color="tab:red", lw=1, ms=10,
+                        label="broken line's sigma_b, 95 %")
     ax.set_xlabel("bond strength sigma_b (kPa)")
     ax.set_ylabel("cohesion, Mohr-Coulomb intercept (kPa)")
     ax.legend(fontsize=8)

@@ -12,7 +12,7 @@ import pandas as pd
 
 from soilstudy import plots
 from soilstudy.desirability import GOAL_SET_D, GOAL_SET_N
-from soilstudy.extension import LACK_OF_FIT_ALPHA, REFERENCE_RIDGE
+from soilstudy.extension import LACK_OF_FIT_ALPHA, REFERENCE_RIDGE, interval_text
 from soilstudy.paper import RESPONSE_LABEL, RESPONSES, PaperAnalysis
 from soilstudy.screening import format_anova
 
@@ -393,7 +393,10 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
         f" The check on the line's form: between the two strengths whose mean cohesions lie either side of the "
         f"lab's ({c['bracket_Pa'][0]:.4g} and {c['bracket_Pa'][1]:.4g} Pa, which bound sigma_b whatever the form "
         f"between them), the broken line through the means gives sigma_b = {c['bracketed_strength_Pa']:.4g} Pa "
-        f"({100 * (c['bracketed_strength_Pa'] / c['strength_Pa'] - 1):+.0f} % from the line's).")
+        f"({100 * (c['bracketed_strength_Pa'] / c['strength_Pa'] - 1):+.0f} % from the line's)"
+        + ("." if c.get("bracketed_ci95_Pa") is None else
+           f", 95 % {interval_text(c['bracketed_ci95_Pa'])} (the strengths at which the broken line is not told "
+           "from the lab's cohesion, by the means' pure-error se and the lab's se)."))
     lof = c.get("lack_of_fit")
     test = (" The line's lack of fit cannot be tested (it needs three strengths and replicated runs)."
             if lof is None else

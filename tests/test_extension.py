@@ -185,6 +185,8 @@ def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strengt
     assert lof["p"] < 0.01 and f"F = {lof['F']:.3g} on (2, 4) df" in text and "is not a line in sigma_b" in text
     assert cal.bracket_Pa == (1e5, 3e5) and "(1e+05 and 3e+05 Pa, which bound sigma_b" in text
     assert f"simulated with the broken line's sigma_b = {cal.bracketed_strength_Pa:.4g} Pa" in text
+    lo, hi = cal.bracketed_ci95_Pa
+    assert lo < cal.bracketed_strength_Pa < hi and f", 95 % {lo:.3g} to {hi:.3g} Pa (the strengths at which" in text
 
     # the ridges: the paper's, the same held as the bonded one, the bonded one; the change in the error
     # of the remaining height split into the holding's share and the bonds'
@@ -331,3 +333,39 @@ def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
     assert rdoc["seed"] == doc["seed"] and rdoc["bonds"]["bond_strength_Pa"] == 0.0 and ref["bonds_made"] == 0
     assert rdoc["geometry"] == doc["geometry"] and rdoc["contact"] == doc["contact"]
     assert ref["anchored_end_clumps"] > 0 and ref["height_before_m"] < rb["height_before_m"]
+
+
+def test_the_broken_lines_interval_by_hand():
+    # means 10, 50, 90 kPa at 0, 1e5, 2e5 Pa, two runs each 1 kPa either side: pure error 6 on 3 df, s2 = 2;
+    # the lab's 30 kPa is met at w = 0.5 of the first segment, m(w) = 10 + 40 w, var(m) = s2 / 2 ((1 - w)^2 + w^2);
+    # (40 w - 20)^2 = t^2 ((1 - w)^2 + w^2) is A w^2 - A w + C = 0 with A = 1600 - 2 t^2, C = 400 - t^2
+    s = [0.0, 0.0, 1e5, 1e5, 2e5, 2e5]
+    c = [9.0, 11.0, 49.0, 51.0, 89.0, 91.0]
+    cal = extension.calibrate(s, c, target_kPa=30.0)
+    t2 = stats.t.ppf(0.975, 3) ** 2
+    a, cc = 1600 - 2 * t2, 400 - t2
+    w = np.sort(np.roots([a, -a, cc]))
+    assert cal.bracketed_strength_Pa == pytest.approx(5e4)
+    assert cal.bracketed_ci95_Pa == pytest.approx(tuple(1e5 * w), abs=1e5 / 4000)
+    assert "(95 % 4.44e+04 to 5.56e+04 Pa)" in cal.summary()
+    # scatter as large as the rise: the set runs past the first strength, so the runs give no lower bound
+    wide = extension.calibrate(s, [10.0, 30.0, 49.0, 51.0, 89.0, 91.0], target_kPa=25.0)
+    assert wide.bracketed_ci95_Pa[0] is None and wide.bracketed_ci95_Pa[1] > wide.bracketed_strength_Pa
+    assert "95 % below the strengths simulated to " in wide.summary()
+    assert extension.calibrate([0.0, 1e5, 2e5], [10.0, 50.0, 90.0], 30.0).bracketed_ci95_Pa is None  # no pure error
+
+
+def test_the_broken_lines_interval_covers_the_planted_strength_95_times_in_100():
+    # a cohesion that bends (0, 10, 40, 110 kPa at 0-3 MPa, straight between the strengths), two runs a
+    # strength with sd 5 kPa: the lab's 25 kPa is met at 1.5 MPa
+    rng = np.random.default_rng(11)
+    s = np.repeat([0.0, 1e6, 2e6, 3e6], 2)
+    truth = np.repeat([0.0, 10.0, 40.0, 110.0], 2)
+    covered = tried = 0
+    for _ in range(400):
+        ci = extension.calibrate(s, truth + rng.normal(0, 5.0, s.size), target_kPa=25.0).bracketed_ci95_Pa
+        if ci is None:
+            continue
+        tried += 1
+        covered += (ci[0] is None or ci[0] <= 1.5e6) and (ci[1] is None or 1.5e6 <= ci[1])
+    assert tried > 390 and 0.91 <= covered / tried <= 0.985
