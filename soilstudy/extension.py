@@ -14,8 +14,8 @@ the rest the bonds'. The line c = a + b sigma_b (least squares) runs through the
 its lack of fit against the replicates' pure error is significant (the cohesion bends), sigma_b is
 read instead off the broken line through the mean cohesions, between the two strengths that bracket
 the lab's, with the interval of strengths at which the broken line is not told from the lab's
-cohesion (by the pure error and the lab's se). The ridge is then simulated with that sigma_b, on the same seed as the Hertz-Mindlin
-ridge, and the two remaining heights are set against the field's.
+cohesion (by the pure error and the lab's se). The ridge is then simulated with that sigma_b, on
+the same seed as the Hertz-Mindlin ridge, and the two remaining heights are set against the field's.
 """
 
 from __future__ import annotations
