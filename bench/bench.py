@@ -150,13 +150,19 @@ def modulus_rows(tests, factor, seeds, results):
 
 
 def study_rows(folder: Path, out: Path, config: Path) -> dict:
-    """A finished study's time budget, and the pipeline's own cost from a fully cached rerun."""
+    """A finished study's time budget, and the pipeline's own cost from a fully cached rerun.
+
+    A study run in one start accounts for that start. A study resumed over several starts (each
+    start's wall time and YADE time are in ``summary.json``'s ``runs.starts``) accounts for the
+    starts that ran simulations: their YADE time over their wall time is the workers' occupancy,
+    and the YADE time of the runs each stage used (``runs.stage_runs``) is the stage's cost."""
     from soilstudy import study
 
     s = json.loads((folder / "summary.json").read_text())
-    if not s["runs"]["yade_wall_s"]:
-        sys.exit(f"{folder}/summary.json was written by a rerun that reused every simulation: "
-                 "it holds no YADE time to account for")
+    runs = s["runs"]
+    ran = [st for st in runs.get("starts", []) if st["executed"]]
+    if not runs["yade_wall_s"] and not ran:
+        sys.exit(f"{folder}/summary.json holds no YADE time to account for: no start of it ran a simulation")
     copy = out / "study-rerun"
     shutil.rmtree(copy, ignore_errors=True)
     copy.mkdir(parents=True)
@@ -165,14 +171,21 @@ def study_rows(folder: Path, out: Path, config: Path) -> dict:
     t0 = time.time()
     res = study.run_study(cfg, copy, log=lambda _m: None)
     rerun = time.time() - t0
-    runs = s["runs"]
+    if runs["yade_wall_s"]:  # one start ran it all
+        yade, wall, executed, n_starts = runs["yade_wall_s"], runs["study_wall_s"], runs["executed"], 1
+        speedup = runs.get("parallel_speedup") or yade / wall
+        basis = "in-flight time" if runs.get("parallel_speedup") else "whole study wall time"
+    else:
+        yade, wall = sum(st["yade_s"] for st in ran), sum(st["wall_s"] for st in ran)
+        executed, n_starts, speedup, basis = sum(st["executed"] for st in ran), len(ran), yade / wall, \
+            f"YADE time over wall time of the {len(ran)} starts that ran simulations"
     return {"study": s["study"], "fidelity": s["fidelity"], "stages_s": s["timings_s"],
-            "executed": runs["executed"], "reused": runs["reused"], "yade_wall_s": runs["yade_wall_s"],
-            "study_wall_s": runs["study_wall_s"],
-            "speedup": runs.get("parallel_speedup") or runs["yade_wall_s"] / runs["study_wall_s"],
-            "speedup_basis": "in-flight time" if runs.get("parallel_speedup") else "whole study wall time",
+            "stage_yade_s": {k: v["yade_s"] for k, v in runs.get("stage_runs", {}).items()},
+            "stage_runs": {k: v["runs"] for k, v in runs.get("stage_runs", {}).items()},
+            "executed": executed, "starts": n_starts, "reused": runs["reused"], "yade_wall_s": yade,
+            "study_wall_s": wall, "speedup": speedup, "speedup_basis": basis,
             "cached_rerun_s": rerun, "cached_rerun_executed": res.runner_stats["executed"],
-            "pipeline_share_pct": 100 * rerun / runs["yade_wall_s"]}
+            "pipeline_share_pct": 100 * rerun / yade}
 
 
 def fmt(v):
@@ -224,8 +237,9 @@ def main():
                   f"one process one thread {t['one_process_one_thread']:.3g}; one process two threads "
                   f"{t['one_process_two_threads']:.3g}; two processes side by side {t['two_processes_one_thread_each']:.3g} "
                   f"(ratio {t['two_processes_one_thread_each'] / t['one_process_two_threads']:.2f} against two threads).", ""]
-    lines += ["| test | level | particles | steps | wall per run (s) | particle-steps/s | result over seeds (mean ± sd) | failed |",
-              "|---|---|---|---|---|---|---|---|"]
+    if report["rows"]:
+        lines += ["| test | level | particles | steps | wall per run (s) | particle-steps/s | result over seeds "
+                  "(mean ± sd) | failed |", "|---|---|---|---|---|---|---|---|"]
     for r in report["rows"]:
         res = "; ".join(f"{k} {fmt(v)}" for k, v in r.get("result", {}).items())
         lines.append(f"| {r['test']} | {r['level']} | {r.get('particles', '-')} | {r.get('steps', '-')} | "
@@ -241,13 +255,20 @@ def main():
                          f"{r.get('wall_s', float('nan')):.0f} | {res} | {r['failed']}/{r['runs']} |")
     if report.get("study"):
         st = report["study"]
-        lines += ["", f"Study `{st['study']}` ({st['fidelity']}): {st['executed']} simulations, YADE process time "
+        lines += ["", f"Study `{st['study']}` ({st['fidelity']}): {st['executed']} simulations in {st['starts']} "
+                  f"start(s), YADE process time "
                   f"{st['yade_wall_s'] / 60:.1f} min, study wall time {st['study_wall_s'] / 60:.1f} min, speed-up "
                   f"{st['speedup']:.2f} on two workers ({st['speedup_basis']}). A rerun with every simulation "
                   f"reused took {st['cached_rerun_s']:.1f} s ({st['cached_rerun_executed']} run): the pipeline's own "
-                  f"work is {st['pipeline_share_pct']:.2f} % of the YADE time.", "",
-                  "| stage | wall time (min) |", "|---|---|"] + \
-                 [f"| {k} | {v / 60:.1f} |" for k, v in st["stages_s"].items()]
+                  f"work is {st['pipeline_share_pct']:.2f} % of the YADE time.", ""]
+        if st.get("stage_yade_s"):
+            lines += ["| stage | runs used | YADE time of those runs (min) | analysis in the rerun (s) |",
+                      "|---|---|---|---|"] + \
+                     [f"| {k} | {st['stage_runs'][k]} | {v / 60:.1f} | {st['stages_s'].get(k, float('nan')):.2f} |"
+                      for k, v in st["stage_yade_s"].items()]
+        else:
+            lines += ["| stage | wall time (min) |", "|---|---|"] + \
+                     [f"| {k} | {v / 60:.1f} |" for k, v in st["stages_s"].items()]
     (out / "bench.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
