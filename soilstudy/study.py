@@ -19,6 +19,7 @@ import math
 import os
 import sys
 import time
+import tomllib
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -104,11 +105,26 @@ def _need(table, key, where, kind=(int, float)):
     return v
 
 
+def read_toml(path: Path) -> dict:
+    """A TOML file as a table. Read as UTF-8 with an optional byte-order mark ("utf-8-sig"): editors on
+    Windows save one, and tomllib rejects it as an invalid statement at line 1."""
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: config file not found") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text ({exc}); save it as UTF-8") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+
+
 def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = None,
                 name: str | None = None) -> StudyConfig:
     """Read and check a study config. Fails on the first problem, before any simulation."""
     path = Path(path)
-    raw = doe.load_toml(path)
+    raw = read_toml(path)
     unknown = set(raw) - set(SECTIONS)
     if unknown:
         raise ConfigError(f"{path}: unknown section(s) {', '.join(sorted(unknown))}; "
