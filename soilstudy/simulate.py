@@ -38,7 +38,7 @@ from soilstudy.measured import load_soil
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPTS = ROOT / "yade_scripts"
 YADE_PYTHON = os.environ.get("SOILSTUDY_YADE_PYTHON", "/usr/bin/python3")
-TESTS = ("contact", "repose", "shear", "ridge")
+TESTS = ("contact", "repose", "shear", "simple-shear", "ridge")
 
 
 def load_script(name: str):
@@ -114,6 +114,17 @@ FIDELITY = {
                               "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "stop_after_peak_m": 0.001,
                               "n_particles": 0}},
     },
+    # the periodic cell: the soil without walls (yade_scripts/simple_shear.py); the grains and
+    # stiffness of the ring's level, sheared at the inertial number 1e-3 of a quasi-static test
+    "simple-shear": {
+        "smoke": {"d": (0.0035, 0.005), "G": 5e7, "safety": 0.25, "max_time": 3.0,
+                  "geometry": {"n_particles": 300, "normal_stresses_kPa": [100, 250, 400], "shear_strain": 0.2,
+                               "inertial_number": 1e-3, "critical_state_from": 0.6, "prep_stress_kPa": 20.0}},
+        "standard": {"d": (0.0035, 0.005), "G": 5e8, "safety": 0.25, "max_time": 3.0,
+                     "geometry": {"n_particles": 1000, "normal_stresses_kPa": [100, 200, 300, 400],
+                                  "shear_strain": 0.3, "inertial_number": 1e-3, "critical_state_from": 0.6,
+                                  "prep_stress_kPa": 20.0}},
+    },
     "ridge": {
         "smoke": {"d": (0.05, 0.07), "G": 1e6, "safety": 0.25, "max_time": 3.0,
                   "geometry": {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6, "length_m": 0.3,
@@ -132,7 +143,7 @@ FIDELITY = {
                                   "anchored_ends": False}},
     },
 }
-for _t in ("contact", "ridge"):
+for _t in ("contact", "simple-shear", "ridge"):
     FIDELITY[_t].setdefault("standard", FIDELITY[_t]["smoke"])
     FIDELITY[_t].setdefault("fine", FIDELITY[_t]["standard"])
 
@@ -257,7 +268,7 @@ def script_files(test: str, scripts: Path = SCRIPTS) -> list[str]:
         for module in _imports((scripts / name).read_bytes()):
             visit(f"{module}.py")
     visit(f"{_script_name(test)}.py")
-    schema = f"schema_{test}.py"  # older scripts kept every schema in params.py
+    schema = f"schema_{_script_stem(test)}.py"  # older scripts kept every schema in params.py
     return order + [schema] if (scripts / schema).exists() else order
 
 
@@ -270,8 +281,12 @@ def _imports(source: bytes) -> tuple[str, ...]:
     return tuple(a.name for node in ast.walk(ast.parse(source)) if isinstance(node, ast.Import) for a in node.names)
 
 
+def _script_stem(test: str) -> str:
+    return test.replace("-", "_")
+
+
 def _script_name(test: str) -> str:
-    return "contact_check" if test == "contact" else test
+    return "contact_check" if test == "contact" else _script_stem(test)
 
 
 @dataclass

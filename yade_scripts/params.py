@@ -22,7 +22,7 @@ import json
 import math
 import os
 
-TESTS = ("contact", "repose", "shear", "ridge")
+TESTS = ("contact", "repose", "shear", "simple-shear", "ridge")
 FIDELITIES = ("smoke", "standard", "fine")
 
 # key: (kind, low, high); bounds are inclusive, None means unbounded
@@ -62,9 +62,10 @@ _SCHEMAS: dict = {}
 
 
 def test_schema(test: str):
-    """The module ``schema_<test>.py`` beside this file: the test's own sections and checks."""
+    """The module ``schema_<test>.py`` beside this file (a hyphen in the test's name an underscore
+    in the file's): the test's own sections and checks."""
     if test not in _SCHEMAS:
-        path = os.path.join(os.path.dirname(os.path.abspath(__file__)), f"schema_{test}.py")
+        path = os.path.join(os.path.dirname(os.path.abspath(__file__)), f"schema_{test.replace('-', '_')}.py")
         spec = importlib.util.spec_from_file_location(f"soilstudy_schema_{test}", path)
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)

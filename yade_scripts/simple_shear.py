@@ -1,0 +1,259 @@
+"""Constant-normal-stress simple shear of the soil in a periodic cell: no walls, no gravity.
+
+What the split ring (``shear.py``) measures is the soil and its cell together: about twelve
+grains across, rings, a gap and a platen. Here the soil alone is sheared, homogeneously: a
+periodic cell (YADE's ``O.periodic``) holds ``n_particles`` grains of the study's size
+distribution, so the sample has no boundary at all.
+
+1. Preparation: a loose cloud is compacted isotropically to ``prep_stress_kPa`` without
+   friction (a dense specimen, as the ring's is filled), with Cundall's damping 0.5 (the
+   preparation is not the contact law being calibrated); then the real friction is switched
+   on. With ``bonds.bond_strength_Pa`` > 0 the specimen is left to come to rest and the grains
+   in contact are bonded (``bonds.py``), as in the ring. Every load starts from this specimen.
+2. Consolidation: one-dimensional, as in a shear box: the vertical stress (zz) is brought to
+   the load by ``PeriTriaxController`` while the cell's two lateral sizes stay fixed, until the
+   stress is within 0.5 % and the unbalanced force below 0.01.
+3. Shearing: the cell's velocity gradient gets a constant xz component (the x velocity grows
+   with z: simple shear) at the rate that gives the inertial number
+   ``inertial_number`` = rate d50 sqrt(rho_p / sigma) at this load, with rho_p the density
+   simulated; the controller keeps the vertical stress at the load and the lateral sizes
+   fixed, as the split box does. Stresses are the cell's (Love-Weber, ``utils.getStress``).
+   Density scaling is not used: at a given inertial number, the steps a strain takes do not
+   depend on the density (the time step grows as sqrt(rho) and the rate falls as 1/sqrt(rho)).
+
+Per load: the peak stress ratio tau/sigma (the maximum of an 11-sample moving average) and
+the shear strain at it; the critical state, the mean over the strain past
+``critical_state_from`` of ``shear_strain`` (flagged when the sample still dilates or contracts
+there: |d eps_v / d gamma| > 0.05); the dilatancy d eps_v / d gamma (positive: dilation) at the
+peak and in the critical state; the mechanical coordination number; the inertial number; the
+overlaps. The Mohr-Coulomb envelopes of the peak and of the critical state are fitted by the
+package from ``peak_shear_stress_kPa`` and ``critical_shear_stress_kPa``.
+
+Usage: /usr/bin/python3 simple_shear.py PARAMS.json RESULT.json
+"""
+
+import math
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import bonds  # noqa: E402
+import contact  # noqa: E402
+
+PREP_SOLID_FRACTION = 0.25  # the loose cloud the cell is sized for
+PREP_DAMPING = 0.5
+PREP_STEPS = 10000  # nominal steps of the compaction from the cloud (sets its strain rate)
+STRESS_TOL = 0.005  # consolidated: the vertical stress within this share of the load
+UNBALANCED_TOL = 0.01  # and the unbalanced force (mean resultant / mean contact force) below this
+MAX_CONSOLIDATION_CHUNKS = 400  # of 200 steps
+SAMPLES = 400  # records per load
+SMOOTH = 11  # samples in the moving average of the stress ratio
+STEADY_DILATANCY = 0.05  # |d eps_v / d gamma| above which the end of a load is no critical state
+
+
+def mean_grain_volume(d, cum):
+    """Number-mean grain volume of a mass-based size distribution (each class at its mid size)."""
+    inv = 0.0
+    for k in range(1, len(d)):
+        w = cum[k] - cum[k - 1]
+        if w > 0:
+            inv += w / (math.pi / 6 * (0.5 * (d[k - 1] + d[k])) ** 3)
+    return 1.0 / inv
+
+
+def moving_average(xs, n=SMOOTH):
+    out, s = [], 0.0
+    for k, x in enumerate(xs):
+        s += x
+        if k >= n:
+            s -= xs[k - n]
+        out.append(s / min(k + 1, n))
+    return out
+
+
+def slope(xs, ys):
+    n = len(xs)
+    mx, my = sum(xs) / n, sum(ys) / n
+    sxx = sum((x - mx) ** 2 for x in xs)
+    return sum((x - mx) * (y - my) for x, y in zip(xs, ys, strict=True)) / sxx if sxx > 0 else 0.0
+
+
+def soil_contacts(O, grains):
+    return sum(1 for i in O.interactions if i.isReal and i.id1 in grains and i.id2 in grains)
+
+
+def run(ns, doc):
+    from yade import pack, utils
+    from yade.minieigenHP import Matrix3
+
+    g, c, m = doc["geometry"], doc["control"], doc["material"]
+    sc = contact.Scene(ns, doc)
+    O = sc.O
+    bonded = bonds.active(doc)
+    if bonded:
+        bonds.bonded_soil(sc)
+    d, rho = m["psd_diameters_m"], m["particle_density_kg_m3"]
+    d50 = 0.5 * (d[0] + d[-1])
+    n_want = g["n_particles"]
+    side = (n_want * mean_grain_volume(d, m["psd_cumulative"]) / PREP_SOLID_FRACTION) ** (1 / 3)
+    O.periodic = True
+    O.cell.hSize = Matrix3(side, 0, 0, 0, side, 0, 0, 0, side)
+    sp = pack.SpherePack()
+    sp.makeCloud((0, 0, 0), (side, side, side), num=n_want, periodic=True, psdSizes=d,
+                 psdCumm=m["psd_cumulative"], distributeMass=True, seed=doc["seed"] + 1)
+    ids = list(O.bodies.append([utils.sphere(cen, rad, material=sc.soil) for cen, rad in sp]))
+    grains = set(ids)
+    warnings = list(sc.warnings)
+    if len(ids) < 0.98 * n_want:
+        warnings.append(f"the cloud holds {len(ids)} of the {n_want} grains asked for")
+    p_prep = g["prep_stress_kPa"] * 1e3
+    triax = ns["PeriTriaxController"](goal=(-p_prep, -p_prep, -p_prep), stressMask=7, dynCell=True,
+                                      maxUnbalanced=UNBALANCED_TOL, relStressTol=STRESS_TOL, globUpdate=5,
+                                      maxStrainRate=(1.0, 1.0, 1.0), label="triax")
+    sc.engines(extra=[triax], gravity=(0, 0, 0))
+    bond_ip2 = bonds.install(sc) if bonded else None
+    rate_prep = 0.5 / (PREP_STEPS * sc.dt)
+    triax.maxStrainRate = (rate_prep,) * 3
+    ip2 = O.engines[2].physDispatcher.functors[0]
+    ip2_friction = ip2.frictAngle
+    ip2.frictAngle = sc.pair(0.0, 0.0, 0.0)  # frictionless preparation: a dense specimen
+    if bonded:
+        bond_ip2.frictAngle = ip2.frictAngle
+    newton = O.engines[-1]
+    newton.damping = PREP_DAMPING
+
+    def stress():
+        s = utils.getStress()
+        return [[s[i, j] for j in range(3)] for i in range(3)]
+
+    def consolidate(goal_zz, what, mask):
+        """Step until the controlled stresses are at the goal and the sample is in equilibrium."""
+        axes = [k for k in range(3) if mask & (1 << k)]
+        for n in range(MAX_CONSOLIDATION_CHUNKS):
+            contact.advance(O, 200)
+            s = stress()
+            ok = all(abs(s[k][k] / -goal_zz - 1) < STRESS_TOL for k in axes)
+            unbalanced = utils.unbalancedForce()
+            if n % 25 == 0:
+                print(f"{what}: stress {', '.join(f'{-s[k][k] / 1e3:.1f}' for k in axes)} of "
+                      f"{goal_zz / 1e3:g} kPa, unbalanced force {unbalanced:.3f}", file=sys.stderr, flush=True)
+            if ok and unbalanced < UNBALANCED_TOL:
+                return True
+        warnings.append(f"{what}: not in equilibrium after {200 * MAX_CONSOLIDATION_CHUNKS} steps")
+        return False
+
+    print(f"preparing {len(ids)} grains in a periodic cell {side * 1e3:.1f} mm wide", file=sys.stderr, flush=True)
+    consolidate(p_prep, "preparation", 7)
+    ip2.frictAngle = ip2_friction
+    if bonded:
+        bond_ip2.frictAngle = ip2_friction
+    tan_ss = doc["contact"]["friction_soil"]
+    for i in O.interactions:
+        if i.isReal:
+            i.phys.tangensOfFrictionAngle = tan_ss
+    newton.damping = doc["bonds"]["numerical_damping"]
+    settle_steps = 0
+    if bonded:
+        settle_steps, _ = bonds.settle(O, grains)
+    n_bonds = bonds.bond_now(O, bond_ip2) if bonded else 0
+    vol = sum(4 / 3 * math.pi * O.bodies[i].shape.radius ** 3 for i in ids)
+    solid_fraction = vol / O.cell.volume
+    prep_side = O.cell.hSize[0, 0]
+    O.saveTmp("prepared")
+    prep_steps, prep_time = O.iter, O.time
+    counts = {"steps": prep_steps, "sim_time_s": prep_time}
+    results, series = [], {}
+    for sigma_kPa in g["normal_stresses_kPa"]:
+        O.loadTmp("prepared")
+        triax = next(e for e in O.engines if type(e).__name__ == "PeriTriaxController")
+        sigma = sigma_kPa * 1e3
+        rate = g["inertial_number"] / (d50 * math.sqrt(rho / sigma))
+        O.cell.trsf = Matrix3.Identity  # the lateral sizes held at those of the specimen
+        triax.goal = (0, 0, -sigma)
+        triax.stressMask = 4
+        triax.maxStrainRate = (rate_prep,) * 3
+        consolidate(sigma, f"{sigma_kPa:g} kPa consolidation", 4)
+        h0 = O.cell.hSize[2, 2]
+        solid_consolidated = vol / O.cell.volume
+        triax.maxStrainRate = (5 * rate,) * 3
+        vg = Matrix3(O.cell.velGrad)
+        vg[0, 2] = rate
+        O.cell.velGrad = vg
+        n_steps = int(g["shear_strain"] / (rate * sc.dt))
+        every = max(1, n_steps // SAMPLES)
+        t0, i0 = O.time, O.iter
+        gam, ratio, sig_zz, tau, eps_v, coord = [], [], [], [], [], []
+        print(f"{sigma_kPa:g} kPa: shearing to gamma = {g['shear_strain']:g} in {n_steps} steps",
+              file=sys.stderr, flush=True)
+        next_report = 0.1
+        while O.iter - i0 < n_steps:
+            contact.advance(O, every)
+            s = stress()
+            gam.append(rate * (O.time - t0))
+            tau.append(s[0][2])  # positive against a positive shear rate
+            sig_zz.append(-s[2][2])
+            ratio.append(tau[-1] / sig_zz[-1] if sig_zz[-1] > 0 else 0.0)
+            eps_v.append(math.log(O.cell.hSize[2, 2] / h0))
+            coord.append(2 * soil_contacts(O, grains) / len(ids))
+            if gam[-1] >= next_report * g["shear_strain"]:
+                print(f"{sigma_kPa:g} kPa: gamma {gam[-1]:.3f} of {g['shear_strain']:g}, tau/sigma "
+                      f"{ratio[-1]:.3f}", file=sys.stderr, flush=True)
+                next_report += 0.1
+            if len(gam) % 20 == 0:
+                fast = max(O.bodies[i].state.vel.norm() for i in ids)
+                if fast > max(20.0, 1000 * rate * side):
+                    raise RuntimeError(f"{sigma_kPa:g} kPa shearing: the sample is unstable (a grain at "
+                                       f"{fast:.3g} m/s, shear speed across the cell {rate * side:.3g} m/s)")
+        counts["steps"] += O.iter - prep_steps
+        counts["sim_time_s"] += O.time - prep_time
+        smooth = moving_average(ratio)
+        k_peak = max(range(len(smooth)), key=lambda k: smooth[k])
+        rising = k_peak >= len(smooth) - SMOOTH
+        k_cs = next(k for k, x in enumerate(gam) if x >= g["critical_state_from"] * g["shear_strain"])
+        cs_ratio = sum(ratio[k_cs:]) / len(ratio[k_cs:])
+        cs_sigma = sum(sig_zz[k_cs:]) / len(sig_zz[k_cs:])
+        lo, hi = max(0, k_peak - SMOOTH), min(len(gam), k_peak + SMOOTH + 1)
+        dil_peak = slope(gam[lo:hi], eps_v[lo:hi])
+        dil_cs = slope(gam[k_cs:], eps_v[k_cs:])
+        cs_drift = slope(gam[k_cs:], ratio[k_cs:])  # change of the stress ratio per unit strain
+        peak_sigma = sum(sig_zz[lo:hi]) / (hi - lo)
+        inertial = rate * d50 * math.sqrt(rho / sigma)
+        if rising:
+            warnings.append(f"{sigma_kPa:g} kPa: no peak within gamma = {g['shear_strain']:g}; the ratio at the "
+                            "end is reported")
+        if abs(dil_cs) > STEADY_DILATANCY:
+            warnings.append(f"{sigma_kPa:g} kPa: no critical state by gamma = {g['shear_strain']:g} "
+                            f"(d eps_v / d gamma = {dil_cs:.3f})")
+        if abs(cs_sigma / sigma - 1) > 0.02:
+            warnings.append(f"{sigma_kPa:g} kPa: the vertical stress held {cs_sigma / 1e3:.1f} kPa on average")
+        ov, ov_mean = sc.overlap_ratios()
+        if ov_mean > 0.01:
+            warnings.append(f"{sigma_kPa:g} kPa: overlap above 1 % of radius: mean {100 * ov_mean:.2f} %, "
+                            f"largest {100 * ov:.2f} %")
+        results.append({
+            "normal_stress_kPa": sigma_kPa, "peak_stress_ratio": smooth[k_peak],
+            "peak_shear_stress_kPa": smooth[k_peak] * peak_sigma / 1e3, "strain_at_peak": gam[k_peak],
+            "peak_found": not rising, "critical_stress_ratio": cs_ratio,
+            "critical_shear_stress_kPa": cs_ratio * cs_sigma / 1e3, "critical_state_drift": cs_drift,
+            "dilatancy_at_peak": dil_peak, "dilatancy_critical": dil_cs, "volumetric_strain_at_end": eps_v[-1],
+            "coordination_at_peak": coord[k_peak], "coordination_critical": sum(coord[k_cs:]) / len(coord[k_cs:]),
+            "solid_fraction_consolidated": solid_consolidated, "shear_rate_1_s": rate, "inertial_number": inertial,
+            "mean_normal_stress_kPa": cs_sigma / 1e3, "max_overlap_ratio": ov, "mean_overlap_ratio": ov_mean,
+            "bonds_at_end": bonds.intact(O) if bonded else 0, "steps": O.iter - i0})
+        series[f"load{int(sigma_kPa)}"] = {"shear_strain": gam, "shear_stress_kPa": [t / 1e3 for t in tau],
+                                           "normal_stress_kPa": [s / 1e3 for s in sig_zz],
+                                           "stress_ratio": ratio, "volumetric_strain": eps_v,
+                                           "coordination": coord}
+    metrics = {
+        "loads": results, "particles": len(ids), "cell_size_m": prep_side, "solid_fraction": solid_fraction,
+        "particle_density_kg_m3": rho, "bulk_density_kg_m3": rho * solid_fraction, "timestep_s": sc.dt,
+        "bonds_made": n_bonds, "bond_settle_steps": settle_steps, "preparation_steps": prep_steps,
+        "normal_stress_kPa": [r["normal_stress_kPa"] for r in results],
+        "peak_shear_stress_kPa": [r["peak_shear_stress_kPa"] for r in results],
+        "critical_shear_stress_kPa": [r["critical_shear_stress_kPa"] for r in results],
+    }
+    return metrics, series, warnings, counts
+
+
+if __name__ == "__main__":
+    contact.main(run, __file__)
