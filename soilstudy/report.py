@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from soilstudy import plots
+from soilstudy import desirability, plots
 from soilstudy.desirability import GOAL_SET_D, GOAL_SET_N
-from soilstudy.extension import LACK_OF_FIT_ALPHA, REFERENCE_RIDGE, interval_text
+from soilstudy.extension import LACK_OF_FIT_ALPHA, REFERENCE_RIDGE, RIDGE_STAGE, interval_text
 from soilstudy.paper import RESPONSE_LABEL, RESPONSES, PaperAnalysis
 from soilstudy.screening import format_anova
 
@@ -106,18 +106,26 @@ def _shown(path: Path) -> str:
         return str(path)
 
 
-def md_table(df: pd.DataFrame, floatfmt: str = ".4g") -> str:
-    cols = [str(c) for c in df.columns]
-    lines = ["| " + " | ".join([df.index.name or ""] + cols) + " |",
-             "|" + "---|" * (len(cols) + 1)]
+def md_table(df: pd.DataFrame, floatfmt: str = ".4g", index: bool = False) -> str:
+    """A Markdown table of ``df``: its columns, without those that hold nothing (every cell empty or
+    NaN, such as a ``missing`` column of a design whose runs all succeeded); the index only when
+    ``index``, under its name ("term" when it has none)."""
+    def blank(v) -> bool:
+        return v is None or (isinstance(v, str) and not v.strip()) or (
+            isinstance(v, float | np.floating) and not np.isfinite(v))
+
+    keep = [c for c in df.columns if not all(blank(v) for v in df[c])]
+    df = df[keep]
+    head = ([str(df.index.name or "term")] if index else []) + [str(c) for c in df.columns]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for idx, row in df.iterrows():
-        cells = []
+        cells = [str(idx)] if index else []
         for v in row:
             if isinstance(v, float | np.floating):
                 cells.append("" if not np.isfinite(v) else format(v, floatfmt))
             else:
-                cells.append(str(v))
-        lines.append("| " + " | ".join([str(idx)] + cells) + " |")
+                cells.append(str(v).replace("|", "/"))
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -165,7 +173,7 @@ def paper_report(a: PaperAnalysis, out: str | Path) -> Path:
           "## Plackett-Burman screening (Tables 4-6 from Table 3)", ""]
     for r, s in a.screening.items():
         L += [f"### {RESPONSE_LABEL[r]}", "", "```", format_anova(s.anova), "```", "",
-              md_table(s.effects.round(4)), "",
+              md_table(s.effects.round(4), index=True), "",
               f"Lenth over all 11 columns: PSE {s.lenth.pse:.3f}, ME {s.lenth.margin_of_error:.3f}, "
               f"SME {s.lenth.simultaneous_margin_of_error:.3f}.", "",
               f"![Pareto chart]({paths[f'pareto_{r}'].relative_to(out)})", ""]
@@ -189,12 +197,23 @@ def paper_report(a: PaperAnalysis, out: str | Path) -> Path:
     return out / "report.md"
 
 
-def _anova_block(anova) -> list[str]:
-    return ["```", format_anova(anova), "```"]
+def _anova_block(anova, names: dict[str, str] | None = None) -> list[str]:
+    """An ANOVA as text, its sources named by ``names`` (a factor's symbol -> its name)."""
+    if not names:
+        return ["```", format_anova(anova), "```"]
+    a = anova.rename(index=lambda k: f"{k} {names[k]}" if k in names else k)
+    w = max(14, max(len(str(k)) for k in a.index) + 2)
+    text = format_anova(a.rename(index=lambda k: f"{k:<{w}}"[:w]))
+    return ["```", text.replace(f"{'Source':<14}", f"{'Source':<{w}}", 1), "```"]
 
 
 def study_report(res) -> Path:
-    """Write results/<study>/report.md, report.html, summary.json and the CSVs behind every table."""
+    """Write results/<study>/report.md, report.html, summary.json and the CSVs behind every table.
+
+    The report leads with the answer (the targets, the calibrated material with every parameter,
+    its confirmation against the lab and the warnings of those runs, what the model gets wrong and
+    what the extension gains), then the design tables, ANOVAs and figures of each stage, then every
+    run's warnings, and ends with the accounting of the runs and their time."""
 
     cfg, out = res.cfg, Path(res.folder)
     fig = out / "figures"
@@ -203,35 +222,42 @@ def study_report(res) -> Path:
         table.to_csv(out / f"{name}.csv", index=False)
     tg = {k: v.value for k, v in cfg.targets.items()}
     L = [f"# Calibration study `{cfg.name}` ({cfg.fidelity} fidelity)", "",
-         f"Config `{cfg.path.name}`, measured data `{_shown(cfg.measured_dir)}`. Simulations: {res.runner_stats['executed']} run, "
-         f"{res.runner_stats['reused']} reused from earlier starts; YADE time {res.runner_stats['yade_wall_s'] / 60:.1f} min, "
-         f"study wall time {res.runner_stats['study_wall_s'] / 60:.1f} min." + _near_words(res.runner_stats), "",
-         "## Targets (from the lab data)", "", "| response | value | se | 95 % CI | goal limits |", "|---|---|---|---|---|"]
-    for r, t in cfg.targets.items():
-        lo, hi = cfg.goals[r]
-        L.append(f"| {r} | {t.value:.2f} | {t.se:.2f} | {t.ci95[0]:.2f} to {t.ci95[1]:.2f} | {lo:g} to {hi:g} |")
+         f"Config `{cfg.path.name}`, measured data `{_shown(cfg.measured_dir)}`. The answer first; then each stage's "
+         "design, responses, ANOVA and figures (sections 1 to 7); then the warnings of every run used; the "
+         "accounting of the runs and their time last.", ""]
+    L += answer_section(res, out, fig)
     if res.missing or res.notes:
-        L += ["", "## Missing points and notes", ""] + [f"- missing: {m}" for m in res.missing] + \
-             [f"- {n}" for n in res.notes]
-    L += ["", "## 1. Plackett-Burman screening", "", md_table(res.tables["plackett_burman"].round(4)), ""]
+        L += ["## Missing points and notes", ""] + [f"- missing: {m}" for m in res.missing] + \
+             [f"- {n}" for n in res.notes] + [""]
+    names = {f.symbol: f.name for f in cfg.space.factors}
+    L += ["## 1. Plackett-Burman screening", "", md_table(res.tables["plackett_burman"].round(4)), ""]
     for r, s in res.screening.items():
-        p = plots.pareto(s, fig / f"pareto_{r}.png")
-        L += [f"### {r}", ""] + _anova_block(s.anova) + ["", f"![Pareto]({p.relative_to(out)})", ""]
+        p = plots.pareto(s, fig / f"pareto_{r}.png", labels={k: f"{k} {v}" for k, v in names.items()})
+        L += [f"### {r}", ""] + _anova_block(s.anova, names) + ["", f"![Pareto chart of {r}]({p.relative_to(out)})", ""]
     L += [f"Carried forward (p < {cfg.alpha} for any response, at most {cfg.max_factors}, the smallest p first): "
           f"**{', '.join(res.significant)}**; the others fixed at "
           + ", ".join(f"{k} = {v:g}" for k, v in cfg.fixed.items() if k not in res.significant) + ".", ""]
     if "path" in res.tables:
         L += _path_and_surface(res, out, fig, tg)
     L += _warnings_block(res)
+    L += _accounting_block(res)
+    return _write_study(res, out, L)
+
+
+def _accounting_block(res) -> list[str]:
+    """The end of the report: which runs were simulated and which reused, and the time of each stage and start."""
     rs = res.runner_stats
     sr = rs.get("stage_runs", {})
-    L += ["", "## Time", "", "YADE time: the process time of the runs each stage used, whichever start of the study "
-          "ran them; wall time: this start's. The runs at the optimum (the extension's, the ridge's, the "
-          "confirmation's) are started together, so that no worker waits at the end of a stage: from the extension "
-          "on, a stage's wall time is how long the pipeline waited for its last run, not what the stage cost.", "",
-          "| stage | runs | YADE time (min) | wall time, this start (min) |", "|---|---|---|---|"] + \
-         [f"| {k} | {sr.get(k, {}).get('runs', 0)} | {sr.get(k, {}).get('yade_s', 0.0) / 60:.1f} | {v / 60:.1f} |"
-          for k, v in res.timings.items()]
+    L = ["## Runs and time", "",
+         f"Simulations: {rs['executed']} run, {rs['reused']} reused from earlier starts; YADE time "
+         f"{rs['yade_wall_s'] / 60:.1f} min, study wall time {rs['study_wall_s'] / 60:.1f} min." + _near_words(rs), "",
+         "YADE time: the process time of the runs each stage used, whichever start of the study "
+         "ran them; wall time: this start's. The runs at the optimum (the extension's, the ridge's, the "
+         "confirmation's) are started together, so that no worker waits at the end of a stage: from the extension "
+         "on, a stage's wall time is how long the pipeline waited for its last run, not what the stage cost.", "",
+         "| stage | runs | YADE time (min) | wall time, this start (min) |", "|---|---|---|---|"] + \
+        [f"| {k} | {sr.get(k, {}).get('runs', 0)} | {sr.get(k, {}).get('yade_s', 0.0) / 60:.1f} | {v / 60:.1f} |"
+         for k, v in res.timings.items()]
     starts = rs.get("starts", [])
     if len(starts) > 1:
         L += ["", f"The study was started {len(starts)} times in this folder (each start reuses the runs finished "
@@ -245,7 +271,446 @@ def study_report(res) -> Path:
               f"{rs['yade_wall_s'] / 60:.1f} min of YADE process time (speed-up {rs['parallel_speedup']:.2f} with "
               f"{res.cfg.workers} workers); the pipeline's own work (designs, cache, analysis, figures, report) took "
               f"{rs['pipeline_s']:.1f} s, {100 * rs['pipeline_s'] / max(rs['yade_wall_s'], 1e-9):.1f} % of the YADE time."]
-    return _write_study(res, out, L)
+    return L + [""]
+
+
+# ------------------------------------------------------------------------------ the answer
+
+ANSWER_HEADING = "## The calibrated material and its confirmation against the lab"
+RETRY_SEED_SHIFT = 100_000  # a failed run's retry (soilstudy.study.Runner.evaluate) is on its seed + this
+
+
+def _contact_value(contact: dict, name: str):
+    """A factor's value in a run document's contact section: under its name or its name with a unit."""
+    if name in contact:
+        return contact[name]
+    return next((v for k, v in contact.items() if k.startswith(name + "_")), None)
+
+
+def _close(a, b, rtol: float = 1e-5) -> bool:
+    return a is not None and b is not None and abs(a - b) <= rtol * max(abs(a), abs(b), 1e-300)
+
+
+def optimum_runs(res, out: Path) -> dict[str, dict[int, dict]]:
+    """The stored results (``result.json``, parameters included) of the confirmation's runs, by test and
+    seed: the runs of ``runs/`` at the optimum's settings without bonds, on the confirmation's seeds (or
+    their retries' seeds), that finished."""
+    ctab, o = res.tables.get("confirmation"), res.optimum
+    if ctab is None or o is None or not len(ctab):
+        return {}
+    seeds = {int(v) for v in ctab["seed"]}
+    found: dict[str, dict[int, dict]] = {}
+    for f in sorted((out / "runs").glob("*/result.json")):
+        try:
+            rj = json.loads(f.read_text())
+            p = rj["params"]
+        except (OSError, ValueError, KeyError):
+            continue
+        seed = p.get("seed")
+        first = seed - RETRY_SEED_SHIFT if isinstance(seed, int) and seed - RETRY_SEED_SHIFT in seeds else seed
+        if rj.get("status") != "ok" or first not in seeds or p.get("test") not in ("repose", "shear"):
+            continue
+        if any(p.get("bonds", {}).get(k, 0.0) for k in ("bond_strength_Pa", "numerical_damping")):
+            continue
+        if not all(_close(_contact_value(p["contact"], n), v) for n, v in o.natural.items()):
+            continue
+        rj["run_dir"] = str(f.parent.relative_to(out))
+        have = found.setdefault(p["test"], {})
+        if first not in have or seed == first:  # the first attempt, when it finished, is the one used
+            have[first] = rj
+    return found
+
+
+def _docs(res, out: Path) -> dict[str, dict]:
+    """The parameter documents of the material's runs, by test: the confirmation's repose and shear runs,
+    the bonded ridge (or, without it, the Hertz-Mindlin ridge); each with the run it is read from under
+    ``"_from"``."""
+    docs = {}
+    for t, v in optimum_runs(res, out).items():
+        if v:
+            seed, rj = next(iter(sorted(v.items())))
+            docs[t] = {**rj["params"], "_from": f"the confirmation's {t} run on seed {seed}"}
+    for rec, what in ((res.extension.get("ridge") if res.extension else None, "the bonded ridge"),
+                      (res.ridge, "the Hertz-Mindlin ridge")):
+        if rec and rec.get("status") == "ok" and rec.get("run_dir"):
+            try:
+                docs["ridge"] = {**json.loads((out / rec["run_dir"] / "params.json").read_text()), "_from": what}
+                break
+            except (OSError, ValueError):
+                continue
+    return docs
+
+
+UNIT_SUFFIX = (("_kg_m3", "kg/m3"), ("_J_m2", "J/m2"), ("_Pa", "Pa"), ("_m", "m"))
+MATERIAL_WORDS = {
+    "particle_density_kg_m3": "particle (solids) density", "bulk_density_kg_m3": "bulk density of the sample",
+    "shear_modulus_Pa": "particle shear modulus", "poisson": "particle Poisson's ratio",
+    "steel_density_kg_m3": "steel density", "steel_shear_modulus_Pa": "steel shear modulus",
+    "steel_poisson": "steel Poisson's ratio", "psd_diameters_m": "particle diameters (the grading's class bounds)",
+    "psd_cumulative": "cumulative mass fraction at those diameters",
+    "restitution_soil_tangential": "soil-soil tangential restitution", "adhesion": "JKR adhesion on",
+    "rolling_stiffness_factor": "rolling stiffness factor", "bond_strength_Pa": "bond strength sigma_b",
+    "numerical_damping": "numerical (Cundall local) damping",
+}
+# how a material property of the run documents is set (``soilstudy/simulate.py``)
+MATERIAL_HOW = {
+    "particle_density_kg_m3": "fixed: quartz",
+    "bulk_density_kg_m3": "measured (`soil.csv`); with the particle density it fixes the porosity",
+    "shear_modulus_Pa": "fixed per test by its fidelity: scaled down from the soil's for a tractable time step",
+    "psd_diameters_m": "per test by its fidelity: the measured grading's class bounds mapped onto the test's sizes",
+    "psd_cumulative": "measured grading (`particle_size.csv`)",
+    "steel_density_kg_m3": "fixed: the paper's Q235 steel", "steel_shear_modulus_Pa": "fixed: the paper's Q235 steel",
+    "steel_poisson": "fixed: the paper's Q235 steel",
+}
+
+
+def _unit(key: str) -> str:
+    return next((u for suffix, u in UNIT_SUFFIX if key.endswith(suffix)), "-")
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, list):
+        if all(isinstance(x, float | int) for x in v) and len(v) > 2 and v == sorted(v) and v[0] > 0 and v[-1] < 1:
+            return f"{v[0] * 1e3:.4g} to {v[-1] * 1e3:.4g} mm"
+        return ", ".join(_fmt(x) for x in v)
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def _per_test(docs: dict[str, dict], section: str, key: str) -> str:
+    """A parameter's value, one for every test when the tests agree, else each test's."""
+    vals = {t: d.get(section, {}).get(key) for t, d in docs.items() if key in d.get(section, {})}
+    shown = {t: (_fmt(v) if key != "psd_diameters_m" else f"{v[0] * 1e3:.4g} to {v[-1] * 1e3:.4g} mm")
+             for t, v in vals.items()}
+    if len(set(shown.values())) <= 1:
+        return next(iter(shown.values()), "-")
+    by_value: dict[str, list[str]] = {}
+    for t, v in shown.items():
+        by_value.setdefault(v, []).append(t)
+    return "; ".join(f"{v} ({', '.join(ts)})" for v, ts in by_value.items())
+
+
+def chosen_strength(res) -> dict | None:
+    """The bond strength the study hands over: value, how it was chosen, its 95 % interval (ends may be
+    None where open) and the rejected line's estimate; None when no strength was calibrated."""
+    ex = res.extension or {}
+    c = ex.get("calibration")
+    if not c or "calibration_failed" in ex:
+        return None
+    broken = c["chosen_by"] == "broken line"
+    ci = c.get("bracketed_ci95_Pa") if broken else c.get("strength_ci95_Pa")
+    return {"bond_strength_Pa": c["chosen_strength_Pa"], "chosen_by": c["chosen_by"],
+            "ci95_Pa": list(ci) if ci is not None else None, "line_strength_Pa": c["strength_Pa"],
+            "line_rejected": broken, "lack_of_fit_p": (c.get("lack_of_fit") or {}).get("p"),
+            "bracket_Pa": c.get("bracket_Pa"), "numerical_damping": ex.get("numerical_damping")}
+
+
+def material(res, out: Path) -> dict | None:
+    """The calibrated material for the summary: the optimum, the fixed factors, every contact parameter of
+    the runs at the optimum, the bond strength used (with its interval) and the material section of each
+    test's run document (they differ where a test's fidelity scales a property)."""
+    if res.optimum is None:
+        return None
+    docs = _docs(res, out)
+    fixed = {k: v for k, v in res.cfg.fixed.items() if k not in res.optimum.natural}
+    contact = next((d["contact"] for t, d in docs.items() if t != "ridge"), None)
+    bonds = chosen_strength(res)
+    return {"calibrated": dict(res.optimum.natural), "fixed": fixed, "contact": contact,
+            "bond_strength_Pa": bonds["bond_strength_Pa"] if bonds else None,
+            "bond_strength_chosen_by": bonds["chosen_by"] if bonds else None,
+            "bond_strength_ci95_Pa": bonds["ci95_Pa"] if bonds else None,
+            "numerical_damping": bonds["numerical_damping"] if bonds else None,
+            "by_test": {t: d.get("material") for t, d in docs.items()},
+            "read_from": {t: d["_from"] for t, d in docs.items()}}
+
+
+def _ci_text(ci) -> str:
+    return "-" if ci is None else interval_text(tuple(ci)).replace(" Pa", "") + " Pa"
+
+
+def _material_lines(res, out: Path) -> list[str]:
+    cfg, o = res.cfg, res.optimum
+    docs = _docs(res, out)
+    gs = res.tables.get("goal_set")
+    weak = ", ".join(res.weak) if res.weak else ""
+    others = ", ".join(r for r in o.d if r not in res.weak) if o else ""
+    edge = on_edge(o)
+    open_ = edge_left_open(res)
+    L = ["### The material", "",
+         "Every parameter of the soil the study hands over. The contact parameters are those of the runs at the "
+         "optimum (section 4); the material properties are those of each test's run documents, which differ "
+         "where a test's fidelity scales them (the modulus and the grain size).", ""]
+    head = "| parameter | value | unit | how it was set | range the calibration allows |"
+    L += [head, "|---|---|---|---|---|"]
+    space = {f.name: f for f in cfg.space.factors}
+    rs = {f.name: f for f in res.surface_space.factors} if res.surface_space else {}
+    for name, v in o.natural.items():
+        f = space[name]
+        how = "calibrated: the optimum of the target desirability (section 4)"
+        if name in edge:
+            how += ", on the edge of the region" + (" (the angles leave it open: the weak model's scatter put it "
+                                                   "there)" if name in open_ else "")
+        span = "-"
+        if gs is not None and len(gs) and name in gs:
+            span = (f"{gs[name].min():.4g} to {gs[name].max():.4g} (where {others} are met at d ≥ {GOAL_SET_D:g}; "
+                    f"region {rs[name].low:.4g} to {rs[name].high:.4g})")
+        L.append(f"| {name} ({f.description}) | {v:.4g} | {f.unit} | {how} | {span} |")
+    for name, v in cfg.fixed.items():
+        if name in o.natural:
+            continue
+        f = space.get(name)
+        screened = name in cfg.screen_factors
+        how = ("fixed: screened, not carried forward (`[screening] fixed`)" if screened else
+               "fixed (`[screening] fixed`)")
+        L.append(f"| {name} ({f.description if f else name}) | {v:.4g} | {f.unit if f else '-'} | {how} | - |")
+    factor_keys = {k for k in (docs.get("shear") or docs.get("repose") or {}).get("contact", {})
+                   for n in list(o.natural) + list(cfg.fixed) if k == n or k.startswith(n + "_")}
+    for key in (docs.get("shear") or docs.get("repose") or {}).get("contact", {}):
+        if key in factor_keys:
+            continue
+        how = {"restitution_soil_tangential": "the soil-soil restitution's (the scripts)",
+               "adhesion": "on where the surface energy is above 0 (the scripts)"}.get(key, "fixed by the scripts")
+        L.append(f"| {MATERIAL_WORDS.get(key, key)} (`{key}`) | {_per_test(docs, 'contact', key)} | {_unit(key)} | "
+                 f"{how} | - |")
+    b = chosen_strength(res)
+    ex = res.extension or {}
+    if b:
+        rejected = (f"; the least-squares line's {b['line_strength_Pa']:.4g} Pa is rejected by its lack of fit "
+                    f"(p = {b['lack_of_fit_p']:.2g})" if b["line_rejected"] else "")
+        how = (f"calibrated on the lab's cohesion: the {b['chosen_by']}"
+               + (f" through the mean cohesions at {b['bracket_Pa'][0]:.4g} and {b['bracket_Pa'][1]:.4g} Pa"
+                  if b["line_rejected"] and b.get("bracket_Pa") else " through the bonded runs")
+               + f" (section 7){rejected}")
+        L.append(f"| bond strength sigma_b (bonded soil) | **{b['bond_strength_Pa']:.4g} Pa** | Pa | {how} | "
+                 f"95 % {_ci_text(b['ci95_Pa'])} |")
+        L.append(f"| numerical damping (bonded soil) | {b['numerical_damping']:g} | - | fixed (`[extension]`): a linear "
+                 "bond has no viscous damping | - |")
+    elif ex:
+        L.append(f"| bond strength sigma_b (bonded soil) | none | Pa | not calibrated: "
+                 f"{ex.get('calibration_failed', 'no calibration')} | - |")
+    mkeys = list(dict.fromkeys(k for d in docs.values() for k in d.get("material", {})))
+    for key in mkeys:
+        how = MATERIAL_HOW.get(key, "fixed by the test's fidelity")
+        L.append(f"| {MATERIAL_WORDS.get(key, key)} (`{key}`) | {_per_test(docs, 'material', key)} | {_unit(key)} | "
+                 f"{how}{'' if '`' in how else ' (`soilstudy/simulate.py`)'} | - |")
+    law = ("Contact laws: the Hertz-Mindlin soil of the paper (with JKR adhesion where the surface energy is above 0) "
+           "in the confirmation and the paper's ridge")
+    if b:
+        law += (f"; the bonded soil, YADE's cohesive-frictional (linear) soil-soil law with brittle bonds of strength "
+                f"sigma_b and numerical damping {b['numerical_damping']:g}, in the extension's shear runs and its ridge")
+    if docs:
+        L += ["", law + ". Read from the run documents of " + ", ".join(d["_from"] for d in docs.values())
+              + " (`runs/`); `summary.json` holds the same under `material`."]
+    else:
+        L += ["", "No run at the optimum has finished: the contact laws' other parameters and the material properties "
+              "are those its runs will be given (`soilstudy/simulate.py`)."]
+    if weak:
+        L += ["", f"The goal{'s' * (len(res.weak) > 1)} of {weak} calibrate{'s' * (len(res.weak) == 1)} nothing "
+              "here: its model predicts no better than the mean of its runs (section 4)."]
+    return L + [""]
+
+
+def _signed_pct(value, ref) -> str:
+    return "-" if value is None or not ref else f"{100 * (value - ref) / abs(ref):+.1f} %"
+
+
+def _confirmation_lines(res, out: Path, fig: Path) -> list[str]:
+    cfg = res.cfg
+    ctab = res.tables["confirmation"]
+    L = ["### Confirmation against the lab", "",
+         f"The optimum simulated again on {len(ctab)} new seeds ({', '.join(str(s) for s in ctab['seed'])}), "
+         "with the Hertz-Mindlin soil: each response's mean over the seeds with its 95 % confidence interval "
+         "(t on n - 1 df), against the lab's value with its 95 % CI and the model's 95 % prediction interval.", "",
+         "| response | lab (95 % CI) | simulated mean ± sd (n) | its 95 % CI | error | model prediction (95 % PI) | "
+         "lab value inside the simulated CI |", "|---|---|---|---|---|---|---|"]
+    from scipy import stats
+
+    for r, c in res.confirmation.items():
+        t = cfg.targets[r]
+        if c["mean"] is None:
+            L.append(f"| {r} | {t.value:.2f} ({t.ci95[0]:.2f} to {t.ci95[1]:.2f}) | no run finished | - | - | "
+                     f"{c['predicted']:.2f} ({c['pi_lower']:.2f} to {c['pi_upper']:.2f}) | - |")
+            continue
+        if c["sd"] is not None and c["n"] > 1:
+            half = stats.t.ppf(0.975, c["n"] - 1) * c["sd"] / np.sqrt(c["n"])
+            ci, inside = f"{c['mean'] - half:.2f} to {c['mean'] + half:.2f}", \
+                "yes" if abs(c["mean"] - t.value) <= half else "**no**"
+            sd = f"{c['sd']:.2f}"
+        else:
+            ci, inside, sd = "-", "-", "-"
+        L.append(f"| {r} | {t.value:.2f} ({t.ci95[0]:.2f} to {t.ci95[1]:.2f}) | {c['mean']:.2f} ± {sd} ({c['n']}) | "
+                 f"{ci} | {_signed_pct(c['mean'], t.value)} | {c['predicted']:.2f} ({c['pi_lower']:.2f} to "
+                 f"{c['pi_upper']:.2f}) | {inside} |")
+    p = plots.confirmation_vs_lab(res.confirmation, cfg.targets, ctab, fig / "confirmation_vs_lab.png",
+                                  _bonded_beside(res))
+    bonded = " Beside them, in green, the bonded soil's shear runs at the two strengths either side of sigma_b." \
+        if _bonded_beside(res) else ""
+    L += ["", f"The figure: the lab's value and 95 % CI (grey), the runs at the optimum and their mean, the model's "
+          f"prediction.{bonded}", "", f"![confirmation against the lab]({p.relative_to(out)})", ""]
+    return L
+
+
+def _bonded_beside(res) -> dict:
+    """The bonded soil's shear runs at the two strengths either side of sigma_b, for the confirmation's figure."""
+    b, sh = chosen_strength(res), res.tables.get("extension_shear")
+    if not b or sh is None or not b.get("bracket_Pa"):
+        return {}
+    out: dict[str, list] = {}
+    for s_b in b["bracket_Pa"]:
+        rows = sh[(sh["model"] == "bonded") & (sh["bond_strength_Pa"] == s_b)]
+        for r in ("friction_angle_deg", "cohesion_kPa"):
+            out.setdefault(r, []).append((f"bonded\n{s_b / 1e6:.3g} MPa", list(rows[r])))
+    return out
+
+
+NUMBER = re.compile(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
+
+
+def warning_range(texts: list[str]) -> str:
+    """Warnings of one kind (``warning_kind``) as one, each number the range it takes over them."""
+    kind = warning_kind(texts[0])
+    nums = [NUMBER.findall(t) for t in texts]
+    parts = kind.split("#")
+    out = parts[0]
+    for k, part in enumerate(parts[1:]):
+        col = [n[k] for n in nums if len(n) > k]
+        lo, hi = min(col, key=float), max(col, key=float)
+        out += (lo if float(lo) == float(hi) else f"{lo} to {hi}") + part
+    return out
+
+
+def _warning_lines(res, stages: dict[str, str]) -> list[str]:
+    """The warnings of the runs of ``stages`` (stage -> what its runs are), by kind, each number's range."""
+    w = res.tables["run_warnings"]
+    w = w[w["stage"].isin(list(stages))]
+    if w.empty:
+        return ["No warning was raised by " + ", ".join(stages.values()) + ".", ""]
+    L = [f"{len(w)} warnings, from {w['run'].nunique()} of the runs of " + ", ".join(stages.values())
+         + " (each number shown as its range over the runs; every warning verbatim in `run_warnings.csv`). "
+         "A warning does not remove a run: it says what to check before trusting it.", "",
+         "| runs | warning |", "|---|---|"]
+    w = w.assign(kind=w["warning"].map(warning_kind))
+    for (stage, test, _), g in w.groupby(["stage", "test", "kind"], sort=False):
+        pts = list(dict.fromkeys(g["point"]))
+        L.append(f"| {stages[stage]}, {test}: {', '.join(pts)} | {warning_range(list(g['warning'])).replace('|', '/')} |")
+    return L + [""]
+
+
+def _ridge_rows(res) -> list[tuple[str, dict]]:
+    ex = res.extension or {}
+    held = [w for w, k in (("base", "anchored_base"), ("ends", "anchored_ends")) if ex.get(k)]
+    held = f", anchored {' and '.join(held)}" if held else ""
+    rows = []
+    if res.ridge and res.ridge.get("status") == "ok":
+        rows.append(("Hertz-Mindlin (the paper's model)", res.ridge))
+    ref = ex.get(REFERENCE_RIDGE, {})
+    if ref.get("status") == "ok":
+        rows.append((f"Hertz-Mindlin{held}", ref))
+    rb, b = ex.get("ridge", {}), chosen_strength(res)
+    if rb.get("status") == "ok" and b:
+        rows.append((f"bonded, sigma_b = {b['bond_strength_Pa']:.4g} Pa{held}", rb))
+    return rows
+
+
+def _failure_and_gain_lines(res) -> list[str]:
+    cfg = res.cfg
+    L = []
+    coh = res.confirmation.get("cohesion_kPa", {})
+    t = cfg.targets["cohesion_kPa"]
+    rows = _ridge_rows(res)
+    if rows:
+        field = rows[0][1]["measured_m"]
+        L += ["### Verification on the ridge", "",
+              f"The ridge cut by the scraper (a test the soil was not calibrated on; seed {rows[0][1]['seed']}), "
+              f"against the field's {field:.4f} m after the scraper:", "",
+              "| model | moulded (m) | before the scraper (m) | after (m) | error of the height after |",
+              "|---|---|---|---|---|"]
+        L += [f"| {n} | {r['height_moulded_m']:.3f} | {r['height_before_m']:.3f} | {r['height_after_m']:.3f} | "
+              f"{_signed_pct(r['height_after_m'], field)} |" for n, r in rows]
+        L += [""]
+    fail = []
+    if coh.get("mean") is not None:
+        fail.append(f"its cohesion at the optimum is {coh['mean']:.1f} ± {coh['sd'] or 0:.1f} kPa against the lab's "
+                    f"{t.value:.2f} kPa ({_signed_pct(coh['mean'], t.value)})")
+    if "cohesion_kPa" in res.weak:
+        f = res.fits["cohesion_kPa"]
+        fail.append(f"nowhere in the region does the cohesion respond to the factors (model p = "
+                    f"{f.anova.loc['Model', 'p']:.2g}, predicted R² {f.stats['pred_r2']:.3g})")
+    if res.ridge and res.ridge.get("status") == "ok":
+        r = res.ridge
+        fail.append(f"its ridge slumps on its own from {r['height_moulded_m']:.3f} m to {r['height_before_m']:.3f} m "
+                    f"before the scraper comes and keeps {r['height_after_m']:.3f} m after it, against the field's "
+                    f"{r['measured_m']:.4f} m ({_signed_pct(r['height_after_m'], r['measured_m'])})")
+    if fail:
+        L += ["### What the model gets wrong", "",
+              "The Hertz-Mindlin soil has no cohesion with a reach (its adhesion acts only while grains overlap): "
+              + "; ".join(fail) + ".", ""]
+    ex = res.extension or {}
+    b = chosen_strength(res)
+    if ex:
+        L += ["### What the extension gains", ""]
+        if not b:
+            return L + [f"No bond strength was calibrated: {ex.get('calibration_failed', 'no calibration')}.", ""]
+        sh = res.tables.get("extension_shear")
+        near = ""
+        if sh is not None and b.get("bracket_Pa"):
+            bonded = sh[(sh["model"] == "bonded") & sh["bond_strength_Pa"].isin(b["bracket_Pa"])]
+            g = bonded.groupby("bond_strength_Pa")[["cohesion_kPa", "friction_angle_deg"]].mean()
+            near = (" The bonded shear runs either side of it give " + " and ".join(
+                f"{row.cohesion_kPa:.1f} kPa and {row.friction_angle_deg:.1f} deg at {s:.4g} Pa" for s, row in g.iterrows())
+                + f" (means of {ex['seeds'] and len(ex['seeds'])} seeds; the lab {t.value:.2f} kPa and "
+                f"{cfg.targets['friction_angle_deg'].value:.2f} deg).")
+        L += [f"Brittle bonds between the grains, of the strength calibrated on the lab's cohesion, sigma_b = "
+              f"{b['bond_strength_Pa']:.4g} Pa (95 % {_ci_text(b['ci95_Pa'])}; the {b['chosen_by']}, section 7)." + near]
+        rb = ex.get("ridge", {})
+        ref = ex.get(REFERENCE_RIDGE, {})
+        if rb.get("status") == "ok" and res.ridge.get("status") == "ok":
+            gain = res.ridge["relative_error_pct"] - rb["relative_error_pct"]
+            split = ""
+            if ref.get("status") == "ok":
+                split = (f"; of the change, {res.ridge['relative_error_pct'] - ref['relative_error_pct']:+.1f} points "
+                         f"are the anchoring's (the Hertz-Mindlin ridge held the same way: "
+                         f"{ref['relative_error_pct']:.1f} %) and {ref['relative_error_pct'] - rb['relative_error_pct']:+.1f} "
+                         "the bonds'")
+            L += ["", f"On the ridge the bonded soil keeps {rb['height_after_m']:.3f} m after the scraper: an error of "
+                  f"{rb['relative_error_pct']:.1f} % instead of {res.ridge['relative_error_pct']:.1f} % "
+                  f"({gain:+.1f} points){split}. Each ridge is one run on one seed: its seed-to-seed scatter is not "
+                  "measured."]
+        elif rb:
+            L += ["", f"The bonded ridge did not run to the end: {rb.get('reason', '')}."]
+        L += ["", "Not simulated with the bonds: the angle of repose, and the shear test at sigma_b itself (it lies "
+              "between the strengths simulated). The bonded soil's confirmation on the angles is the next run to make."]
+        L += [""]
+    return L
+
+
+def answer_section(res, out: Path, fig: Path) -> list[str]:
+    """The report's first section: the targets, the calibrated material (every parameter and sigma_b),
+    its confirmation against the lab with intervals and the warnings of those runs, the model's known
+    failure and the extension's measured gain."""
+    cfg = res.cfg
+    L = [ANSWER_HEADING, "", "### Targets (from the lab data)", "",
+         "| response | value | se | 95 % CI | goal limits |", "|---|---|---|---|---|"]
+    for r, t in cfg.targets.items():
+        lo, hi = cfg.goals[r]
+        L.append(f"| {r} | {t.value:.2f} | {t.se:.2f} | {t.ci95[0]:.2f} to {t.ci95[1]:.2f} | {lo:g} to {hi:g} |")
+    L += [""]
+    if res.optimum is None:
+        return L + [f"The study stopped before the optimum (`stop_after = \"{cfg.stop_after}\"`): no material is "
+                    "calibrated yet.", ""]
+    L += _material_lines(res, out)
+    if "confirmation" in res.tables:
+        L += _confirmation_lines(res, out, fig)
+    stages = {"confirmation": "the confirmation", "ridge": "the ridge",
+              RIDGE_STAGE: "the extension's ridges"}
+    if "confirmation" in res.tables or res.ridge:
+        L += ["Warnings of these runs:", ""] + _warning_lines(res, {k: v for k, v in stages.items()
+                                                                  if k != "ridge" or res.ridge})
+    L += _failure_and_gain_lines(res)
+    return L
 
 
 WARNING_COLUMNS = ["stage", "point", "test", "seed", "run", "warning"]
@@ -295,15 +760,32 @@ def _path_and_surface(res, out, fig, tg) -> list[str]:
           "cut at the physical limits): " + ", ".join(
               f"{f.name} [{f.low:.4g}, {f.high:.4g}]" for f in res.surface_space.factors) + ".", "",
           md_table(res.tables["surface"].round(4)), ""]
+    o = res.optimum
+    design = res.tables["surface"]
     for r, f in res.fits.items():
         L += [f"### {r}", "", "```", f.summary(), "```", ""]
         try:
-            p = plots.contours(f, fig / f"contour_{r}.png", target=tg.get(r))
-            L += [f"![contours]({p.relative_to(out)})", ""]
+            paper = r == "evaluation_index"
+            which = "the Eq. 8 optimum" if paper else "the optimum"
+            p = plots.contours(f, fig / f"contour_{r}.png", target=tg.get(r), design=design,
+                               optimum=res.paper_optimum.coded if paper else o.coded, optimum_label=which[4:])
+            L += [f"![contours of {r}: the runs, {which} (star), the factor not drawn held at {which}]"
+                  f"({p.relative_to(out)})", ""]
         except Exception as exc:  # a figure must not lose the report
             L += [f"(contour figure failed: {exc})", ""]
-    o = res.optimum
+    conf = res.tables.get("confirmation")
+    p = plots.predicted_vs_actual({r: f for r, f in res.fits.items() if r in cfg.targets}, fig / "predicted_vs_actual.png",
+                                  None if conf is None else {r: (o.predictions[r], list(conf[r])) for r in cfg.targets})
+    L += ["Each model's prediction against the simulated value, for the design's runs and the confirmation's:", "",
+          f"![predicted against actual]({p.relative_to(out)})", ""]
     L += ["## 4. Optimum by desirability", "", "Two-sided target goals at the measured values:", "", "```", o.summary(), "```", ""]
+    goals = [desirability.Goal(r, "target", *cfg.goals[r], target=cfg.targets[r].value) for r in cfg.targets]
+    try:
+        p = plots.desirability_overlay(res.fits, goals, fig / "desirability_overlay.png", o.coded, design, res.weak)
+        L += [f"![desirability overlay: D, each response at its lab value, the runs and the optimum]"
+              f"({p.relative_to(out)})", ""]
+    except Exception as exc:  # a figure must not lose the report
+        L += [f"(desirability figure failed: {exc})", ""]
     L += _edge_lines(res)
     L += _weak_lines(res, res.tables["surface"])
     L += ["For comparison, the paper's larger-is-better index (its Eq. 8) maximised on the same runs:", "", "```",
@@ -316,23 +798,17 @@ def _path_and_surface(res, out, fig, tg) -> list[str]:
     for r, c in res.confirmation.items():
         mean = "-" if c["mean"] is None else f"{c['mean']:.2f}"
         sd = "-" if c["sd"] is None else f"{c['sd']:.2f}"
-        err = "-" if c["relative_error_pct"] is None else f"{c['relative_error_pct']:.1f} %"
-        L.append(f"| {r} | {mean} | {sd} | {c['n']} | {c['target']:.2f} | {err} | {c['predicted']:.2f} "
-                 f"({c['pi_lower']:.2f} to {c['pi_upper']:.2f}) |")
+        L.append(f"| {r} | {mean} | {sd} | {c['n']} | {c['target']:.2f} | {_signed_pct(c['mean'], c['target'])} | "
+                 f"{c['predicted']:.2f} ({c['pi_lower']:.2f} to {c['pi_upper']:.2f}) |")
     shear = measured.load_direct_shear(cfg.measured_dir / "direct_shear.csv")
-    fits = {"measured": mohr_coulomb.fit(shear["normal_stress_kPa"], shear["shear_stress_kPa"])}
-    ctab = res.tables["confirmation"]
-    conf_runs = sorted((out / "runs").glob("shear-*"))
-    for d in conf_runs[-cfg.confirm_seeds:]:
-        try:
-            rj = json.loads((d / "result.json").read_text())
-            if rj["status"] == "ok" and rj["params"]["seed"] in set(ctab["seed"]):
-                fits[f"simulated (seed {rj['params']['seed']})"] = mohr_coulomb.fit(
-                    rj["metrics"]["normal_stress_kPa"], rj["metrics"]["peak_shear_stress_kPa"])
-        except (OSError, KeyError, ValueError):
-            continue
-    p = plots.envelopes(fits, fig / "envelopes.png")
-    L += ["", f"![envelopes]({p.relative_to(out)})", ""]
+    lab = mohr_coulomb.fit(shear["normal_stress_kPa"], shear["shear_stress_kPa"])
+    runs = optimum_runs(res, out).get("shear", {})
+    seeds = {f"seed {s}": mohr_coulomb.fit(rj["metrics"]["normal_stress_kPa"], rj["metrics"]["peak_shear_stress_kPa"])
+             for s, rj in sorted(runs.items())}
+    p = plots.envelopes(lab, seeds, fig / "envelopes.png")
+    L += ["", f"Mohr-Coulomb envelopes: the lab's, each confirmation seed's peak stresses and the envelope of their "
+          f"mean cohesion and friction angle ({len(seeds)} seeds; the table's means).", "",
+          f"![envelopes]({p.relative_to(out)})", ""]
     if res.ridge:
         rd = res.ridge
         L += ["## 6. Verification: ridge and scraper", ""]
@@ -345,8 +821,9 @@ def _path_and_surface(res, out, fig, tg) -> list[str]:
                   "The ridge run raised no warning."]
             sec = out / rd["run_dir"] / "result.section.csv"
             if sec.exists():
-                p = plots.ridge_section(sec, fig / "ridge_section.png")
-                L += ["", f"![ridge]({p.relative_to(out)})"]
+                p = plots.ridge_section(sec, fig / "ridge_section.png", field_m=rd["measured_m"],
+                                        title="Hertz-Mindlin soil at the optimum")
+                L += ["", f"![ridge]({p.relative_to(out)})", ""]
         else:
             L += [f"The ridge run failed: {rd['reason']}"]
     if res.extension:
@@ -404,10 +881,10 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
             f"({lof['df_lack_of_fit']}, {lof['df_pure_error']}) df, p = {lof['p']:.2g}"
             + (f" (below {LACK_OF_FIT_ALPHA:g}: the cohesion is not a line in sigma_b)." if
                lof["p"] < LACK_OF_FIT_ALPHA else "."))
-    used = (f" **The ridge is simulated with the line's sigma_b = {c['chosen_strength_Pa']:.4g} Pa.**"
+    used = (f" The ridge is simulated with the line's sigma_b = {c['chosen_strength_Pa']:.4g} Pa, the strength used."
             if c["chosen_by"] == "line" else
-            f" **The ridge is simulated with the broken line's sigma_b = {c['chosen_strength_Pa']:.4g} Pa**; the "
-            "line's value and its interval assume the form the test rejects.")
+            f" The ridge is simulated with the broken line's sigma_b = {c['chosen_strength_Pa']:.4g} Pa, the strength "
+            "used; the line's value and its interval assume the form the test rejects.")
     ci = c.get("strength_ci95_Pa")
     interval = ("" if c["n"] <= 2 else
                 " Fieller's 95 % interval is unbounded: at this scatter the line's slope is not told from zero, "
@@ -415,7 +892,7 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
                 f" Fieller's 95 % interval (the lab's se included): {ci[0]:.3g} to {ci[1]:.3g} Pa"
                 + (" (below zero: no lower bound from the runs)." if ci[0] < 0 else "."))
     L += [f"c = {c['intercept_kPa']:.2f} kPa + {1e3 * c['slope_kPa_per_Pa']:.4f} sigma_b / kPa (R² {c['r2']:.3f}, "
-          f"{c['n']} runs): **sigma_b = {c['strength_Pa']:.4g} Pa** (delta-method se {c['strength_se_Pa']:.2g} Pa), "
+          f"{c['n']} runs): the line's sigma_b = {c['strength_Pa']:.4g} Pa (delta-method se {c['strength_se_Pa']:.2g} Pa), "
           + ("inside the strengths simulated." if c["interpolated"] else
              "**outside the strengths simulated** (extrapolated: widen bond_strengths_Pa).") + interval + check
           + test + used, ""]
@@ -453,9 +930,59 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
                  else ".")]
     sec = out / rb["run_dir"] / "result.section.csv"
     if sec.exists():
-        p = plots.ridge_section(sec, fig / "ridge_section_bonded.png")
+        p = plots.ridge_section(sec, fig / "ridge_section_bonded.png", field_m=rb["measured_m"],
+                                title=f"bonded soil, sigma_b = {c['chosen_strength_Pa']:.4g} Pa{held}")
         L += ["", f"![bonded ridge]({p.relative_to(out)})"]
     return L + [""]
+
+
+HTML_STYLE = ("<style>body{font-family:sans-serif;max-width:80em;margin:auto;padding:0 1em;line-height:1.4}"
+              "table{border-collapse:collapse;margin:0.5em 0;font-size:90%}th,td{border:1px solid #bbb;"
+              "padding:0.15em 0.5em;text-align:left}th{background:#eee}img{max-width:100%}"
+              "pre{background:#f6f6f6;padding:0.5em;overflow-x:auto}</style>")
+
+
+def embed_images(html: str, folder: Path) -> str:
+    """``html`` with every image of ``folder`` in it as a base64 data URI: one file, nothing to keep beside it."""
+    import base64
+    import mimetypes
+
+    def inline(m):
+        src = m.group(2)
+        path = folder / src
+        if src.startswith("data:") or not path.is_file():
+            return m.group(0)
+        mime = mimetypes.guess_type(path.name)[0] or "application/octet-stream"
+        return f'{m.group(1)}data:{mime};base64,{base64.b64encode(path.read_bytes()).decode("ascii")}{m.group(3)}'
+
+    return re.sub(r'(<img\b[^>]*?\bsrc=")([^"]+)(")', inline, html)
+
+
+def _html(text: str, title: str, folder: Path) -> str:
+    try:
+        import markdown
+
+        body = markdown.markdown(text, extensions=["tables", "fenced_code"])
+    except ImportError:
+        import html as _h
+
+        body = f"<pre>{_h.escape(text)}</pre>"
+    return (f"<!doctype html><meta charset='utf-8'><title>{title}</title>{HTML_STYLE}"
+            + embed_images(body, folder))
+
+
+# the line's own estimate and its uncertainty, named so in the summary that they cannot be taken for the
+# strength used (``chosen_strength_Pa``)
+LINE_KEYS = {"strength_Pa": "line_strength_Pa", "strength_se_Pa": "line_strength_se_Pa",
+             "strength_ci95_Pa": "line_strength_ci95_Pa"}
+
+
+def summary_extension(ex: dict) -> dict:
+    """The extension's record as the summary writes it: the calibration's line estimate under ``LINE_KEYS``."""
+    if not ex or "calibration" not in ex:
+        return ex
+    cal = {LINE_KEYS.get(k, k): v for k, v in ex["calibration"].items()}
+    return {**ex, "calibration": cal}
 
 
 def _write_study(res, out: Path, L: list[str]) -> Path:
@@ -463,26 +990,19 @@ def _write_study(res, out: Path, L: list[str]) -> Path:
     o = res.optimum
     text = "\n".join(L) + "\n"
     (out / "report.md").write_text(text, encoding="utf-8")
-    try:
-        import markdown
-
-        html = markdown.markdown(text, extensions=["tables", "fenced_code"])
-    except ImportError:
-        import html as _h
-
-        html = f"<pre>{_h.escape(text)}</pre>"
-    (out / "report.html").write_text(f"<!doctype html><meta charset='utf-8'><title>{cfg.name}</title>{html}",
-                                     encoding="utf-8")
+    (out / "report.html").write_text(_html(text, cfg.name, out), encoding="utf-8")
     summary = {
         "study": cfg.name, "fidelity": cfg.fidelity,
         "targets": {k: v.value for k, v in cfg.targets.items()},
+        # the answer: the calibrated material, with the bond strength used
+        "material": material(res, out),
         "significant": res.significant, "path_choice": res.path_choice,
         "optimum": o.natural if o else None, "desirability": o.D if o else None, "optimum_on_edge": on_edge(o),
         "predictions": o.predictions if o else None,
         "optimum_edge_left_open": edge_left_open(res) if o else [],
         "weak_models": res.weak,  # goals whose model predicts no better than the mean
         "paper_index_optimum": res.paper_optimum.natural if res.paper_optimum else None,
-        "confirmation": res.confirmation, "ridge": res.ridge, "extension": res.extension,
+        "confirmation": res.confirmation, "ridge": res.ridge, "extension": summary_extension(res.extension),
         "missing": res.missing, "notes": res.notes, "timings_s": res.timings, "runs": res.runner_stats,
     }
     from soilstudy.jsonio import jsonable
