@@ -11,8 +11,14 @@ scaling. With ``--study DIR`` it reads a finished study folder: wall time per st
 process time, the parallel speed-up, and the pipeline's own cost, measured by running the
 study again in a copy of the folder where every simulation is reused.
 
+With ``--set KEY=VALUE`` every run gets that parameter where its test has it (the study's
+optimum, a bond strength), and ``--sizes N1,N2`` runs the periodic simple-shear test at
+each number of grains (the cost and scatter of its cell size). A run whose folder already
+holds the result of the same document is read, not run again: a long bench resumes.
+
 Usage: python bench/bench.py [--levels smoke,standard] [--seeds 5] [--tests repose,shear,ridge]
                              [--modulus 10 --modulus-seeds 3] [--study results/smoke]
+                             [--set friction_soil=0.19 ...] [--sizes 500,1000,2000]
 """
 
 import argparse
@@ -50,6 +56,15 @@ def particles(res):
     return m.get("particles") or m.get("clumps") or 1
 
 
+def _envelope(ok, stress_key):
+    fits = [mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics[stress_key]) for r in ok]
+    return [f.friction_angle_deg for f in fits], [f.cohesion_kPa for f in fits]
+
+
+def _mean_sd(vals):
+    return statistics.mean(vals), statistics.stdev(vals) if len(vals) > 1 else None
+
+
 def summary(test, results):
     ok = [r for r in results if r.ok]
     row = {"test": test, "runs": len(results), "failed": len(results) - len(ok)}
@@ -62,12 +77,12 @@ def summary(test, results):
     if test == "repose":
         vals = [r.metrics["repose_angle_deg"] for r in ok]
         row["result"] = {"repose_angle_deg": (statistics.mean(vals), statistics.stdev(vals) if len(vals) > 1 else None)}
-    elif test == "shear":
-        fits = [mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"]) for r in ok]
-        phi = [f.friction_angle_deg for f in fits]
-        c = [f.cohesion_kPa for f in fits]
-        row["result"] = {"friction_angle_deg": (statistics.mean(phi), statistics.stdev(phi) if len(phi) > 1 else None),
-                         "cohesion_kPa": (statistics.mean(c), statistics.stdev(c) if len(c) > 1 else None)}
+    elif test in ("shear", "simple-shear"):
+        phi, c = _envelope(ok, "peak_shear_stress_kPa")
+        row["result"] = {"friction_angle_deg": _mean_sd(phi), "cohesion_kPa": _mean_sd(c)}
+        if test == "simple-shear":
+            phi_cs, c_cs = _envelope(ok, "critical_shear_stress_kPa")
+            row["result"].update(critical_friction_angle_deg=_mean_sd(phi_cs), critical_cohesion_kPa=_mean_sd(c_cs))
     elif test == "ridge":
         b = [r.metrics["height_before_m"] for r in ok]
         a = [r.metrics["height_after_m"] for r in ok]
@@ -79,28 +94,51 @@ def summary(test, results):
 # rough relative cost of one run, only to order the jobs: wall time per smoke run measured by
 # this bench (results/bench/bench.md: repose 57 s, shear 87 s, ridge 23 s); a standard run
 # costs several smoke runs
-COST = {"repose": 0.65, "shear": 1.0, "ridge": 0.26, "contact": 0.1}
+COST = {"repose": 0.65, "shear": 1.0, "simple-shear": 1.5, "ridge": 0.26, "contact": 0.1}
 LEVEL_COST = {"smoke": 1, "standard": 5, "fine": 25}
 
 
-def cost(test, level, seed, g):
-    """Relative cost: the step count grows as the square root of the modulus."""
+def cost(test, level, seed, g, n=None):
+    """Relative cost: the step count grows as the square root of the modulus; a step as the grains."""
     stiffer = (g / simulate.FIDELITY[test][level]["G"]) ** 0.5 if g else 1.0
-    return COST[test] * LEVEL_COST[level] * stiffer
+    bigger = n / simulate.FIDELITY[test][level]["geometry"]["n_particles"] if n else 1.0
+    return COST[test] * LEVEL_COST[level] * stiffer * bigger
 
 
-def job_key(test, level, seed, g=None):
-    return (test, level, seed, g)
+def job_key(test, level, seed, g=None, n=None):
+    return (test, level, seed, g, n)
 
 
-def run_jobs(keys, out):
-    """Run (test, level, seed, G or None) jobs two at a time, in one pool; results by key."""
+def applicable(test, level, sets):
+    """The ``--set`` overrides that the documents of ``test`` have (a bond strength is no repose key)."""
+    doc = simulate.build_params(test, level, 1)
+    out = {}
+    for key, value in sets.items():
+        try:
+            simulate.apply_overrides(doc, {key: value})
+        except simulate.ParameterError:
+            continue
+        out[key] = value
+    return out
+
+
+def run_jobs(keys, out, sets=None):
+    """Run (test, level, seed, G or None, grains or None) jobs two at a time, in one pool; results
+    by key. A folder holding the result of the same document is read instead."""
     def one(key):
-        test, level, seed, g = key
-        doc = simulate.build_params(test, level, seed,
-                                    overrides={"material.shear_modulus_Pa": g} if g is not None else None)
-        tag = f"-G{g:.3g}" if g is not None else ""
-        return simulate.run(test, doc, timeout=7200, run_dir=out / "runs" / f"{test}-{level}{tag}-{seed}")
+        test, level, seed, g, n = key
+        over = applicable(test, level, sets or {})
+        if g is not None:
+            over["material.shear_modulus_Pa"] = g
+        if n is not None:
+            over["geometry.n_particles"] = n
+        doc = simulate.build_params(test, level, seed, overrides=over)
+        tag = (f"-G{g:.3g}" if g is not None else "") + (f"-n{n}" if n is not None else "")
+        run_dir = out / "runs" / f"{test}-{level}{tag}-{seed}"
+        done = simulate.load_result(run_dir) if (run_dir / "result.json").exists() else None
+        if done is not None and done.ok and json.loads((run_dir / "params.json").read_text()) == doc:
+            return done
+        return simulate.run(test, doc, timeout=7200, run_dir=run_dir)
 
     # a job asked for twice (the modulus baseline) runs once; the dearest start first, so
     # that the two workers finish together
@@ -109,17 +147,18 @@ def run_jobs(keys, out):
         return dict(zip(keys, ex.map(one, keys), strict=True))
 
 
-def level_keys(levels, tests, seeds):
-    return [job_key(t, lv, s) for lv in levels for t in tests if lv in simulate.FIDELITY[t]
-            for s in range(1, seeds + 1)]
+def level_keys(levels, tests, seeds, sizes=()):
+    """Each test at each level; the simple-shear test at each of ``sizes`` (grains) when given."""
+    return [job_key(t, lv, s, None, n) for lv in levels for t in tests if lv in simulate.FIDELITY[t]
+            for n in (sizes if t == "simple-shear" and sizes else [None]) for s in range(1, seeds + 1)]
 
 
-def modulus_keys(tests, factor, seeds):
+def modulus_keys(tests, factor, seeds, level="smoke"):
     keys = []
     for test in tests:
-        g0 = simulate.FIDELITY[test]["smoke"]["G"]
-        keys += [job_key(test, "smoke", s) for s in range(1, seeds + 1)]
-        keys += [job_key(test, "smoke", s, g0 * factor) for s in range(1, seeds + 1)]
+        g0 = simulate.FIDELITY[test][level]["G"]
+        keys += [job_key(test, level, s) for s in range(1, seeds + 1)]
+        keys += [job_key(test, level, s, g0 * factor) for s in range(1, seeds + 1)]
     return keys
 
 
@@ -128,24 +167,25 @@ def row_of(test, res, **extra):
     return {**summary(test, res), **extra, "failures": [r.reason for r in res if not r.ok]}
 
 
-def level_rows(levels, tests, seeds, results):
+def level_rows(levels, tests, seeds, results, sizes=()):
     rows = []
     for level in levels:
         for test in tests:
             if level not in simulate.FIDELITY[test]:
                 continue
-            rows.append(row_of(test, [results[job_key(test, level, s)] for s in range(1, seeds + 1)],
-                               level=level))
+            for n in (sizes if test == "simple-shear" and sizes else [None]):
+                rows.append(row_of(test, [results[job_key(test, level, s, None, n)] for s in range(1, seeds + 1)],
+                                   level=level))
     return rows
 
 
-def modulus_rows(tests, factor, seeds, results):
+def modulus_rows(tests, factor, seeds, results, level="smoke"):
     rows = []
     for test in tests:
-        g0 = simulate.FIDELITY[test]["smoke"]["G"]
+        g0 = simulate.FIDELITY[test][level]["G"]
         for g in (None, g0 * factor):
-            rows.append(row_of(test, [results[job_key(test, "smoke", s, g)] for s in range(1, seeds + 1)],
-                               level="smoke", shear_modulus_Pa=g or g0))
+            rows.append(row_of(test, [results[job_key(test, level, s, g)] for s in range(1, seeds + 1)],
+                               level=level, shear_modulus_Pa=g or g0))
     return rows
 
 
@@ -202,26 +242,34 @@ def main():
     ap.add_argument("--no-throughput", action="store_true")
     ap.add_argument("--modulus", type=float, help="also run each test at the smoke level with G times this")
     ap.add_argument("--modulus-seeds", type=int, default=3)
+    ap.add_argument("--modulus-level", default="smoke", help="the level at which G and G times --modulus run")
     ap.add_argument("--study", help="a finished study folder to account for")
     ap.add_argument("--study-config", default=str(ROOT / "study.toml"), help="the config that study was run with")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a parameter of every run whose test has it, e.g. friction_soil=0.1875 (repeat)")
+    ap.add_argument("--sizes", help="grains of the periodic simple-shear cell, comma-separated: one row each")
     args = ap.parse_args()
+    sets = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
+    sizes = [int(x) for x in args.sizes.split(",")] if args.sizes else []
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     report = {"date": time.strftime("%Y-%m-%d %H:%M"), "rows": []}
+    (out / "runs").mkdir(exist_ok=True)
     if not args.no_throughput:
         report["throughput"] = throughput()
         print(json.dumps(report["throughput"]), flush=True)
     levels, tests = args.levels.split(","), args.tests.split(",")
-    keys = level_keys(levels, tests, args.seeds)
+    keys = level_keys(levels, tests, args.seeds, sizes)
     if args.modulus:
-        keys += modulus_keys(tests, args.modulus, args.modulus_seeds)
+        keys += modulus_keys(tests, args.modulus, args.modulus_seeds, args.modulus_level)
     t0 = time.time()
-    results = run_jobs(keys, out)
+    results = run_jobs(keys, out, sets)
     report["simulations"] = {"runs": len(results), "wall_s": time.time() - t0,
                              "process_s": sum(r.wall_time_s or 0 for r in results.values())}
-    report["rows"] = level_rows(levels, tests, args.seeds, results)
+    report["rows"] = level_rows(levels, tests, args.seeds, results, sizes)
+    report["set"] = sets
     if args.modulus:
-        report["modulus"] = modulus_rows(tests, args.modulus, args.modulus_seeds, results)
+        report["modulus"] = modulus_rows(tests, args.modulus, args.modulus_seeds, results, args.modulus_level)
     (out / "bench.json").write_text(json.dumps(report, indent=2))
     if args.study:
         report["study"] = study_rows(Path(args.study), out, Path(args.study_config))
@@ -246,7 +294,7 @@ def main():
                      f"{r.get('wall_s', float('nan')):.0f} | {r.get('particle_steps_per_s', float('nan')):.3g} | {res} | "
                      f"{r['failed']}/{r['runs']} |")
     if report.get("modulus"):
-        lines += ["", f"Shear modulus scaling (smoke level, {args.modulus_seeds} seeds each):", "",
+        lines += ["", f"Shear modulus scaling ({args.modulus_level} level, {args.modulus_seeds} seeds each):", "",
                   "| test | G (Pa) | steps | wall per run (s) | result over seeds (mean ± sd) | failed |",
                   "|---|---|---|---|---|---|"]
         for r in report["modulus"]:

@@ -120,9 +120,13 @@ FIDELITY = {
         "smoke": {"d": (0.0035, 0.005), "G": 5e7, "safety": 0.25, "max_time": 3.0,
                   "geometry": {"n_particles": 300, "normal_stresses_kPa": [100, 250, 400], "shear_strain": 0.2,
                                "inertial_number": 1e-3, "critical_state_from": 0.6, "prep_stress_kPa": 20.0}},
+        # standard: the ring's grains and modulus; 500 grains sheared to gamma = 0.25 cost about what
+        # the ring's 930 do (make bench --sizes measures the scatter and cost of the cell's size). At the
+        # standard optimum, 1000 grains at 100 kPa peaked at tau/sigma 0.58 near gamma = 0.09 and were
+        # still softening at 0.3 (0.46): the critical state is flagged where it is not reached
         "standard": {"d": (0.0035, 0.005), "G": 5e8, "safety": 0.25, "max_time": 3.0,
-                     "geometry": {"n_particles": 1000, "normal_stresses_kPa": [100, 200, 300, 400],
-                                  "shear_strain": 0.3, "inertial_number": 1e-3, "critical_state_from": 0.6,
+                     "geometry": {"n_particles": 500, "normal_stresses_kPa": [100, 200, 300, 400],
+                                  "shear_strain": 0.25, "inertial_number": 1e-3, "critical_state_from": 0.6,
                                   "prep_stress_kPa": 20.0}},
     },
     "ridge": {

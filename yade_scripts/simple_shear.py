@@ -45,6 +45,9 @@ PREP_DAMPING = 0.5
 PREP_STEPS = 10000  # nominal steps of the compaction from the cloud (sets its strain rate)
 STRESS_TOL = 0.005  # consolidated: the vertical stress within this share of the load
 UNBALANCED_TOL = 0.01  # and the unbalanced force (mean resultant / mean contact force) below this
+# (0.05 for the frictionless preparation: a frictionless packing is marginally stable, and its
+# unbalanced force hovered at 0.02-0.05 for 50 000 steps; it sets the density, not the stresses)
+UNBALANCED_TOL_PREP = 0.05
 MAX_CONSOLIDATION_CHUNKS = 400  # of 200 steps
 SAMPLES = 400  # records per load
 SMOOTH = 11  # samples in the moving average of the stress ratio
@@ -126,7 +129,7 @@ def run(ns, doc):
         s = utils.getStress()
         return [[s[i, j] for j in range(3)] for i in range(3)]
 
-    def consolidate(goal_zz, what, mask):
+    def consolidate(goal_zz, what, mask, tol=UNBALANCED_TOL):
         """Step until the controlled stresses are at the goal and the sample is in equilibrium."""
         axes = [k for k in range(3) if mask & (1 << k)]
         for n in range(MAX_CONSOLIDATION_CHUNKS):
@@ -137,13 +140,13 @@ def run(ns, doc):
             if n % 25 == 0:
                 print(f"{what}: stress {', '.join(f'{-s[k][k] / 1e3:.1f}' for k in axes)} of "
                       f"{goal_zz / 1e3:g} kPa, unbalanced force {unbalanced:.3f}", file=sys.stderr, flush=True)
-            if ok and unbalanced < UNBALANCED_TOL:
+            if ok and unbalanced < tol:
                 return True
         warnings.append(f"{what}: not in equilibrium after {200 * MAX_CONSOLIDATION_CHUNKS} steps")
         return False
 
     print(f"preparing {len(ids)} grains in a periodic cell {side * 1e3:.1f} mm wide", file=sys.stderr, flush=True)
-    consolidate(p_prep, "preparation", 7)
+    consolidate(p_prep, "preparation", 7, UNBALANCED_TOL_PREP)
     ip2.frictAngle = ip2_friction
     if bonded:
         bond_ip2.frictAngle = ip2_friction
@@ -186,7 +189,7 @@ def run(ns, doc):
         print(f"{sigma_kPa:g} kPa: shearing to gamma = {g['shear_strain']:g} in {n_steps} steps",
               file=sys.stderr, flush=True)
         next_report = 0.1
-        while O.iter - i0 < n_steps:
+        while O.iter - i0 < n_steps and O.time - t0 < c["max_sim_time_s"]:
             contact.advance(O, every)
             s = stress()
             gam.append(rate * (O.time - t0))
@@ -204,6 +207,8 @@ def run(ns, doc):
                 if fast > max(20.0, 1000 * rate * side):
                     raise RuntimeError(f"{sigma_kPa:g} kPa shearing: the sample is unstable (a grain at "
                                        f"{fast:.3g} m/s, shear speed across the cell {rate * side:.3g} m/s)")
+        if O.iter - i0 < n_steps:
+            warnings.append(f"{sigma_kPa:g} kPa: stopped at gamma = {gam[-1]:.3f} by control.max_sim_time_s")
         counts["steps"] += O.iter - prep_steps
         counts["sim_time_s"] += O.time - prep_time
         smooth = moving_average(ratio)
@@ -239,6 +244,7 @@ def run(ns, doc):
             "coordination_at_peak": coord[k_peak], "coordination_critical": sum(coord[k_cs:]) / len(coord[k_cs:]),
             "solid_fraction_consolidated": solid_consolidated, "shear_rate_1_s": rate, "inertial_number": inertial,
             "mean_normal_stress_kPa": cs_sigma / 1e3, "max_overlap_ratio": ov, "mean_overlap_ratio": ov_mean,
+            "lateral_strain": max(abs(math.log(O.cell.trsf[k, k])) for k in (0, 1)),
             "bonds_at_end": bonds.intact(O) if bonded else 0, "steps": O.iter - i0})
         series[f"load{int(sigma_kPa)}"] = {"shear_strain": gam, "shear_stress_kPa": [t / 1e3 for t in tau],
                                            "normal_stress_kPa": [s / 1e3 for s in sig_zz],

@@ -1,0 +1,83 @@
+"""The periodic simple-shear test (yade_scripts/simple_shear.py): real YADE runs in a small cell."""
+
+import shutil
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+from soilstudy import mohr_coulomb, simulate
+from soilstudy.errors import ParameterError
+
+needs_yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
+                                reason="Debian's yade package is not installed (make test installs it)")
+# a small cell: 150 grains, the smoke level's three loads and stiffness, sheared to gamma = 0.15
+SMALL = {"n_particles": 150, "shear_strain": 0.15}
+
+
+def _run(tmp, seed=1, **over):
+    doc = simulate.build_params("simple-shear", "smoke", seed, overrides={**SMALL, **over})
+    res = simulate.run("simple-shear", doc, timeout=900, run_dir=tmp)
+    assert res.ok, f"simple-shear failed: {res.reason} (log {res.log})"
+    return res
+
+
+def _pair(tmp, a: dict, b: dict):
+    """Two runs side by side (one per core), ``a`` and ``b`` holding each run's folder name and overrides."""
+    with ThreadPoolExecutor(2) as ex:
+        return list(ex.map(lambda kw: _run(tmp / kw.pop("name"), **kw), [dict(a), dict(b)]))
+
+
+@pytest.mark.parametrize("edit, msg", [
+    ({"prep_stress_kPa": 150.0}, "must not exceed the smallest normal stress"),
+    ({"inertial_number": 5e-3}, "not be quasi-static"),
+    ({"n_particles": 10}, "below its physical minimum"),
+    ({"critical_state_from": 1.0}, "above its physical maximum"),
+])
+def test_bad_simple_shear_documents_fail_before_yade(tmp_path, edit, msg):
+    doc = simulate.build_params("simple-shear", "smoke", 1)
+    doc["geometry"].update(edit)
+    t0 = time.time()
+    with pytest.raises(ParameterError, match=msg):
+        simulate.run("simple-shear", doc, run_dir=tmp_path)
+    assert not (tmp_path / "yade.log").exists()
+    assert time.time() - t0 < 2
+
+
+@pytest.mark.yade
+@needs_yade
+def test_periodic_cell_holds_its_load_and_its_width_and_sees_the_friction(tmp_path):
+    rough, smooth = _pair(tmp_path, {"name": "rough", "friction_soil": 0.8}, {"name": "smooth", "friction_soil": 0.1})
+    for res in (rough, smooth):
+        m = res.metrics
+        assert m["particles"] == 150 and 0.58 < m["solid_fraction"] < 0.68  # a dense, frictionless preparation
+        for load in m["loads"]:
+            # constant normal stress, fixed lateral size, quasi-static
+            assert load["mean_normal_stress_kPa"] == pytest.approx(load["normal_stress_kPa"], rel=0.02)
+            assert load["lateral_strain"] < 1e-6
+            assert load["inertial_number"] == pytest.approx(1e-3, rel=1e-6)
+            assert load["critical_stress_ratio"] <= load["peak_stress_ratio"] + 1e-12
+            assert 3.0 < load["coordination_critical"] < 7.0
+        assert (Path(res.run_dir) / "result.load100.csv").exists()
+    fit = {k: mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"])
+           for k, r in (("rough", rough), ("smooth", smooth))}
+    # the friction between grains shows in the soil's: 0.1 gives a loose-sand angle, 0.8 a far larger one
+    assert fit["rough"].friction_angle_deg > fit["smooth"].friction_angle_deg + 8
+    assert 10 < fit["smooth"].friction_angle_deg < 30
+    # rough grains dilate at the peak, smooth ones much less
+    dil = {k: sum(ld["dilatancy_at_peak"] for ld in r.metrics["loads"]) / 3 for k, r in (("rough", rough), ("smooth", smooth))}
+    assert dil["rough"] > dil["smooth"] + 0.05
+
+
+@pytest.mark.yade
+@needs_yade
+def test_bonds_give_the_periodic_soil_a_cohesion_that_the_unbonded_soil_lacks(tmp_path):
+    free, bonded = _pair(tmp_path, {"name": "free", "bonds.numerical_damping": 0.2},
+                         {"name": "bonded", "bonds.bond_strength_Pa": 3e6, "bonds.numerical_damping": 0.2})
+    assert bonded.metrics["bonds_made"] > 150  # most contacts of the prepared specimen
+    c = {k: mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"]).cohesion_kPa
+         for k, r in (("free", free), ("bonded", bonded))}
+    assert c["bonded"] > c["free"] + 20
+    # the bonds break as the soil shears: fewer at the end than made
+    assert all(ld["bonds_at_end"] < bonded.metrics["bonds_made"] for ld in bonded.metrics["loads"])
