@@ -24,8 +24,9 @@ yade:
 lint: $(STAMP)
 	$(BIN)/ruff check soilstudy tests yade_scripts bench
 
+# two pytest-xdist workers (the machine's two cores); the tests that share a fixture's runs stay on one
 test: $(STAMP) yade lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --durations=15
 
 paper: $(STAMP)
 	$(BIN)/soilstudy paper --out results/paper

@@ -4,6 +4,46 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
+# Shared runs: the tests that use one of these fixtures run on one pytest-xdist worker, one after
+# the other, so that the fixture's simulations run once (`make test` runs `--dist loadgroup`).
+SHARED_FIXTURES = ("chain", "shear_pair")
+# The longest tests first (CPU time of their YADE runs), so that the two workers finish together;
+# the others follow in the order of the files.
+LONGEST_FIRST = (
+    "test_study.py::test_whole_chain_at_smoke",
+    "test_yade.py::test_cohesionless_intercept_is_zero_and_adhesion_raises_it",
+    "test_extension.py::test_bonded_shear_runs_calibrate_a_ridge_that_stands",
+    "test_study.py::test_failed_point_is_retried_recorded_and_reported",
+    "test_yade.py::test_same_seed_same_result_other_seed_other_packing",
+    "test_yade.py::test_repose_rises_with_sliding_and_rolling_friction",
+    "test_bonds.py::test_bonds_hold_up_the_ridge_that_hertz_mindlin_lets_slump",
+    "test_bonds.py::test_bonds_give_the_shear_specimen_a_cohesion",
+    "test_yade.py::test_grains_hanging_under_a_jammed_funnel_are_not_heap",
+)
+
+
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the groups
+def pytest_collection_modifyitems(config, items):
+    unit = {}  # item -> the tests that run together: its group, or itself
+    for k, item in enumerate(items):
+        shared = [f for f in SHARED_FIXTURES if f in getattr(item, "fixturenames", ())]
+        if shared:
+            item.add_marker(pytest.mark.xdist_group(shared[0]))
+        unit[item.nodeid] = shared[0] if shared else k
+
+    def rank(item):
+        here = f"{Path(str(item.path)).name}::{item.name}"
+        return next((k for k, name in enumerate(LONGEST_FIRST) if here.startswith(name)), len(LONGEST_FIRST))
+
+    first, best = {}, {}
+    for k, item in enumerate(items):
+        u = unit[item.nodeid]
+        first.setdefault(u, k)
+        best[u] = min(best.get(u, len(LONGEST_FIRST)), rank(item))
+    # a group's tests stay together and in their order (a module's fixture is set up once)
+    order = {item.nodeid: (best[unit[item.nodeid]], first[unit[item.nodeid]], k) for k, item in enumerate(items)}
+    items.sort(key=lambda item: order[item.nodeid])
+
 
 @pytest.fixture
 def root() -> Path:
