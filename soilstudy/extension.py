@@ -284,12 +284,13 @@ def calibrate_on_shear(ext: ExtensionConfig, runner, points: list, contact: dict
     """Run the shear ``points`` and calibrate sigma_b on the lab's cohesion: (record, table of the
     shear runs, document of the bonded ridge, or None when there is no strength to simulate).
     ``ridge_seed()`` gives the ridge's seed, asked for only when there is a ridge to run."""
-    done = runner.evaluate("extension", points, tests=("shear",))  # a failed run is retried once, as elsewhere
+    test = runner.cfg.shear_test  # the study's shear test: the split ring or the periodic cell
+    done = runner.evaluate("extension", points, tests=(test,))  # a failed run is retried once, as elsewhere
     kind = {label: m for m, label, _ in _models(ext)}
     rows = [{"model": kind[pr.point.label], "bond_strength_Pa": pr.point.extra["bond_strength_Pa"],
              "seed": pr.point.seed, "cohesion_kPa": pr.responses["cohesion_kPa"],
              "friction_angle_deg": pr.responses["friction_angle_deg"],
-             "bonds_made": pr.runs["shear"].metrics.get("bonds_made"), "missing": "; ".join(pr.missing)}
+             "bonds_made": pr.runs[test].metrics.get("bonds_made"), "missing": "; ".join(pr.missing)}
             for pr in done]
     table = pd.DataFrame(rows)
     seeds = list(dict.fromkeys(p.seed for p in points))

@@ -308,7 +308,7 @@ def optimum_runs(res, out: Path) -> dict[str, dict[int, dict]]:
             continue
         seed = p.get("seed")
         first = seed - RETRY_SEED_SHIFT if isinstance(seed, int) and seed - RETRY_SEED_SHIFT in seeds else seed
-        if rj.get("status") != "ok" or first not in seeds or p.get("test") not in ("repose", "shear"):
+        if rj.get("status") != "ok" or first not in seeds or p.get("test") not in ("repose", res.cfg.shear_test):
             continue
         if any(p.get("bonds", {}).get(k, 0.0) for k in ("bond_strength_Pa", "numerical_damping")):
             continue
@@ -466,9 +466,9 @@ def _material_lines(res, out: Path) -> list[str]:
         how = ("fixed: screened, not carried forward (`[screening] fixed`)" if screened else
                "fixed (`[screening] fixed`)")
         L.append(f"| {name} ({f.description if f else name}) | {v:.4g} | {f.unit if f else '-'} | {how} | - |")
-    factor_keys = {k for k in (docs.get("shear") or docs.get("repose") or {}).get("contact", {})
+    factor_keys = {k for k in (docs.get(cfg.shear_test) or docs.get("repose") or {}).get("contact", {})
                    for n in list(o.natural) + list(cfg.fixed) if k == n or k.startswith(n + "_")}
-    for key in (docs.get("shear") or docs.get("repose") or {}).get("contact", {}):
+    for key in (docs.get(cfg.shear_test) or docs.get("repose") or {}).get("contact", {}):
         if key in factor_keys:
             continue
         how = {"restitution_soil_tangential": "the soil-soil restitution's (the scripts)",
@@ -802,7 +802,7 @@ def _path_and_surface(res, out, fig, tg) -> list[str]:
                  f"{c['predicted']:.2f} ({c['pi_lower']:.2f} to {c['pi_upper']:.2f}) |")
     shear = measured.load_direct_shear(cfg.measured_dir / "direct_shear.csv")
     lab = mohr_coulomb.fit(shear["normal_stress_kPa"], shear["shear_stress_kPa"])
-    runs = optimum_runs(res, out).get("shear", {})
+    runs = optimum_runs(res, out).get(cfg.shear_test, {})
     seeds = {f"seed {s}": mohr_coulomb.fit(rj["metrics"]["normal_stress_kPa"], rj["metrics"]["peak_shear_stress_kPa"])
              for s, rj in sorted(runs.items())}
     p = plots.envelopes(lab, seeds, fig / "envelopes.png")

@@ -55,17 +55,20 @@ LIMITS = {"restitution_soil": (0.05, 0.95), "restitution_steel": (0.05, 0.95), "
           "surface_energy": (0.0, 1e4)}
 SECTIONS = {
     "factors": None,
-    "study": {"name", "fidelity", "measured_dir", "workers", "timeout_s", "seed", "stop_after"},
+    "study": {"name", "fidelity", "measured_dir", "workers", "timeout_s", "seed", "stop_after", "shear_test"},
     "screening": {"factors", "alpha", "max_factors", "fixed"},
     "path": {"steps", "step"},
     "surface": {"centre_points", "region"},
     "goals": set(RESPONSES),
     "confirmation": {"seeds", "ridge"},
-    "overrides": {"repose", "shear", "ridge"},  # optional: parameter overrides per test
+    "overrides": {"repose", "shear", "simple-shear", "ridge"},  # optional: parameter overrides per test
     "extension": None,  # optional: the bonded soil (soilstudy.extension), checked there
 }
 OPTIONAL = {"overrides", "extension"}
 STAGES = ("screening", "path", "surface", "confirmation", "ridge", "extension")
+# the virtual shear tests a study can calibrate on: the paper's split ring, or the soil alone in a
+# periodic cell (yade_scripts/simple_shear.py)
+SHEAR_TESTS = ("shear", "simple-shear")
 
 
 @dataclass
@@ -93,6 +96,7 @@ class StudyConfig:
     extension: extension.ExtensionConfig | None = None
     stop_after: str = "extension"
     targets: dict = field(default_factory=dict)
+    shear_test: str = "shear"
 
 
 def _need(table, key, where, kind=(int, float)):
@@ -207,6 +211,9 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
         raise ConfigError(f"{path}: [path] step must lie in (0, 2] coded units")
     if "extension" in raw:
         cfg.extension = extension.parse(raw["extension"], str(path))
+    cfg.shear_test = st.get("shear_test", "shear")
+    if cfg.shear_test not in SHEAR_TESTS:
+        raise ConfigError(f"{path}: [study] shear_test = {cfg.shear_test!r} is not one of {', '.join(SHEAR_TESTS)}")
     cfg.stop_after = st.get("stop_after", "extension")
     if cfg.stop_after not in STAGES:
         raise ConfigError(f"{path}: [study] stop_after must be one of {', '.join(STAGES)}")
@@ -423,8 +430,10 @@ class Runner:
         self.progress.tick(res.wall_time_s, res.ok)
         self.save_starts()
 
-    def docs(self, points: Sequence[Point], tests=("repose", "shear")) -> list[dict]:
-        """The parameter documents of ``points``: each point's ``tests`` in turn."""
+    def docs(self, points: Sequence[Point], tests: Sequence[str] | None = None) -> list[dict]:
+        """The parameter documents of ``points``: each point's ``tests`` in turn (the funnel and the
+        study's shear test by default)."""
+        tests = ("repose", self.cfg.shear_test) if tests is None else tests
         return [self.doc(t, p.contact, p.seed, p.extra) for p in points for t in tests]
 
     def collect(self, doc: dict, stage: str, label: str) -> simulate.SimResult:
@@ -434,8 +443,9 @@ class Runner:
         self.note_warnings(stage, label, doc["test"], r)
         return r
 
-    def evaluate(self, stage: str, points: Sequence[Point], tests=("repose", "shear")) -> list[PointResult]:
+    def evaluate(self, stage: str, points: Sequence[Point], tests: Sequence[str] | None = None) -> list[PointResult]:
         """Responses of each point; a failed run is retried once with another seed."""
+        tests = ("repose", self.cfg.shear_test) if tests is None else tuple(tests)
         self.progress.start(stage, len(points) * len(tests))
         results = self._execute(self.docs(points, tests), stage)
         by_point = [dict(zip(tests, results[i * len(tests):(i + 1) * len(tests)], strict=True))
@@ -468,7 +478,7 @@ class Runner:
                 resp["repose_angle_deg"] = rep.metrics["repose_angle_deg"]
             else:
                 missing.append(f"repose: {rep.reason}")
-        sh = runs.get("shear")
+        sh = runs.get(self.cfg.shear_test)
         if sh is not None:
             if sh.ok:
                 fit = mohr_coulomb.fit(sh.metrics["normal_stress_kPa"], sh.metrics["peak_shear_stress_kPa"])
@@ -726,7 +736,7 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     rdoc = runner.doc("ridge", opt_contact, ridge_seed) if do_ridge else None
     ext_points = extension.shear_points(cfg.extension, opt_contact, [next_seed() for _ in range(cfg.extension.seeds)]) \
         if do_ext else []
-    runner.ahead(runner.docs(ext_points, ("shear",)) + ([rdoc] if do_ridge else []))
+    runner.ahead(runner.docs(ext_points, (cfg.shear_test,)) + ([rdoc] if do_ridge else []))
     bdoc = hdoc = None
     if do_ext:
         stage("extension")

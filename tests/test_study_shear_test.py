@@ -1,0 +1,50 @@
+"""The study's shear test is chosen in its config: the split ring or the periodic cell."""
+
+import shutil
+from pathlib import Path
+
+import pytest
+from conftest import ROOT
+
+from soilstudy import simulate, study
+from soilstudy.errors import ConfigError
+
+TINY = ROOT / "tests" / "data" / "tiny_study.toml"
+
+
+def _config(tmp_path: Path, line: str, overrides: str = "") -> Path:
+    text = TINY.read_text().replace("[study]\n", f"[study]\n{line}\n", 1)
+    text = text.replace("../../data/measured", str(ROOT / "data" / "measured"))
+    if overrides:
+        text = text.replace("[overrides]\n", f"[overrides]\n{overrides}\n", 1)
+    p = tmp_path / "study.toml"
+    p.write_text(text)
+    return p
+
+
+def test_the_ring_is_the_default_and_an_unknown_shear_test_is_refused(tmp_path):
+    assert study.load_config(TINY).shear_test == "shear"
+    with pytest.raises(ConfigError, match="shear_test = 'ring' is not one of shear, simple-shear"):
+        study.load_config(_config(tmp_path, 'shear_test = "ring"'))
+
+
+@pytest.mark.yade
+@pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
+                    reason="Debian's yade package is not installed (make test installs it)")
+def test_a_study_on_the_periodic_cell_takes_its_friction_angle_and_cohesion_from_it(tmp_path):
+    cfg = study.load_config(_config(tmp_path, 'shear_test = "simple-shear"',
+                                    'simple-shear = { n_particles = 150, shear_strain = 0.1 }'))
+    runner = study.Runner(cfg, tmp_path / "s")
+    point = study.Point("p", {"friction_soil": 0.5, "rolling_soil": 0.1, "restitution_soil": 0.5}, 3)
+    docs = runner.docs([point])
+    assert [d["test"] for d in docs] == ["repose", "simple-shear"]
+    assert docs[1]["geometry"]["n_particles"] == 150  # the config's overrides reach the periodic cell
+    try:
+        (res,) = runner.evaluate("surface", [point], tests=("simple-shear",))
+    finally:
+        runner.close()
+    run = res.runs["simple-shear"]
+    assert run.ok and run.params["test"] == "simple-shear"
+    assert 10 < res.responses["friction_angle_deg"] < 50
+    assert res.responses["cohesion_kPa"] == pytest.approx(res.responses["cohesion_kPa"])  # a number, not NaN
+    assert not res.missing
