@@ -798,4 +798,22 @@ def _finish(res: StudyResult, runner: Runner) -> StudyResult:
     res.tables["run_warnings"] = pd.DataFrame(runner.warnings, columns=report.WARNING_COLUMNS)
 
     report.study_report(res)
+    write_material_card(res)
     return res
+
+
+def write_material_card(res) -> None:
+    """``material.json`` beside the summary: the calibrated soil as a user's YADE scene needs it
+    (soilstudy.material); without YADE the card lacks the engine constants and says so."""
+    from soilstudy import material
+
+    folder = Path(res.folder)
+    summary = json.loads((folder / "summary.json").read_text())
+    if not summary.get("material"):
+        return
+    try:
+        card = material.card(summary, res.cfg.measured_dir)
+    except SoilstudyError as exc:
+        print(f"soilstudy: material card without engine constants: {exc}", file=sys.stderr)
+        card = material.card(summary, res.cfg.measured_dir, constants=None)
+    (folder / "material.json").write_text(json.dumps(card, indent=2))

@@ -1,0 +1,118 @@
+"""The material card: written from a finished study, and a YADE scene built from its snippet."""
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+from conftest import ROOT
+
+from soilstudy import material, simulate
+from soilstudy.errors import DataError
+
+STANDARD = ROOT / "results" / "default"
+needs_study = pytest.mark.skipif(not (STANDARD / "summary.json").exists(), reason="no finished standard study")
+needs_yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
+                                reason="Debian's yade package is not installed (make test installs it)")
+
+# two soil spheres meet head on, and a soil sphere hits a steel wall, at 1 m/s, each at four phases of
+# a time step; the rebound speed over the impact speed is the restitution coefficient
+SCENE = '''
+import json, math, sys
+sys.path.insert(0, "/usr/lib/x86_64-linux-gnu/yade-double/py")
+import yade
+from yade import utils
+from yade.wrapper import *
+if sys.argv[1] == "snippet":  # the card's lines, as a user's scene would take them
+    exec(open(sys.argv[2]).read())
+else:  # this project's own scene of the same document
+    sys.path.insert(0, sys.argv[3])
+    import contact, params
+    sc = contact.Scene({k: getattr(yade.wrapper, k) for k in dir(yade.wrapper) if not k.startswith("_")}
+                       | {"O": O}, params.load(sys.argv[2]))
+    sc.engines()
+    contact_physics, contact_law = O.engines[2].physDispatcher.functors[0], sc.law
+    soil, steel = sc.soil, sc.steel
+out = {}
+for pair in ("soil-soil", "soil-steel"):
+    es = []
+    for j in range(4):
+        for b in list(O.bodies):
+            O.bodies.erase(b.id)
+        r, v = 0.002, 1.0
+        gap = (j + 0.5) / 4 * v * O.dt
+        a = O.bodies.append(utils.sphere((0, 0, r + gap), r, material=soil))
+        if pair == "soil-soil":
+            other = O.bodies.append(utils.sphere((0, 0, -r - gap), r, material=soil))
+            O.bodies[other].state.vel = (0, 0, v)
+        else:
+            O.bodies.append(utils.wall((0, 0, 0), axis=2, material=steel))
+        O.bodies[a].state.vel = (0, 0, -v)
+        O.engines = [ForceResetter(), InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Wall_Aabb()]),
+                     InteractionLoop([Ig2_Sphere_Sphere_ScGeom(), Ig2_Wall_Sphere_ScGeom()], [contact_physics],
+                                     [contact_law]),
+                     NewtonIntegrator(damping=0.0, gravity=(0, 0, 0))]
+        for _ in range(200000):
+            O.step()
+            if O.bodies[a].state.vel[2] > 0 and O.interactions.countReal() == 0:
+                break
+        es.append(O.bodies[a].state.vel[2] / v)
+    out[pair] = sum(es) / len(es)
+print(json.dumps(out))
+'''
+
+
+@needs_study
+def test_the_card_carries_every_parameter_and_says_where_the_tests_are_not_one_material():
+    c = material.card(json.loads((STANDARD / "summary.json").read_text()), ROOT / "data" / "measured",
+                      constants=None)
+    assert c["format"] == material.FORMAT
+    ss = c["pairs"]["soil-soil"]
+    assert ss["friction"] == pytest.approx(0.1875, abs=1e-4) and ss["restitution"] == 0.45
+    assert c["bonds"]["strength_Pa"] == pytest.approx(1.353e6, rel=1e-3)
+    # the committed study ran its funnel at 1e6 Pa and its shear cell at 5e8 Pa: the card must say so
+    assert any("shear modulus differs" in d for d in c["not_one_material"])
+    assert c["bonds"]["stretch_to_failure"]["ridge"] > 100 * c["bonds"]["stretch_to_failure"]["shear"]
+    # the coarse-graining factor: the measured grading's d50 against each test's
+    # (the measured d50 is 0.39 mm; the shear cell's grains 3.5-5 mm, the ridge's 30-45 mm)
+    f = {t: v["coarse_graining_factor"] for t, v in c["tests"].items()}
+    assert 8 < f["shear"] < 15 and 80 < f["ridge"] < 120
+    checks = {(k["check"], k["model"]): k for k in c["checks"]}
+    assert checks[("cohesion_kPa", "hertz-mindlin")]["error_pct"] < -80
+    assert checks[("ridge_height_after_m", "bonded")]["error_pct"] == pytest.approx(1.6, abs=0.1)
+
+
+def test_a_card_without_engine_constants_gives_no_snippet_and_says_why(tmp_path):
+    with pytest.raises(DataError, match="no engine constants"):
+        material.yade_snippet({"tests": {"shear": {}}, "pairs": {"soil-soil": {}, "soil-steel": {}}, "steel": {}},
+                              "shear")
+    with pytest.raises(DataError, match="material.json not found"):
+        material.load(tmp_path)
+
+
+def _impacts(tmp_path, *args) -> dict:
+    scene = tmp_path / "scene.py"
+    scene.write_text(SCENE)
+    r = subprocess.run([simulate.YADE_PYTHON, str(scene), *map(str, args)], capture_output=True, text=True,
+                       timeout=300, env={"OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+@needs_study
+@needs_yade
+@pytest.mark.yade
+def test_a_scene_built_from_the_snippet_is_the_soil_the_study_simulated(tmp_path):
+    summary = json.loads((STANDARD / "summary.json").read_text())
+    c = material.card(summary, ROOT / "data" / "measured")
+    (tmp_path / "soil.py").write_text(material.yade_snippet(c, "shear"))
+    (tmp_path / "doc.json").write_text(json.dumps(material.test_document(summary, "shear")))
+    theirs = _impacts(tmp_path, "snippet", tmp_path / "soil.py")
+    ours = _impacts(tmp_path, "project", tmp_path / "doc.json", simulate.SCRIPTS)
+    # the same impacts in a scene made from the card and in the study's own scene: the same numbers
+    for pair in ("soil-soil", "soil-steel"):
+        assert theirs[pair] == pytest.approx(ours[pair], rel=1e-9), pair
+    # and a card that lost its damping ratios would not be the same soil: the check can fail
+    (tmp_path / "bad.py").write_text(material.yade_snippet(c, "shear").replace("betan=pairs(", "betan=pairs(0.5 * "))
+    assert _impacts(tmp_path, "snippet", tmp_path / "bad.py")["soil-soil"] > 1.1 * ours["soil-soil"]
