@@ -9,6 +9,7 @@ comment lines starting with ``#`` are counted).
 from __future__ import annotations
 
 import csv
+import math
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -82,7 +83,7 @@ def read_table(path: str | Path, columns: Iterable[Column], *, min_rows: int = 1
     cell, NaN or infinity, a value out of bounds, or too few rows.
     """
     path = Path(path)
-    columns = list(columns)
+    columns = list({c.name: c for c in reversed(list(columns))}.values())[::-1]  # a column asked twice is read once
     rows = _data_lines(path)
     if not rows:
         raise DataError(f"{path}: the file is empty; it needs a header line and data rows")
@@ -184,3 +185,19 @@ def read_quantities(path: str | Path, expected: Mapping[str, str]) -> dict[str, 
                             f"expected '{unit}'; convert it")
         values[q] = float(df["value"][i])
     return values
+
+
+def steady(value, digits: int = 10):
+    """``value`` rounded to ``digits`` significant digits, for printing.
+
+    The last bits of a least-squares result differ from machine to machine (the BLAS
+    kernels sum in different orders). A value that sits exactly on a rounding edge of
+    its printed form (2.89225 printed with four decimals) would then print differently
+    on different machines; rounding it first to ten significant digits removes that
+    noise, so the printed digits are the same everywhere. Non-numbers and non-finite
+    values are returned unchanged.
+    """
+    if not isinstance(value, float | np.floating):
+        return value
+    v = float(value)
+    return float(f"{v:.{digits}g}") if math.isfinite(v) and v != 0 else v
