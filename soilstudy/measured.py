@@ -107,6 +107,14 @@ def load_direct_shear(path: str | Path) -> pd.DataFrame:
     df = read_table(path, cols, min_rows=3)
     if "ring_coefficient" in df:
         df["shear_stress_kPa"] = df["ring_coefficient"] * df["dial_reading"]
+    top = mohr_coulomb.MAX_STRESS_KPA
+    for col in ("normal_stress_kPa", "shear_stress_kPa"):
+        for line, v in zip(df.attrs["lines"], df[col], strict=True):
+            if v > top:
+                what = (f"the shear stress k R = {v:g} kPa" if col == "shear_stress_kPa" and "ring_coefficient" in df
+                        else f"column '{col}': {v:g} kPa")
+                raise DataError(f"{path}, line {line}, {what} is beyond any soil's strength (at most {top:g} kPa, "
+                                "1 GPa); check the value and its unit")
     if df["normal_stress_kPa"].nunique() < 2:
         raise DataError(f"{path}: every test is at {df['normal_stress_kPa'].iloc[0]:g} kPa; "
                         "an envelope needs tests at two or more normal stresses (usually 100-400 kPa)")
