@@ -10,6 +10,7 @@ left (a saturated design), Lenth's (1989) pseudo standard error judges the effec
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -19,6 +20,7 @@ import statsmodels.api as sm
 from scipy import stats
 
 from soilstudy.errors import AnalysisError
+from soilstudy.tables import steady
 
 
 @dataclass(frozen=True)
@@ -71,11 +73,11 @@ class ScreeningResult:
         out = [f"Screening of {self.response}: {len(self.factors)} factors, "
                f"{len(self.dummies)} dummy columns pooled as error",
                "", format_anova(self.anova), "",
-               self.effects.to_string(float_format=lambda v: f"{v:.4f}")]
+               self.effects.to_string(float_format=lambda v: f"{steady(v):.4f}")]
         if self.lenth:
             L = self.lenth
-            out.append(f"\nLenth: PSE = {L.pse:.4f}, ME = {L.margin_of_error:.4f}, "
-                       f"SME = {L.simultaneous_margin_of_error:.4f} (d = {L.df:.2f})")
+            out.append(f"\nLenth: PSE = {steady(L.pse):.4f}, ME = {steady(L.margin_of_error):.4f}, "
+                       f"SME = {steady(L.simultaneous_margin_of_error):.4f} (d = {L.df:.2f})")
         out.append(f"\nsignificant at {self.alpha}: {', '.join(self.significant) or 'none'}")
         return "\n".join(out)
 
@@ -95,12 +97,12 @@ def anova_rows(anova: pd.DataFrame) -> list[dict]:
 
 def format_anova(anova: pd.DataFrame) -> str:
     def f(v, fmt):
-        return "" if v is None or not np.isfinite(v) else format(v, fmt)
+        return "" if v is None or not np.isfinite(v) else format(steady(v), fmt)
 
     lines = [f"{'Source':<14}{'Sum of sq':>12}{'df':>5}{'Mean sq':>12}{'F':>10}{'p':>10}"]
     for src, r in anova.iterrows():
         p = r["p"]
-        ptxt = "" if not np.isfinite(p) else ("< 0.0001" if p < 1e-4 else f"{p:.4f}")
+        ptxt = "" if not np.isfinite(p) else ("< 0.0001" if p < 1e-4 else f"{steady(p):.4f}")
         lines.append(f"{src:<14}{f(r['sum_sq'], '12.4f')}{f(r['df'], '5.0f')}{f(r['mean_sq'], '12.4f')}"
                      f"{f(r['F'], '10.3f')}{ptxt:>10}")
     return "\n".join(lines)
@@ -136,6 +138,15 @@ def screen(df: pd.DataFrame, response: str, factors: Sequence[str],
     """
     factors = list(factors)
     dummies = list(dummies or [])
+    if not 0 < alpha < 1:
+        raise AnalysisError(f"alpha {alpha:g} is not a significance level: give a number between 0 and 1, e.g. 0.05")
+    for what, names in (("factor", factors), ("dummy", dummies)):
+        twice = sorted({c for c in names if names.count(c) > 1})
+        if twice:
+            raise AnalysisError(f"{what} column(s) {', '.join(twice)} listed twice; list each column once")
+    if response in factors or response in dummies:
+        raise AnalysisError(f"the response {response!r} is also listed as a factor or dummy; a column is one or "
+                            "the other")
     for col in [response, *factors, *dummies]:
         if col not in df.columns:
             raise AnalysisError(f"column {col!r} is not in the data; the columns are {', '.join(map(str, df.columns))}")
@@ -146,6 +157,9 @@ def screen(df: pd.DataFrame, response: str, factors: Sequence[str],
     y = df[response].astype(float).to_numpy()
     if not np.all(np.isfinite(y)):
         raise AnalysisError(f"response {response!r} has missing values; a screening design needs every run")
+    if np.ptp(y) <= 1e-12 * max(1.0, float(np.abs(y).max())):
+        raise AnalysisError(f"response {response!r} is {y[0]:g} in every run: there is no effect to estimate; "
+                            "check the column")
     levels = np.unique(X)
     if not set(levels) <= {-1.0, 1.0}:
         raise AnalysisError("screening needs coded two-level columns (-1 and +1 only); "
@@ -160,37 +174,44 @@ def screen(df: pd.DataFrame, response: str, factors: Sequence[str],
     if single:
         raise AnalysisError(f"factor(s) {', '.join(single)} take one level only in these runs: their effect "
                             "cannot be estimated; leave them out")
-    res = sm.OLS(y, sm.add_constant(Xf, has_constant="add")).fit()
-    b = res.params[1:]
-    sst = float(((y - y.mean()) ** 2).sum())
     df_res = n - 1 - len(factors)
+    sst = math.fsum((y - math.fsum(y) / n) ** 2)
     if orthogonal:
+        # The closed forms of an orthogonal two-level design, b = sum(x y) / n and SS = n b^2, summed
+        # exactly (fsum): the same bits on every machine, whatever its BLAS.
+        intercept = math.fsum(y) / n
+        b = np.array([math.fsum(col * y) / n for col in Xf.T])
         ss = n * b ** 2
-        ss_model = float(ss.sum())
+        ss_model = math.fsum(ss)
     else:
+        res = sm.OLS(y, sm.add_constant(Xf, has_constant="add")).fit()
+        intercept = float(res.params[0])
+        b = np.asarray(res.params[1:])
         ss = np.asarray(res.tvalues[1:]) ** 2 * res.scale if df_res > 0 else n * b ** 2
         ss_model = float(sst - res.ssr)
     rows = {}
-    sse = sst - ss_model
+    sse = max(sst - ss_model, 0.0)
     mse = sse / df_res if df_res > 0 else np.nan
     rows["Model"] = _anova_row(ss_model, len(factors), mse, df_res)
-    for f, s in zip(factors, ss, strict=True):
-        rows[f] = _anova_row(float(s), 1, mse, df_res)
+    for f, s_ in zip(factors, ss, strict=True):
+        rows[f] = _anova_row(float(s_), 1, mse, df_res)
     rows["Residual"] = {"sum_sq": sse, "df": df_res, "mean_sq": mse, "F": np.nan, "p": np.nan}
     rows["Total"] = {"sum_sq": sst, "df": n - 1, "mean_sq": np.nan, "F": np.nan, "p": np.nan}
     anova = pd.DataFrame(rows).T[["sum_sq", "df", "mean_sq", "F", "p"]].astype(float)
     eff = pd.DataFrame({"effect": 2 * b, "coefficient": b, "sum_sq": ss,
-                        "contribution_pct": 100 * ss / sst if sst > 0 else np.nan}, index=factors)
+                        "contribution_pct": 100 * ss / sst}, index=factors)
     eff["rank"] = eff["sum_sq"].rank(ascending=False, method="min").astype(int)
     eff.index.name = "factor"
     # Lenth over every column (dummies included): the judge when no residual df is left,
     # and a cross-check of the pooled-error ANOVA otherwise.
-    all_effects = 2 * (X.T @ (y - y.mean())) / n if orthogonal else 2 * np.asarray(b)
+    all_effects = (np.array([2 * math.fsum(col * y) / n for col in X.T]) if orthogonal else 2 * b)
     len_res = lenth(all_effects, alpha) if len(all_effects) >= 3 else None
     if df_res <= 0 and len_res is None:
         raise AnalysisError("no residual degrees of freedom and too few effects for Lenth's method")
-    return ScreeningResult(response, tuple(factors), tuple(dummies), eff, anova, float(res.params[0]),
-                           float(ss_model / sst) if sst > 0 else np.nan, len_res, alpha)
+    eff[["effect", "coefficient", "sum_sq", "contribution_pct"]] = eff[
+        ["effect", "coefficient", "sum_sq", "contribution_pct"]].map(steady)
+    return ScreeningResult(response, tuple(factors), tuple(dummies), eff, anova.map(steady), steady(float(intercept)),
+                           steady(float(ss_model / sst)), len_res, alpha)
 
 
 def _anova_row(ss: float, df: int, mse: float, df_res: int) -> dict:
