@@ -13,6 +13,11 @@ when that term alone is dropped, which in coded units is Design-Expert's partial
 Fit statistics: Std. Dev., Mean, C.V. %, R², adjusted R², predicted R² (from PRESS),
 and adequate precision (the range of the predictions at the design points over the
 root mean prediction variance, p s²/n).
+
+A model with a negative predicted R² (it predicts a new run worse than the mean of the
+runs does: Design-Expert's warning) is returned with a warning in ``warnings``, which
+``summary()`` shows. A constant response and natural-unit data passed as coded are
+refused.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from __future__ import annotations
 import itertools
 import string
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -31,6 +36,7 @@ from soilstudy.doe import Factor, FactorSpace
 from soilstudy.errors import AnalysisError
 from soilstudy.lack_of_fit import lack_of_fit
 from soilstudy.screening import anova_rows, format_anova
+from soilstudy.tables import steady
 
 ORDERS = ("linear", "interaction", "quadratic")
 
@@ -94,6 +100,7 @@ class RSMFit:
     n_block_params: int
     y: np.ndarray
     x_coded: np.ndarray
+    warnings: tuple[str, ...] = field(default_factory=tuple)
 
     def design_matrix(self, coded: np.ndarray) -> pd.DataFrame:
         coded = np.atleast_2d(np.asarray(coded, dtype=float))
@@ -117,7 +124,7 @@ class RSMFit:
         """Mean, its CI and the prediction interval for a new observation, at coded settings."""
         sf = self.coded_result.get_prediction(self.design_matrix(coded)).summary_frame(alpha=alpha)
         return sf.rename(columns={"obs_ci_lower": "pi_lower", "obs_ci_upper": "pi_upper",
-                                  "mean_ci_lower": "ci_lower", "mean_ci_upper": "ci_upper"})
+                                  "mean_ci_lower": "ci_lower", "mean_ci_upper": "ci_upper"}).map(steady)
 
     def gradient_parts(self) -> tuple[np.ndarray, np.ndarray]:
         """b (linear coded coefficients) and B (symmetric second-order matrix): y = b0 + x'b + x'Bx."""
@@ -159,11 +166,11 @@ class RSMFit:
         xs = -0.5 * np.linalg.lstsq(B, b, rcond=None)[0]
         nat = {f.name: float(f.to_natural(v)) for f, v in zip(self.space.factors, xs, strict=True)}
         return Canonical(
-            stationary_coded={s: float(v) for s, v in zip(self.space.symbols, xs, strict=True)},
-            stationary_natural=nat,
-            predicted=float(self.predict_coded(xs)[0]),
-            eigenvalues=tuple(float(v) for v in lam[::-1]),
-            eigenvectors=tuple(tuple(float(v) for v in col) for col in vec[:, ::-1].T),
+            stationary_coded={s: steady(float(v)) for s, v in zip(self.space.symbols, xs, strict=True)},
+            stationary_natural={k: steady(v) for k, v in nat.items()},
+            predicted=steady(float(self.predict_coded(xs)[0])),
+            eigenvalues=tuple(steady(float(v)) for v in lam[::-1]),
+            eigenvectors=tuple(tuple(steady(float(v)) for v in col) for col in vec[:, ::-1].T),
             kind=kind,
             inside_region=bool(np.all(np.abs(xs) <= 1 + 1e-9)),
             distance_coded=float(np.linalg.norm(xs)),
@@ -213,9 +220,9 @@ class RSMFit:
     def equation(self, natural: bool = False, digits: int = 4) -> str:
         coefs = self.coefficients_natural if natural else self.coefficients_coded
         names = ([f.name for f in self.space.factors] if natural else list(self.letters))
-        parts = [f"{coefs['Intercept']:.{digits}f}"]
+        parts = [f"{steady(coefs['Intercept']):.{digits}f}"]
         for t, lab in zip(self.terms, self.labels, strict=True):
-            c = coefs[lab]
+            c = steady(coefs[lab])
             term = _label(t, names, sep="*")
             parts.append(f"{'-' if c < 0 else '+'} {abs(c):.{digits}f}*{term}")
         return f"{self.response} = " + " ".join(parts)
@@ -232,6 +239,7 @@ class RSMFit:
             "equation_natural": self.equation(True),
             "anova": anova_rows(self.anova),
             "fit": self.stats,
+            "warnings": list(self.warnings),
         }
         if self.order == "quadratic":
             c = self.canonical()
@@ -241,8 +249,10 @@ class RSMFit:
             d["eigenvalues"] = list(c.eigenvalues)
         return d
 
-    def summary(self) -> str:
-        s = self.stats
+    def summary(self, natural: bool = True, show_warnings: bool = True) -> str:
+        """The ANOVA page, the equations, the canonical analysis and the warnings. ``natural=False``
+        leaves out the natural-unit equation and point, for data given in coded units only."""
+        s = {k: steady(v) for k, v in self.stats.items()}
         lines = [f"Response surface for {self.response} ({self.order} model, coded factors "
                  + ", ".join(f"{L} = {f.name} [{f.low:g}, {f.high:g}]"
                              for L, f in zip(self.letters, self.space.factors, strict=True)) + ")",
@@ -250,14 +260,18 @@ class RSMFit:
                  f"Std. Dev. {s['std_dev']:.4g}   Mean {s['mean']:.4g}   C.V. % {s['cv_pct']:.2f}",
                  f"R² {s['r2']:.4f}   Adjusted R² {s['adj_r2']:.4f}   Predicted R² {s['pred_r2']:.4f}   "
                  f"Adeq Precision {s['adeq_precision']:.3f}   PRESS {s['press']:.4g}",
-                 "", "coded:   " + self.equation(False), "natural: " + self.equation(True)]
+                 "", "coded:   " + self.equation(False)]
+        if natural:
+            lines.append("natural: " + self.equation(True))
         if self.order == "quadratic":
             c = self.canonical()
+            point = c.stationary_natural if natural else c.stationary_coded
             lines += ["", f"stationary point ({c.kind}"
                       f"{', inside' if c.inside_region else ', OUTSIDE'} the design region): "
-                      + ", ".join(f"{k} = {v:.4g}" for k, v in c.stationary_natural.items())
-                      + f"; predicted {self.response} = {c.predicted:.4g}",
-                      "eigenvalues: " + ", ".join(f"{v:.4g}" for v in c.eigenvalues)]
+                      + ", ".join(f"{k} = {steady(v):.4g}" for k, v in point.items())
+                      + f"; predicted {self.response} = {steady(c.predicted):.4g}",
+                      "eigenvalues: " + ", ".join(f"{steady(v):.4g}" for v in c.eigenvalues)]
+        lines += [f"warning: {w}" for w in self.warnings] if show_warnings else []
         return "\n".join(lines)
 
 
@@ -275,13 +289,25 @@ def fit(df: pd.DataFrame, response: str, space: FactorSpace, order: str = "quadr
 
     ``space`` gives the factors (by name, in model order) and their ranges for coding.
     The data hold each factor in natural units under its name, or, with
-    ``coded=True``, in coded units under its name.
+    ``coded=True``, in coded units under its name (levels symmetric about 0, as
+    :func:`not_coded` checks).
     """
+    if not 0 < alpha < 1:
+        raise AnalysisError(f"alpha {alpha:g} is not a significance level: give a number between 0 and 1, e.g. 0.05")
     k = len(space.factors)
     letters = tuple(letters or string.ascii_uppercase[:k])
+    if response in space.names:
+        raise AnalysisError(f"the response {response!r} is also a factor; a column is one or the other")
+    if block and block in (response, *space.names):
+        raise AnalysisError(f"the block column {block!r} is also the response or a factor")
     for col in [response, *space.names, *([block] if block else [])]:
         if col not in df.columns:
             raise AnalysisError(f"column {col!r} is not in the data; the columns are {', '.join(map(str, df.columns))}")
+    if coded:
+        bad = not_coded(df, space.names)
+        if bad:
+            raise AnalysisError(f"the data are not in coded units: {bad}; fit them in natural units with the "
+                                "factors' ranges (coded=False)")
     data = df.dropna(subset=[response])
     if len(data) < len(df):
         raise AnalysisError(f"{len(df) - len(data)} run(s) have no value of {response!r}; "
@@ -292,6 +318,9 @@ def fit(df: pd.DataFrame, response: str, space: FactorSpace, order: str = "quadr
     y = data[response].astype(float).to_numpy()
     if not np.all(np.isfinite(y)):
         raise AnalysisError(f"response {response!r} has non-finite values")
+    if len(y) and np.ptp(y) <= 1e-12 * max(1.0, float(np.abs(y).max())):
+        raise AnalysisError(f"response {response!r} is {y[0]:g} in every run: there is nothing to model; "
+                            "check the column")
     terms = term_labels(k, order)
     labels = [_label(t, letters) for t in terms]
     Xc = _model_matrix(x, terms, labels)
@@ -354,9 +383,21 @@ def fit(df: pd.DataFrame, response: str, space: FactorSpace, order: str = "quadr
         "adeq_precision": float((yhat.max() - yhat.min()) / np.sqrt(p * mse / n)) if mse > 0 else np.inf,
         "press": press, "n": n, "p": p, "df_residual": df_e,
     }
+    warnings = []
+    if not np.isfinite(statsd["press"]):
+        warnings.append("a run has leverage 1 (the model passes through it): PRESS and the predicted R² cannot "
+                        "be computed; add runs")
+    elif statsd["pred_r2"] < 0:
+        warnings.append(f"predicted R² is {steady(statsd['pred_r2']):.2f}: the model of {response} predicts a "
+                        "new run worse than the mean of the runs does, so its optimum and contours are not to "
+                        "be trusted; fit a lower order, or add runs")
+    # The coefficients and fit statistics to ten significant digits: beyond that they are the noise of the
+    # linear algebra, which differs between machines and would flip a printed digit that sits on a rounding
+    # edge (the ANOVA table keeps every digit; format_anova rounds it the same way before printing).
     return RSMFit(response, space, letters, order, tuple(terms), tuple(labels), block,
-                  res.params.rename(None), res_n.params.rename(None), res.bse.rename(None), anova, statsd,
-                  res, res_n, n_bp, y, x)
+                  res.params.rename(None).map(steady), res_n.params.rename(None).map(steady),
+                  res.bse.rename(None).map(steady), anova, {k: steady(v) for k, v in statsd.items()},
+                  res, res_n, n_bp, y, x, tuple(warnings))
 
 
 def _row(ss, df, mse, df_e) -> dict:
@@ -364,6 +405,21 @@ def _row(ss, df, mse, df_e) -> dict:
     F = ms / mse if mse > 0 else np.inf
     return {"sum_sq": ss, "df": df, "mean_sq": ms, "F": F,
             "p": float(stats.f.sf(F, df, df_e)) if np.isfinite(F) else 0.0}
+
+
+def not_coded(df: pd.DataFrame, names: Sequence[str]) -> str:
+    """Why the columns ``names`` of ``df`` are not coded factor levels, or '' if they may be.
+
+    Coded levels are centred on 0: each column takes values on both sides of 0, its lowest
+    and highest level equally far from it (within 5 % of its span), none beyond 3 (a central
+    composite design's axial points stay below that).
+    """
+    for n_ in names:
+        v = df[n_].astype(float)
+        lo, hi = float(v.min()), float(v.max())
+        if not (lo < 0 < hi) or abs(lo + hi) > 0.05 * (hi - lo) or max(-lo, hi) > 3:
+            return f"column {n_!r} runs from {lo:g} to {hi:g}, not over levels symmetric about 0 such as -1, 0, 1"
+    return ""
 
 
 def space_from_ranges(names: Sequence[str], low: Sequence[float], high: Sequence[float]) -> FactorSpace:
