@@ -12,12 +12,16 @@ Overall D = (prod d_i^r_i)^(1 / sum r_i), r_i the importances (1 to 5 in Design-
 any positive number here). The paper's own index (its Eq. 8) is a min-max
 normalisation of each response over the design runs, a larger-is-better index, and is
 given by :func:`paper_index` so that its Table 8 column can be recomputed.
+
+The optimum records how far each model reaches over the region (``reach``) and warns
+when a goal is out of reach: no setting gives it d > 0 (then D = 0 everywhere and the
+point found is arbitrary), or a target lies beyond what its model can give.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -25,6 +29,7 @@ from scipy import optimize
 from scipy.stats import qmc
 
 from soilstudy.errors import AnalysisError
+from soilstudy.tables import steady
 
 KINDS = ("maximize", "minimize", "target")
 
@@ -128,16 +133,24 @@ class Optimum:
     D: float
     region: str
     n_starts: int
+    reach: dict[str, tuple[float, float]] = field(default_factory=dict)  # each model's lowest and highest value
+    unreachable: tuple[str, ...] = ()  # responses whose goal gives d = 0 everywhere in the region
+    warnings: tuple[str, ...] = ()
 
     def to_dict(self) -> dict:
         return {"optimum": self.natural, "optimum_coded": self.coded, "predictions": self.predictions,
-                "d": self.d, "desirability": self.D, "region": self.region, "n_starts": self.n_starts}
+                "d": self.d, "desirability": self.D, "region": self.region, "n_starts": self.n_starts,
+                "reach": {r: list(v) for r, v in self.reach.items()}, "unreachable": list(self.unreachable),
+                "warnings": list(self.warnings)}
 
-    def summary(self) -> str:
-        lines = [f"Optimum by desirability (region: {self.region}, {self.n_starts} starts): D = {self.D:.4f}"]
-        lines += [f"  {k} = {v:.5g}  (coded {self.coded[k2]:+.3f})"
+    def summary(self, show_warnings: bool = True) -> str:
+        lines = [f"Optimum by desirability (region: {self.region}, {self.n_starts} starts): "
+                 f"D = {steady(self.D):.4f}"]
+        lines += [f"  {k} = {steady(v):.5g}  (coded {steady(self.coded[k2]):+.3f})"
                   for (k, v), k2 in zip(self.natural.items(), self.coded, strict=True)]
-        lines += [f"  {r}: predicted {p:.5g}, d = {self.d[r]:.4f}" for r, p in self.predictions.items()]
+        lines += [f"  {r}: predicted {steady(p):.5g}, d = {steady(self.d[r]):.4f}"
+                  for r, p in self.predictions.items()]
+        lines += [f"  warning: {w}" for w in self.warnings] if show_warnings else []
         return "\n".join(lines)
 
 
@@ -178,17 +191,70 @@ def goal_set(models: Mapping[str, Callable[[np.ndarray], np.ndarray]], goals: Se
                       pd.DataFrame({r: m(x) if len(x) else [] for r, m in models.items()})], axis=1)
 
 
+def _extremes(model: Callable[[np.ndarray], np.ndarray], sample: np.ndarray, bounds, cons) -> tuple[float, float]:
+    """The lowest and highest value of ``model`` over the region: the sample's extremes, polished."""
+    y = np.asarray(model(sample), dtype=float)
+    out = []
+    for sign in (1.0, -1.0):
+        x0 = sample[int(np.argmin(sign * y))]
+        best = float(sign * model(x0[None, :])[0])
+        res = optimize.minimize(lambda x, s=sign: s * float(model(x[None, :])[0]), x0, method="SLSQP", bounds=bounds,
+                                constraints=cons)
+        inside = np.all(np.abs(res.x) <= bounds[0][1] + 1e-9) and all(c["fun"](res.x) >= -1e-9 for c in cons)
+        if res.success and inside:
+            best = min(best, float(sign * model(res.x[None, :])[0]))
+        out.append(sign * best)
+    return out[0], out[1]
+
+
+def _reach_warnings(goals: Sequence[Goal], reach: Mapping[str, tuple[float, float]], where: str
+                    ) -> tuple[list[str], list[str]]:
+    unreachable, warnings = [], []
+    for g in goals:
+        lo, hi = reach[g.response]
+        span = f"its model gives {steady(lo):.4g} to {steady(hi):.4g} over the {where}"
+        if (g.kind != "minimize" and hi <= g.low) or (g.kind != "maximize" and lo >= g.high):
+            unreachable.append(g.response)
+            side = f"not above the goal's low {g.low:g}" if hi <= g.low else f"not below the goal's high {g.high:g}"
+            warnings.append(f"the goal for {g.response} is out of reach: {span}, {side}, so its d is 0 "
+                            "everywhere and so is D; move the goal's limits")
+        elif g.kind == "target" and not lo <= g.target <= hi:
+            warnings.append(f"the target {g.target:g} of {g.response} is out of reach: {span}; the optimum comes "
+                            "only as near as it can")
+    return unreachable, warnings
+
+
+def _polish(D, x0: np.ndarray, v0: float, radius: float, region: str, tol: float) -> tuple[np.ndarray, float]:
+    """Nelder-Mead from ``x0`` (its coordinates within 1e-6 of a bound put on it) to tolerance ``tol``."""
+    x0 = np.where(np.abs(np.abs(x0) - radius) < 1e-6, np.sign(x0) * radius, x0)
+
+    def inside(x):
+        return region == "cube" or x @ x <= radius ** 2 * (1 + 1e-12)
+
+    res = optimize.minimize(lambda x: -float(D(x)[0]) if inside(x) else 1.0, x0, method="Nelder-Mead",
+                            bounds=[(-radius, radius)] * len(x0),
+                            options={"xatol": tol, "fatol": tol, "maxiter": 200 * len(x0) ** 2 * 10,
+                                     "maxfev": 400 * len(x0) ** 2 * 10})
+    x = np.clip(res.x, -radius, radius)
+    v = float(D(x)[0]) if inside(x) else 0.0
+    return (x, v) if v >= v0 else (x0, float(D(x0)[0]))
+
+
 def optimize_desirability(models: Mapping[str, Callable[[np.ndarray], np.ndarray]], goals: Sequence[Goal],
                           symbols: Sequence[str], to_natural: Callable[[np.ndarray], dict[str, float]],
                           region: str = "cube", radius: float | None = None, n_starts: int = 20,
-                          seed: int = 0) -> Optimum:
+                          seed: int = 0, tol: float | None = None) -> Optimum:
     """Maximise D over coded factor space.
 
     ``models`` map a response to a function of coded settings (n x k) returning
     predictions; ``region`` is 'cube' (every coded factor within [-radius, radius],
     default 1) or 'sphere' (coded distance from the centre at most ``radius``, default
     sqrt(2), the distance of a Box-Behnken design's edge points).
-    Multi-start: the best of a scrambled Sobol sample are polished by SLSQP.
+    Multi-start: the best of a scrambled Sobol sample are polished by SLSQP. With ``tol``
+    the best of them is polished further, to that tolerance, by Nelder-Mead, which copes
+    with the kinks of D at a target (SLSQP stops within about 1e-6 of them, at a point
+    that differs from machine to machine). The optimum carries each goal's model's range
+    over the region and warnings for goals out of reach.
     """
     k = len(symbols)
     for g in goals:
@@ -207,15 +273,24 @@ def optimize_desirability(models: Mapping[str, Callable[[np.ndarray], np.ndarray
     cons = [] if region == "cube" else [{"type": "ineq", "fun": lambda x: radius ** 2 - x @ x}]
     best_x, best_v = starts[0], float(D(starts[0])[0])
     for x0 in starts:
-        res = optimize.minimize(lambda x: -D(x)[0], x0, method="SLSQP", bounds=bounds, constraints=cons)
+        res = optimize.minimize(lambda x: -D(x)[0], x0, method="SLSQP", bounds=bounds, constraints=cons, tol=tol)
         x = np.clip(res.x, -radius, radius)
         if region == "sphere" and np.linalg.norm(x) > radius:
             x = x * radius / np.linalg.norm(x)
         v = float(D(x)[0])
         if v > best_v:
             best_x, best_v = x, v
+    if tol is not None and best_v > 0:
+        best_x, best_v = _polish(D, best_x, best_v, radius, region, tol)
     preds = {g.response: float(models[g.response](best_x[None, :])[0]) for g in goals}
+    where = region if region == "cube" else f"sphere r={radius:.3g}"
+    reach = {g.response: _extremes(models[g.response], rng_pts, bounds, cons) for g in goals}
+    unreachable, warnings = _reach_warnings(goals, reach,
+                                            "cube" if region == "cube" else f"sphere of radius {radius:.3g}")
+    if best_v == 0 and not unreachable:
+        warnings.append("no setting in the region meets every goal at once: D = 0 wherever the search went, so the "
+                        "point found is arbitrary; widen the goals' limits")
     return Optimum(coded=dict(zip(symbols, map(float, best_x), strict=True)), natural=to_natural(best_x),
                    predictions=preds, d={g.response: float(g.d(preds[g.response])) for g in goals},
-                   D=best_v, region=region if region == "cube" else f"sphere r={radius:.3g}",
-                   n_starts=n_starts)
+                   D=best_v, region=where, n_starts=n_starts, reach=reach, unreachable=tuple(unreachable),
+                   warnings=tuple(warnings))
