@@ -18,7 +18,7 @@ from soilstudy import desirability, rsm, screening
 from soilstudy.doe import FactorSpace, load_factor_space
 from soilstudy.measured import DEFAULT_DIR as MEASURED_DIR
 from soilstudy.measured import targets
-from soilstudy.tables import Column, read_table
+from soilstudy.tables import Column, read_table, steady
 
 PAPER_DIR = Path(__file__).resolve().parent.parent / "data" / "paper"
 RESPONSES = ("repose_angle_deg", "friction_angle_deg", "cohesion_kPa")
@@ -295,11 +295,11 @@ def _check_table9(a: PaperAnalysis) -> list[AuditItem]:
     pub = a.tables["anova_index"]
     raw = a.tables["anova_index_raw"]
     f = a.bbd_fits["evaluation_index"]
-    ours = f.anova
+    ours = f.anova.map(steady)  # printed below: the digits of every machine
     items = []
     # natural-unit partial SS, for comparison with the printed main effects
     res_n = f.natural_result
-    nat_ss = {lab: float(res_n.tvalues[lab] ** 2 * res_n.scale) for lab in f.labels}
+    nat_ss = {lab: steady(float(res_n.tvalues[lab] ** 2 * res_n.scale)) for lab in f.labels}
     bad = []
     for src in ("A", "B", "C"):
         bad.append(f"{src}: printed {pub.loc[src, 'sum_sq']:.3f} (F {pub.loc[src, 'F']:.3f}), coded Type III "
@@ -332,7 +332,7 @@ def _check_optimum(a: PaperAnalysis) -> list[AuditItem]:
     can = f.canonical()
     opt_pub = {"restitution_soil": pub["optimum_A"], "friction_soil": pub["optimum_B"],
                "rolling_soil": pub["optimum_C"]}
-    y_pub = float(f.predict(opt_pub)[0])
+    y_pub = steady(float(f.predict(opt_pub)[0]))
     items = [AuditItem(
         "optimum", "Optimum of the paper's own model",
         f"A {pub['optimum_A']}, B {pub['optimum_B']}, C {pub['optimum_C']}, Y = {pub['optimum_index']:g}",
@@ -400,8 +400,9 @@ def _check_desirability_method(a: PaperAnalysis) -> list[AuditItem]:
         return {f.name: float(f.to_natural(v)) for f, v in zip(sp.factors, x, strict=True)}
 
     opt = desirability.optimize_desirability({r: fits[r].predict_coded for r in RESPONSES}, goals,
-                                             sp.symbols, to_nat)
-    a.extra["target_optimum"] = opt.to_dict()
+                                             sp.symbols, to_nat, tol=1e-12)
+    a.extra["target_optimum"] = {k: ({kk: steady(vv) for kk, vv in v.items()} if isinstance(v, dict) else steady(v))
+                                 for k, v in opt.to_dict().items()}
     pred_pub = a.extra["predictions_at_published_optimum"]
     edge = ", ".join(f"{k} at its {'high' if v > 0 else 'low'} level"
                      for k, v in zip(sp.names, opt.coded.values(), strict=True) if abs(v) > 0.99)
