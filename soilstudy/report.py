@@ -239,9 +239,31 @@ def study_report(res) -> Path:
           + ", ".join(f"{k} = {v:g}" for k, v in cfg.fixed.items() if k not in res.significant) + ".", ""]
     if "path" in res.tables:
         L += _path_and_surface(res, out, fig, tg)
+    L += shear_bias_lines(res)
     L += _warnings_block(res)
     L += _accounting_block(res)
     return _write_study(res, out, L)
+
+
+def shear_bias_lines(res) -> list[str]:
+    """The split ring against the periodic cell: each design point's friction angle and cohesion in both."""
+    sb = getattr(res, "shear_bias", None)
+    if not sb:
+        return []
+    L = ["## 8. The split ring against the periodic cell", "",
+         f"Both shear tests on the same contact parameters, seeds {', '.join(str(s) for s in sb['seeds'])} in each "
+         "(the specimens differ between the tests): the difference periodic - ring with its 95 % confidence "
+         "interval (Welch's t). The lab's apparatus is a split ring, but about 160 of the soil's median grains "
+         "across; the simulated ring is about 12 of its coarse grains across, so that its rings and gap shape "
+         "the shear zone. The periodic cell has no boundary: it measures the soil, as the lab's wide ring does, "
+         "in simple shear rather than on a plane forced by a gap.", "",
+         "| point | response | ring mean ± sd (n) | periodic mean ± sd (n) | periodic - ring (95 % CI) | p |",
+         "|---|---|---|---|---|---|"]
+    for _, r in sb["comparison"].iterrows():
+        L.append(f"| {r['point']} | {r['response']} | {r['ring_mean']:.2f} ± {r['ring_sd']:.2f} ({r['ring_n']}) | "
+                 f"{r['periodic_mean']:.2f} ± {r['periodic_sd']:.2f} ({r['periodic_n']}) | {r['difference']:+.2f} "
+                 f"({r['ci_low']:+.2f} to {r['ci_high']:+.2f}) | {r['p']:.3g} |")
+    return L + ["", "Every run: `shear_bias.csv`; the comparison: `shear_bias_comparison.csv`.", ""]
 
 
 def _accounting_block(res) -> list[str]:
@@ -1003,6 +1025,9 @@ def _write_study(res, out: Path, L: list[str]) -> Path:
         "weak_models": res.weak,  # goals whose model predicts no better than the mean
         "paper_index_optimum": res.paper_optimum.natural if res.paper_optimum else None,
         "confirmation": res.confirmation, "ridge": res.ridge, "extension": summary_extension(res.extension),
+        "shear_test": cfg.shear_test,
+        "shear_bias": {"seeds": res.shear_bias["seeds"], "comparison": res.shear_bias["comparison"].to_dict("records")}
+        if res.shear_bias else None,
         "missing": res.missing, "notes": res.notes, "timings_s": res.timings, "runs": res.runner_stats,
     }
     from soilstudy.jsonio import jsonable

@@ -37,6 +37,7 @@ from soilstudy import (
     rsm,
     runstore,
     screening,
+    shear_bias,
     simulate,
 )
 from soilstudy.errors import ConfigError, SoilstudyError
@@ -63,8 +64,9 @@ SECTIONS = {
     "confirmation": {"seeds", "ridge"},
     "overrides": {"repose", "shear", "simple-shear", "ridge"},  # optional: parameter overrides per test
     "extension": None,  # optional: the bonded soil (soilstudy.extension), checked there
+    "shear_bias": None,  # optional: the split ring against the periodic cell (soilstudy.shear_bias)
 }
-OPTIONAL = {"overrides", "extension"}
+OPTIONAL = {"overrides", "extension", "shear_bias"}
 STAGES = ("screening", "path", "surface", "confirmation", "ridge", "extension")
 # the virtual shear tests a study can calibrate on: the paper's split ring, or the soil alone in a
 # periodic cell (yade_scripts/simple_shear.py)
@@ -97,6 +99,7 @@ class StudyConfig:
     stop_after: str = "extension"
     targets: dict = field(default_factory=dict)
     shear_test: str = "shear"
+    shear_bias: shear_bias.BiasConfig | None = None
 
 
 def _need(table, key, where, kind=(int, float)):
@@ -211,6 +214,8 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
         raise ConfigError(f"{path}: [path] step must lie in (0, 2] coded units")
     if "extension" in raw:
         cfg.extension = extension.parse(raw["extension"], str(path))
+    if "shear_bias" in raw:
+        cfg.shear_bias = shear_bias.parse(raw["shear_bias"], str(path))
     cfg.shear_test = st.get("shear_test", "shear")
     if cfg.shear_test not in SHEAR_TESTS:
         raise ConfigError(f"{path}: [study] shear_test = {cfg.shear_test!r} is not one of {', '.join(SHEAR_TESTS)}")
@@ -436,6 +441,11 @@ class Runner:
         tests = ("repose", self.cfg.shear_test) if tests is None else tests
         return [self.doc(t, p.contact, p.seed, p.extra) for p in points for t in tests]
 
+    def results(self, stage: str, docs: list[dict]) -> list[simulate.SimResult]:
+        """The runs of ``docs`` (stored or executed), counted under ``stage``, in order."""
+        self.progress.start(stage, len(docs))
+        return self._execute(docs, stage)
+
     def collect(self, doc: dict, stage: str, label: str) -> simulate.SimResult:
         """The one run of ``doc`` (started ahead or not) as the whole of ``stage``, its warnings noted."""
         self.progress.start(stage, 1)
@@ -531,6 +541,7 @@ class StudyResult:
     confirmation: dict = field(default_factory=dict)
     ridge: dict = field(default_factory=dict)
     extension: dict = field(default_factory=dict)
+    shear_bias: dict = field(default_factory=dict)
     missing: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
@@ -770,6 +781,18 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     if bdoc is not None:
         stage(extension.RIDGE_STAGE)
         extension.run_ridge(res.extension, bdoc, runner, ridge_data["remaining_height"], hdoc)
+    # 7. the split ring against the periodic cell on the same contact parameters (its seeds drawn last, so
+    # that adding the stage to a study changes none of its other runs)
+    if cfg.shear_bias is not None:
+        stage("shear bias")
+        lean = shear_bias.leaning_factor(res.fits["friction_angle_deg"])
+        name = {f.symbol: f.name for f in sspace2.factors}
+        settings = [(label.replace(lean, name[lean]), _contact(cfg, to_nat([coded[sym] for sym in sspace2.symbols])))
+                    for label, coded in shear_bias.design(res.optimum.coded, lean, cfg.shear_bias.points)]
+        res.shear_bias = shear_bias.run(cfg.shear_bias, runner, settings,
+                                        [next_seed() for _ in range(cfg.shear_bias.seeds)], Point)
+        res.tables["shear_bias"] = res.shear_bias["runs"]
+        res.tables["shear_bias_comparison"] = res.shear_bias["comparison"]
     for rec in (res.ridge, res.extension.get("ridge", {}), res.extension.get(extension.REFERENCE_RIDGE, {})):
         if rec.get("run_dir"):  # the folder can move
             rec["run_dir"] = os.path.relpath(rec["run_dir"], folder)
