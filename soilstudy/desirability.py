@@ -191,19 +191,20 @@ def goal_set(models: Mapping[str, Callable[[np.ndarray], np.ndarray]], goals: Se
                       pd.DataFrame({r: m(x) if len(x) else [] for r, m in models.items()})], axis=1)
 
 
-def _extremes(model: Callable[[np.ndarray], np.ndarray], sample: np.ndarray, bounds, cons) -> tuple[float, float]:
-    """The lowest and highest value of ``model`` over the region: the sample's extremes, polished."""
+def _extremes(model: Callable[[np.ndarray], np.ndarray], sample: np.ndarray, region: str, radius: float,
+              bounds, cons) -> tuple[float, float]:
+    """The lowest and highest value of ``model`` over the region: the sample's extremes, polished by
+    SLSQP (its end point brought back into the region, which SLSQP may leave by a hair)."""
     y = np.asarray(model(sample), dtype=float)
     out = []
     for sign in (1.0, -1.0):
         x0 = sample[int(np.argmin(sign * y))]
-        best = float(sign * model(x0[None, :])[0])
-        res = optimize.minimize(lambda x, s=sign: s * float(model(x[None, :])[0]), x0, method="SLSQP", bounds=bounds,
-                                constraints=cons)
-        inside = np.all(np.abs(res.x) <= bounds[0][1] + 1e-9) and all(c["fun"](res.x) >= -1e-9 for c in cons)
-        if res.success and inside:
-            best = min(best, float(sign * model(res.x[None, :])[0]))
-        out.append(sign * best)
+        res = optimize.minimize(lambda x, s=sign: s * float(model(x[None, :])[0]), x0, method="SLSQP",
+                                bounds=bounds, constraints=cons)
+        x = np.clip(res.x, -radius, radius)
+        if region == "sphere" and np.linalg.norm(x) > radius:
+            x = x * radius / np.linalg.norm(x)
+        out.append(sign * min(float((sign * y).min()), float(sign * model(x[None, :])[0])))
     return out[0], out[1]
 
 
@@ -284,7 +285,7 @@ def optimize_desirability(models: Mapping[str, Callable[[np.ndarray], np.ndarray
         best_x, best_v = _polish(D, best_x, best_v, radius, region, tol)
     preds = {g.response: float(models[g.response](best_x[None, :])[0]) for g in goals}
     where = region if region == "cube" else f"sphere r={radius:.3g}"
-    reach = {g.response: _extremes(models[g.response], rng_pts, bounds, cons) for g in goals}
+    reach = {g.response: _extremes(models[g.response], rng_pts, region, radius, bounds, cons) for g in goals}
     unreachable, warnings = _reach_warnings(goals, reach,
                                             "cube" if region == "cube" else f"sphere of radius {radius:.3g}")
     if best_v == 0 and not unreachable:
