@@ -72,3 +72,39 @@ def test_the_goal_set_pins_the_factors_the_goals_see_and_leaves_the_others_open(
     assert np.allclose(gs["a"], 2 * gs["A_coded"]) and np.allclose(gs["y3"], 5 + gs["C_coded"])  # every model's prediction
     assert len(ds.goal_set(models, goals + [ds.Goal("y3", "target", 4, 8, target=7.9)], ["A", "B", "C"],
                            lambda x: {"a": x[0], "b": x[1], "c": x[2]})) == 0  # y3 <= 6 in the cube: none
+
+
+def _linear():
+    # y1 = 10 + 3 x1 spans 7 to 13 over the cube
+    return {"y1": lambda x: 10 + 3 * x[:, 0]}
+
+
+def test_the_reach_of_each_model_over_the_region():
+    opt = ds.optimize_desirability(_linear(), [ds.Goal("y1", "maximize", 7, 13)], ["x1", "x2"],
+                                   lambda x: {"x1": x[0], "x2": x[1]})
+    assert opt.reach["y1"] == pytest.approx((7, 13), abs=1e-6)
+    assert opt.warnings == () and opt.unreachable == ()
+    opt = ds.optimize_desirability(_linear(), [ds.Goal("y1", "maximize", 7, 13)], ["x1", "x2"],
+                                   lambda x: {"x1": x[0], "x2": x[1]}, region="sphere", radius=0.5)
+    assert opt.reach["y1"] == pytest.approx((8.5, 11.5), abs=1e-5)  # SLSQP's tolerance
+
+
+@pytest.mark.parametrize("goal,unreachable,phrase", [
+    (ds.Goal("y1", "maximize", 14, 20), True, "out of reach"),
+    (ds.Goal("y1", "minimize", 1, 6.5), True, "out of reach"),
+    (ds.Goal("y1", "target", 12, 20, target=15), False, "target 15"),
+])
+def test_a_goal_out_of_reach_is_named(goal, unreachable, phrase):
+    opt = ds.optimize_desirability(_linear(), [goal], ["x1", "x2"], lambda x: {"x1": x[0], "x2": x[1]})
+    assert (opt.unreachable == ("y1",)) is unreachable
+    assert (opt.D == 0) is unreachable
+    assert len(opt.warnings) == 1 and phrase in opt.warnings[0]
+    if not unreachable:  # the target lies beyond 13: the optimum is the edge x1 = 1
+        assert opt.coded["x1"] == pytest.approx(1, abs=1e-6)
+
+
+def test_the_polish_reaches_a_target_to_its_tolerance():
+    # D has a kink at the target: y1 = 11.5 at x1 = 0.5
+    goals = [ds.Goal("y1", "target", 7, 13, 11.5)]
+    opt = ds.optimize_desirability(_linear(), goals, ["x1", "x2"], lambda x: {"x1": x[0], "x2": x[1]}, tol=1e-12)
+    assert opt.coded["x1"] == pytest.approx(0.5, abs=1e-9)

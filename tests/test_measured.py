@@ -108,3 +108,11 @@ def test_bad_particle_sizes(tmp_path, root, edit, msg):
     with pytest.raises(DataError, match=msg):
         measured.load_soil(d)
 
+
+
+def test_a_shear_reading_beyond_any_soil_names_its_line(tmp_path):
+    p = tmp_path / "shear.csv"
+    p.write_text("# readings\nnormal_stress_kPa,ring_coefficient,dial_reading\n100,1.8,48\n200,1.8,7e300\n"
+                 "300,1.8,107\n")
+    with pytest.raises(DataError, match=r"line 4, the shear stress k R = .* is beyond any soil"):
+        measured.load_direct_shear(p)

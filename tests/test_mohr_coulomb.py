@@ -85,3 +85,53 @@ def test_cohesionless_ci_covers_zero():
 def test_bad_input(sigma, tau, msg):
     with pytest.raises(AnalysisError, match=msg):
         mohr_coulomb.fit(sigma, tau)
+
+
+def test_clean_data_give_no_warning():
+    rng = np.random.default_rng(3)
+    s = np.repeat([100.0, 200, 300, 400], 3)
+    assert mohr_coulomb.fit(s, 20 + s * np.tan(np.radians(30)) + rng.normal(0, 2, s.size)).warnings == ()
+
+
+@pytest.mark.parametrize("tau,phrase", [
+    ([170, 140, 110, 80], "below 0"),  # falling: phi = atan(-0.3)
+    ([300, 600, 900, 1200], "above the 60"),  # tan(phi) = 3: phi = 71.6 deg
+    ([0.085, 0.138, 0.192, 0.245], "Pa or MPa"),  # shear stresses in MPa beside normal stresses in kPa
+])
+def test_suspicious_envelopes_are_fitted_with_a_warning(tau, phrase):
+    f = mohr_coulomb.fit([100, 200, 300, 400], tau)
+    assert len(f.warnings) == 1 and phrase in f.warnings[0]
+    assert f"warning: {f.warnings[0]}" in f.summary()
+    assert "warning" not in f.summary(show_warnings=False)
+
+
+def test_a_cohesion_below_zero_with_all_its_interval_is_named():
+    # tau = -40 + 0.6 sigma with a little scatter: c is -40 kPa, well outside its interval's reach of 0
+    s = np.repeat([100.0, 200, 300, 400], 3)
+    f = mohr_coulomb.fit(s, -40 + 0.6 * s + np.tile([-1.0, 0, 1], 4))
+    assert f.cohesion_ci95[1] < 0
+    assert any("cohesion" in w and "below zero" in w for w in f.warnings)
+
+
+def test_the_outlier_is_named_by_its_point_name():
+    s = np.repeat([100.0, 200, 300, 400], 3)
+    tau = 30 + 0.5 * s + np.tile([-1.0, 0.5, 0.5], 4)
+    tau[4] += 40
+    f = mohr_coulomb.fit(s, tau, point_names=[f"test {i + 1}" for i in range(12)])
+    assert [w for w in f.warnings if "outlier" in w] == [w for w in f.warnings if "test 5:" in w]
+    assert len(f.warnings) == 1
+
+
+@pytest.mark.parametrize("sigma,tau,msg", [
+    ([100, 200, 300], [50, 1e300, 120], "beyond any soil"),
+    ([100, 200, 2e6], [50, 90, 120], "beyond any soil"),
+])
+def test_stresses_beyond_any_soil_are_refused(sigma, tau, msg):
+    with pytest.raises(AnalysisError, match=msg):
+        mohr_coulomb.fit(sigma, tau)
+
+
+@pytest.mark.parametrize("alpha", [0, 1, 5, -0.1])
+def test_alpha_must_be_a_significance_level(alpha):
+    with pytest.raises(AnalysisError, match="between 0 and 1"):
+        mohr_coulomb.fit([100, 200, 300], [80, 130, 185], alpha=alpha)

@@ -153,3 +153,32 @@ def test_weak_models_are_those_that_predict_no_better_than_the_mean():
     fits = {r: rsm.fit(df, r, space) for r in ("effect", "noise")}
     assert fits["noise"].anova.loc["Model", "p"] > 0.05 and fits["effect"].anova.loc["Model", "p"] < 1e-4
     assert rsm.weak_models(fits, ["effect", "noise", "absent"]) == ["noise"]
+
+
+def test_a_constant_response_is_refused():
+    df = _ccd().assign(y=5.0)
+    with pytest.raises(AnalysisError, match="every run"):
+        rsm.fit(df, "y", rsm.space_from_ranges(["time", "temp"], [80, 170], [90, 180]))
+
+
+def test_natural_units_passed_as_coded_are_refused():
+    space = rsm.space_from_ranges(["time", "temp"], [-1, -1], [1, 1])
+    with pytest.raises(AnalysisError, match="not in coded units"):
+        rsm.fit(_ccd(), "y", space, coded=True)  # time runs from 77.9 to 92.1
+    coded = _ccd().drop(columns=["time", "temp"]).rename(columns={"x1": "time", "x2": "temp"})
+    assert rsm.fit(coded, "y", space, coded=True).warnings == ()  # Montgomery's CCD: axial points at 1.414
+
+
+def test_a_model_that_predicts_worse_than_the_mean_comes_with_a_warning():
+    # y is noise around a constant: a quadratic in two factors through 13 runs often predicts a left-out
+    # run worse than the mean of the others (a negative predicted R²), and then only it warns
+    space = rsm.space_from_ranges(["time", "temp"], [80, 170], [90, 180])
+    rng = np.random.default_rng(5)
+    fits = [rsm.fit(_ccd().assign(y=10 + rng.normal(0, 1, len(CCD))), "y", space) for _ in range(20)]
+    weak = [f for f in fits if f.stats["pred_r2"] < 0]
+    assert 3 <= len(weak) < 20
+    assert [len(f.warnings) for f in fits] == [int(f.stats["pred_r2"] < 0) for f in fits]
+    for f in weak:
+        assert f"predicted R² is {f.stats['pred_r2']:.2f}" in f.warnings[0]
+        assert f.warnings[0] in f.summary() and f.warnings[0] not in f.summary(show_warnings=False)
+    assert rsm.fit(_ccd(), "y", space).warnings == ()

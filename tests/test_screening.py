@@ -102,3 +102,30 @@ def test_factor_at_one_level_is_refused_by_name():
     df = _filtration().iloc[::2]  # the runs with A at -1 only (A varies fastest)
     with pytest.raises(AnalysisError, match="A take one level only"):
         screening.screen(df, "y", ["A", "B", "C"], require_orthogonal=False)
+
+
+@pytest.mark.parametrize("factors,dummies,msg", [
+    (["A", "A", "B"], [], "listed twice"),
+    (["A", "B"], ["C", "C"], "listed twice"),
+    (["A", "y"], [], "also listed"),
+    (["A", "B"], ["y"], "also listed"),
+])
+def test_a_column_named_twice_is_refused(factors, dummies, msg):
+    df = _filtration()
+    with pytest.raises(AnalysisError, match=msg):
+        screening.screen(df, "y", factors, dummies)
+
+
+def test_a_constant_response_is_refused():
+    with pytest.raises(AnalysisError, match="every run"):
+        screening.screen(_filtration().assign(y=3.0), "y", ["A", "B"])
+
+
+def test_the_effects_of_an_orthogonal_design_are_exact():
+    # y = 1 + x_A / 8 + x_B / 1024: sums of powers of two, exact in binary, so b and SS are too
+    df = _filtration()
+    df["y"] = 1 + df["A"] / 8 + df["B"] / 1024
+    res = screening.screen(df, "y", ["A", "B", "C"])
+    assert res.effects.loc["A", "coefficient"] == 0.125 and res.effects.loc["B", "coefficient"] == 1 / 1024
+    assert res.effects.loc["C", "coefficient"] == 0.0
+    assert res.anova.loc["A", "sum_sq"] == 16 * 0.125 ** 2
