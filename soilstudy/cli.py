@@ -349,6 +349,11 @@ def cmd_simulate(args) -> int:
     else:
         print(f"{args.test} ({args.fidelity}, seed {args.seed}): {res.status}"
               + (f" - {res.reason}" if res.reason else ""))
+        for w in res.warnings:  # a load that missed its peak, first: its stress is not a peak
+            if "no peak" in w:
+                print(f"  NOTE: {w}")
+        for line in _envelope_lines(res.metrics):
+            print(line)
         for k, v in res.metrics.items():
             if isinstance(v, float | int):
                 print(f"  {k:<34} {v:.6g}")
@@ -361,6 +366,56 @@ def cmd_simulate(args) -> int:
         print(f"  steps {res.steps}, simulated {res.sim_time_s:.3f} s, wall {res.wall_time_s:.1f} s; run folder "
               f"{res.run_dir}")
     return 0 if res.ok else 1
+
+
+def _envelope_lines(metrics: dict) -> list[str]:
+    """The Mohr-Coulomb envelopes of a shear run's loads: the peak's, and the critical state's where recorded."""
+    from soilstudy import mohr_coulomb
+
+    out = []
+    sig = metrics.get("normal_stress_kPa")
+    for key, what in (("peak_shear_stress_kPa", "peak"), ("critical_shear_stress_kPa", "critical state")):
+        if not sig or key not in metrics:
+            continue
+        try:
+            fit = mohr_coulomb.fit(sig, metrics[key])
+        except SoilstudyError as exc:
+            out.append(f"  Mohr-Coulomb ({what}): none ({exc})")
+            continue
+        out.append(f"  Mohr-Coulomb ({what}): friction angle {fit.friction_angle_deg:.2f} deg, cohesion "
+                   f"{fit.cohesion_kPa:.2f} kPa, R^2 {fit.r2:.4f} over {len(sig)} loads")
+    return out
+
+
+def cmd_material(args) -> int:
+    from soilstudy import material, study
+
+    folder = Path(args.folder)
+    if args.write:
+        if not (folder / "summary.json").exists():
+            raise SoilstudyError(f"{folder}: no summary.json; give a finished study's folder (results/<study>)")
+        cfg = study.load_config(args.config)
+        res = type("Finished", (), {"folder": folder, "cfg": cfg})()
+        study.write_material_card(res)
+        print(f"material card: {folder / 'material.json'}", file=sys.stderr)
+    card = material.load(folder)
+    if args.yade:
+        print(material.yade_snippet(card, args.test), end="")
+    elif args.json:
+        print(json.dumps(card, indent=2))
+    else:
+        ss = card["pairs"]["soil-soil"]
+        print(f"material of study {card['study']!r} ({card['fidelity']}): soil-soil friction {ss['friction']:.4g}, "
+              f"rolling {ss['rolling_friction']:.4g}, restitution {ss['restitution']:g}, JKR surface energy "
+              f"{ss['surface_energy_JKR_J_m2']:.4g} J/m2" + (f"; bonds {card['bonds']['strength_Pa']:.4g} Pa"
+                                                             if card.get("bonds") else ""))
+        for k in card["checks"]:
+            err = "-" if k["error_pct"] is None else f"{k['error_pct']:+.1f} %"
+            print(f"  {k['check']:<24} {k['model']:<14} lab {k['lab']:.4g}, simulated {k['simulated_mean']:.4g} "
+                  f"({k['seeds']} seed{'s' * (k['seeds'] != 1)}): {err}")
+        for d in card["not_one_material"]:
+            print(f"  not one material: {d}")
+    return 0
 
 
 def cmd_batch_table(args) -> int:
@@ -531,6 +586,15 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("folder", help="study folder (holding runs/)")
     sp.add_argument("--since", required=True, metavar="REV", help="git revision the runs were keyed under")
     sp.add_argument("--dry-run", action="store_true", help="say what would be renamed, rename nothing")
+
+    sp = add("material", cmd_material, "The calibrated soil of a finished study: its card, or a YADE snippet of it")
+    sp.add_argument("folder", help="a finished study's folder, results/<study>")
+    sp.add_argument("--yade", action="store_true", help="print Python lines that create its materials and law in YADE")
+    sp.add_argument("--test", choices=TESTS, default="shear",
+                    help="whose modulus, grains and engine constants the snippet takes (default shear)")
+    sp.add_argument("--write", action="store_true", help="write the folder's material.json first (needs YADE)")
+    sp.add_argument("--config", default=str(Path(__file__).resolve().parent.parent / "study.toml"),
+                    help="the config the study ran with (for --write; default study.toml)")
 
     sp = add("paper", cmd_paper, "Reproduce and audit the paper from its own tables")
     sp.add_argument("--paper-dir", default=str(ROOT / "data" / "paper"), metavar="DIR",

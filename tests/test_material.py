@@ -116,3 +116,30 @@ def test_a_scene_built_from_the_snippet_is_the_soil_the_study_simulated(tmp_path
     # and a card that lost its damping ratios would not be the same soil: the check can fail
     (tmp_path / "bad.py").write_text(material.yade_snippet(c, "shear").replace("betan=pairs(", "betan=pairs(0.5 * "))
     assert _impacts(tmp_path, "snippet", tmp_path / "bad.py")["soil-soil"] > 1.1 * ours["soil-soil"]
+
+
+@needs_study
+def test_the_command_line_prints_the_card_and_its_snippet_and_refuses_a_folder_without_one(tmp_path, capsys):
+    from soilstudy import cli
+
+    assert cli.main(["material", str(STANDARD)]) == 0
+    out = capsys.readouterr().out
+    assert "cohesion_kPa" in out and "-86.0 %" in out and "not one material: the shear modulus differs" in out
+    assert cli.main(["material", str(STANDARD), "--yade", "--test", "repose"]) == 0
+    snippet = capsys.readouterr().out
+    assert snippet.startswith("# soilstudy material card") and "young=2700000.0" in snippet  # G 1e6 Pa, nu 0.35
+    assert cli.main(["material", str(tmp_path)]) == 2
+    assert "material.json not found" in capsys.readouterr().err
+
+
+def test_a_shear_run_prints_its_envelopes_and_says_when_it_has_none():
+    from soilstudy import cli
+
+    m = {"normal_stress_kPa": [100, 200, 300], "peak_shear_stress_kPa": [60.0, 110.0, 160.0],
+         "critical_shear_stress_kPa": [50.0, 100.0, 150.0]}
+    lines = cli._envelope_lines(m)
+    assert "friction angle 26.57 deg, cohesion 10.00 kPa" in lines[0]  # atan(0.5), 60 - 50
+    assert "critical state" in lines[1] and "cohesion 0.00 kPa" in lines[1]
+    two = cli._envelope_lines({"normal_stress_kPa": [100, 200], "peak_shear_stress_kPa": [60.0, 110.0]})
+    assert len(two) == 1 and "none" in two[0]
+    assert cli._envelope_lines({"repose_angle_deg": 30.0}) == []
