@@ -213,7 +213,7 @@ def fit(normal_stress_kPa, shear_stress_kPa, alpha: float = 0.05,
             warnings.append(f"the test at {_name(point_names, i, sigma, tau)} has an externally studentised "
                             f"residual of {t_ext[i]:+.1f} (beyond +/-{OUTLIER_T:g}): an outlier that pulls the "
                             f"envelope; check it, and fit without it to compare")
-    if ci[0, 1] < 0:
+    if ci[0, 1] < 0 and c < -1e-9 * float(np.abs(tau).max()):
         warnings.append(f"the cohesion is {c:.2f} kPa, below zero with all its 95 % interval "
                         f"({ci[0, 0]:.2f} to {ci[0, 1]:.2f}): a soil has none below zero; look for an outlier, "
                         "a curved envelope or a wrong reading")

@@ -390,7 +390,7 @@ def fit(df: pd.DataFrame, response: str, space: FactorSpace, order: str = "quadr
     elif statsd["pred_r2"] < 0:
         warnings.append(f"predicted R² is {steady(statsd['pred_r2']):.2f}: the model of {response} predicts a "
                         "new run worse than the mean of the runs does, so its optimum and contours are not to "
-                        "be trusted; fit a lower order, or add runs")
+                        "be trusted (a model of another order, or more runs, may predict better)")
     # The coefficients and fit statistics to ten significant digits: beyond that they are the noise of the
     # linear algebra, which differs between machines and would flip a printed digit that sits on a rounding
     # edge (the ANOVA table keeps every digit; format_anova rounds it the same way before printing).
