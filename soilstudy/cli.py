@@ -384,6 +384,7 @@ def _envelope_lines(metrics: dict) -> list[str]:
             continue
         out.append(f"  Mohr-Coulomb ({what}): friction angle {fit.friction_angle_deg:.2f} deg, cohesion "
                    f"{fit.cohesion_kPa:.2f} kPa, R^2 {fit.r2:.4f} over {len(sig)} loads")
+        out += [f"  warning: Mohr-Coulomb ({what}): {w}" for w in fit.warnings]
     return out
 
 
