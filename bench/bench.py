@@ -14,7 +14,8 @@ study again in a copy of the folder where every simulation is reused.
 With ``--set KEY=VALUE`` every run gets that parameter where its test has it (the study's
 optimum, a bond strength), and ``--sizes N1,N2`` runs the periodic simple-shear test at
 each number of grains (the cost and scatter of its cell size). A run whose folder already
-holds the result of the same document is read, not run again: a long bench resumes.
+holds the result of the same document under the same scripts (its ``key.txt``) is read, not run
+again: a long bench resumes.
 
 Usage: python bench/bench.py [--levels smoke,standard] [--seeds 5] [--tests repose,shear,ridge]
                              [--modulus 10 --modulus-seeds 3] [--study results/smoke]
@@ -135,10 +136,15 @@ def run_jobs(keys, out, sets=None):
         doc = simulate.build_params(test, level, seed, overrides=over)
         tag = (f"-G{g:.3g}" if g is not None else "") + (f"-n{n}" if n is not None else "")
         run_dir = out / "runs" / f"{test}-{level}{tag}-{seed}"
-        done = simulate.load_result(run_dir) if (run_dir / "result.json").exists() else None
-        if done is not None and done.ok and json.loads((run_dir / "params.json").read_text()) == doc:
-            return done
-        return simulate.run(test, doc, timeout=7200, run_dir=run_dir)
+        key = simulate.params_hash(doc)  # the document and the version of the scripts it runs
+        stamp = run_dir / "key.txt"
+        if (run_dir / "result.json").exists() and stamp.exists() and stamp.read_text().strip() == key:
+            done = simulate.load_result(run_dir)
+            if done.ok:
+                return done
+        res = simulate.run(test, doc, timeout=7200, run_dir=run_dir)
+        stamp.write_text(key + "\n")
+        return res
 
     # a job asked for twice (the modulus baseline) runs once; the dearest start first, so
     # that the two workers finish together

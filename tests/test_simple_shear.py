@@ -49,6 +49,7 @@ def test_bad_simple_shear_documents_fail_before_yade(tmp_path, edit, msg):
 @needs_yade
 def test_periodic_cell_holds_its_load_and_its_width_and_sees_the_friction(tmp_path):
     rough, smooth = _pair(tmp_path, {"name": "rough", "friction_soil": 0.8}, {"name": "smooth", "friction_soil": 0.1})
+    assert rough.metrics["specimen_hash"] == smooth.metrics["specimen_hash"]  # the same specimen
     for res in (rough, smooth):
         m = res.metrics
         assert m["particles"] == 150 and 0.58 < m["solid_fraction"] < 0.68  # a dense, frictionless preparation
@@ -60,11 +61,14 @@ def test_periodic_cell_holds_its_load_and_its_width_and_sees_the_friction(tmp_pa
             assert load["critical_stress_ratio"] <= load["peak_stress_ratio"] + 1e-12
             assert 3.0 < load["coordination_critical"] < 7.0
         assert (Path(res.run_dir) / "result.load100.csv").exists()
-    fit = {k: mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"])
-           for k, r in (("rough", rough), ("smooth", smooth))}
-    # the friction between grains shows in the soil's: 0.1 gives a loose-sand angle, 0.8 a far larger one
-    assert fit["rough"].friction_angle_deg > fit["smooth"].friction_angle_deg + 8
-    assert 10 < fit["smooth"].friction_angle_deg < 30
+    other = _run(tmp_path / "seed2", seed=2, friction_soil=0.8, shear_strain=0.02)
+    assert other.metrics["specimen_hash"] != rough.metrics["specimen_hash"]  # and another seed, another one
+    # the friction between grains shows in the soil's, at every load: 0.1 gives a loose sand's stress
+    # ratio, 0.8 a far larger one (the envelope's intercept is left alone here: in this soft cell, at
+    # the smoke level's modulus, the ratio falls with the load, a stiffness effect)
+    for lr, ls in zip(rough.metrics["loads"], smooth.metrics["loads"], strict=True):
+        assert lr["peak_stress_ratio"] > ls["peak_stress_ratio"] + 0.2
+        assert 0.3 < ls["peak_stress_ratio"] < 0.6
     # rough grains dilate at the peak, smooth ones much less
     dil = {k: sum(ld["dilatancy_at_peak"] for ld in r.metrics["loads"]) / 3 for k, r in (("rough", rough), ("smooth", smooth))}
     assert dil["rough"] > dil["smooth"] + 0.05
@@ -75,6 +79,9 @@ def test_periodic_cell_holds_its_load_and_its_width_and_sees_the_friction(tmp_pa
 def test_bonds_give_the_periodic_soil_a_cohesion_that_the_unbonded_soil_lacks(tmp_path):
     free, bonded = _pair(tmp_path, {"name": "free", "bonds.numerical_damping": 0.2},
                          {"name": "bonded", "bonds.bond_strength_Pa": 3e6, "bonds.numerical_damping": 0.2})
+    # one specimen per seed: the same grains at the same places before either law takes it over
+    assert free.metrics["specimen_hash"] == bonded.metrics["specimen_hash"]
+    assert free.metrics["particles"] == bonded.metrics["particles"]
     assert bonded.metrics["bonds_made"] > 150  # most contacts of the prepared specimen
     c = {k: mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"]).cohesion_kPa
          for k, r in (("free", free), ("bonded", bonded))}

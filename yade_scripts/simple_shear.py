@@ -5,11 +5,14 @@ grains across, rings, a gap and a platen. Here the soil alone is sheared, homoge
 periodic cell (YADE's ``O.periodic``) holds ``n_particles`` grains of the study's size
 distribution, so the sample has no boundary at all.
 
-1. Preparation: a loose cloud is compacted isotropically to ``prep_stress_kPa`` without
-   friction (a dense specimen, as the ring's is filled), with Cundall's damping 0.5 (the
-   preparation is not the contact law being calibrated); then the real friction is switched
-   on. With ``bonds.bond_strength_Pa`` > 0 the specimen is left to come to rest and the grains
-   in contact are bonded (``bonds.py``), as in the ring. Every load starts from this specimen.
+1. Preparation: one specimen per seed. A loose cloud is compacted isotropically to
+   ``prep_stress_kPa`` under a reference law that does not depend on the parameters under test
+   (frictionless, no rolling resistance, no adhesion, restitution 0.5, Cundall's damping 0.5: a
+   dense specimen, as the ring's is filled frictionless), so that every design point and every
+   bond strength of a seed starts from the same grains at the same places (``specimen_hash``).
+   The test's own law then brings that specimen to equilibrium at the same stress with its
+   friction; with ``bonds.bond_strength_Pa`` > 0 it is left to come to rest and the grains in
+   contact are bonded (``bonds.py``), as in the ring. Every load starts from this state.
 2. Consolidation: one-dimensional, as in a shear box: the vertical stress (zz) is brought to
    the load by ``PeriTriaxController`` while the cell's two lateral sizes stay fixed, until the
    stress is within 0.5 % and the unbalanced force below 0.01.
@@ -85,75 +88,108 @@ def soil_contacts(O, grains):
     return sum(1 for i in O.interactions if i.isReal and i.id1 in grains and i.id2 in grains)
 
 
-def run(ns, doc):
+# the law the specimen is prepared with, whatever the contact parameters under test: every design
+# point and bond strength of a seed then starts from the same grains at the same places
+REFERENCE_CONTACT = {"restitution_soil": 0.5, "restitution_soil_tangential": 0.5, "friction_soil": 0.0,
+                     "rolling_soil": 0.0, "surface_energy_J_m2": 0.0, "adhesion": False}
+
+
+def stress(utils):
+    s = utils.getStress()
+    return [[s[i, j] for j in range(3)] for i in range(3)]
+
+
+def consolidate(O, utils, goal, what, mask, tol, warnings):
+    """Step until the controlled stresses are at ``goal`` and the sample is in equilibrium."""
+    axes = [k for k in range(3) if mask & (1 << k)]
+    for n in range(MAX_CONSOLIDATION_CHUNKS):
+        contact.advance(O, 200)
+        s = stress(utils)
+        ok = all(abs(s[k][k] / -goal - 1) < STRESS_TOL for k in axes)
+        unbalanced = utils.unbalancedForce()
+        if n % 25 == 0:
+            print(f"{what}: stress {', '.join(f'{-s[k][k] / 1e3:.1f}' for k in axes)} of "
+                  f"{goal / 1e3:g} kPa, unbalanced force {unbalanced:.3f}", file=sys.stderr, flush=True)
+        if ok and unbalanced < tol:
+            return True
+    warnings.append(f"{what}: not in equilibrium after {200 * MAX_CONSOLIDATION_CHUNKS} steps")
+    return False
+
+
+def controller(ns, p):
+    return ns["PeriTriaxController"](goal=(-p, -p, -p), stressMask=7, dynCell=True, maxUnbalanced=UNBALANCED_TOL,
+                                     relStressTol=STRESS_TOL, globUpdate=5, maxStrainRate=(1.0, 1.0, 1.0),
+                                     label="triax")
+
+
+def specimen(ns, doc, warnings):
+    """The seed's specimen: a loose cloud compacted isotropically to ``prep_stress_kPa`` under the
+    reference law (frictionless, no rolling resistance, no adhesion, no bonds, Cundall's damping):
+    its grains (centre, radius), its cell, the steps it took and its hash."""
+    import copy
+    import hashlib
+
     from yade import pack, utils
     from yade.minieigenHP import Matrix3
 
+    ref = copy.deepcopy(doc)
+    ref["contact"].update(REFERENCE_CONTACT)
+    ref["bonds"]["bond_strength_Pa"] = 0.0
+    g, m = doc["geometry"], doc["material"]
+    sc = contact.Scene(ns, ref)
+    O = sc.O
+    d = m["psd_diameters_m"]
+    side = (g["n_particles"] * mean_grain_volume(d, m["psd_cumulative"]) / PREP_SOLID_FRACTION) ** (1 / 3)
+    O.periodic = True
+    O.cell.hSize = Matrix3(side, 0, 0, 0, side, 0, 0, 0, side)
+    sp = pack.SpherePack()
+    sp.makeCloud((0, 0, 0), (side, side, side), num=g["n_particles"], periodic=True, psdSizes=d,
+                 psdCumm=m["psd_cumulative"], distributeMass=True, seed=doc["seed"] + 1)
+    ids = list(O.bodies.append([utils.sphere(cen, rad, material=sc.soil) for cen, rad in sp]))
+    if len(ids) < 0.98 * g["n_particles"]:
+        warnings.append(f"the cloud holds {len(ids)} of the {g['n_particles']} grains asked for")
+    p = g["prep_stress_kPa"] * 1e3
+    triax = controller(ns, p)
+    sc.engines(extra=[triax], gravity=(0, 0, 0))
+    triax.maxStrainRate = (0.5 / (PREP_STEPS * sc.dt),) * 3
+    O.engines[-1].damping = PREP_DAMPING
+    print(f"preparing {len(ids)} grains in a periodic cell {side * 1e3:.1f} mm wide", file=sys.stderr, flush=True)
+    consolidate(O, utils, p, "preparation", 7, UNBALANCED_TOL_PREP, warnings)
+    grains = [(tuple(O.bodies[i].state.pos), O.bodies[i].shape.radius) for i in ids]
+    h = hashlib.sha256(repr([(tuple(round(x, 9) for x in c), round(r, 9)) for c, r in grains]).encode())
+    return grains, Matrix3(O.cell.hSize), O.iter, h.hexdigest()[:16]
+
+
+def run(ns, doc):
+    from yade import utils
+    from yade.minieigenHP import Matrix3
+
     g, c, m = doc["geometry"], doc["control"], doc["material"]
+    warnings = []
+    grains0, cell0, specimen_steps, specimen_hash = specimen(ns, doc, warnings)
+    # the test's own law on that specimen: brought to equilibrium at the preparation stress with its
+    # friction (and damping 0.5: still the preparation), then bonded where bonds are asked for
     sc = contact.Scene(ns, doc)
     O = sc.O
+    warnings += sc.warnings
     bonded = bonds.active(doc)
     if bonded:
         bonds.bonded_soil(sc)
     d, rho = m["psd_diameters_m"], m["particle_density_kg_m3"]
     d50 = 0.5 * (d[0] + d[-1])
-    n_want = g["n_particles"]
-    side = (n_want * mean_grain_volume(d, m["psd_cumulative"]) / PREP_SOLID_FRACTION) ** (1 / 3)
     O.periodic = True
-    O.cell.hSize = Matrix3(side, 0, 0, 0, side, 0, 0, 0, side)
-    sp = pack.SpherePack()
-    sp.makeCloud((0, 0, 0), (side, side, side), num=n_want, periodic=True, psdSizes=d,
-                 psdCumm=m["psd_cumulative"], distributeMass=True, seed=doc["seed"] + 1)
-    ids = list(O.bodies.append([utils.sphere(cen, rad, material=sc.soil) for cen, rad in sp]))
+    O.cell.hSize = cell0
+    ids = list(O.bodies.append([utils.sphere(cen, rad, material=sc.soil) for cen, rad in grains0]))
     grains = set(ids)
-    warnings = list(sc.warnings)
-    if len(ids) < 0.98 * n_want:
-        warnings.append(f"the cloud holds {len(ids)} of the {n_want} grains asked for")
     p_prep = g["prep_stress_kPa"] * 1e3
-    triax = ns["PeriTriaxController"](goal=(-p_prep, -p_prep, -p_prep), stressMask=7, dynCell=True,
-                                      maxUnbalanced=UNBALANCED_TOL, relStressTol=STRESS_TOL, globUpdate=5,
-                                      maxStrainRate=(1.0, 1.0, 1.0), label="triax")
+    triax = controller(ns, p_prep)
     sc.engines(extra=[triax], gravity=(0, 0, 0))
     bond_ip2 = bonds.install(sc) if bonded else None
     rate_prep = 0.5 / (PREP_STEPS * sc.dt)
     triax.maxStrainRate = (rate_prep,) * 3
-    ip2 = O.engines[2].physDispatcher.functors[0]
-    ip2_friction = ip2.frictAngle
-    ip2.frictAngle = sc.pair(0.0, 0.0, 0.0)  # frictionless preparation: a dense specimen
-    if bonded:
-        bond_ip2.frictAngle = ip2.frictAngle
     newton = O.engines[-1]
     newton.damping = PREP_DAMPING
-
-    def stress():
-        s = utils.getStress()
-        return [[s[i, j] for j in range(3)] for i in range(3)]
-
-    def consolidate(goal_zz, what, mask, tol=UNBALANCED_TOL):
-        """Step until the controlled stresses are at the goal and the sample is in equilibrium."""
-        axes = [k for k in range(3) if mask & (1 << k)]
-        for n in range(MAX_CONSOLIDATION_CHUNKS):
-            contact.advance(O, 200)
-            s = stress()
-            ok = all(abs(s[k][k] / -goal_zz - 1) < STRESS_TOL for k in axes)
-            unbalanced = utils.unbalancedForce()
-            if n % 25 == 0:
-                print(f"{what}: stress {', '.join(f'{-s[k][k] / 1e3:.1f}' for k in axes)} of "
-                      f"{goal_zz / 1e3:g} kPa, unbalanced force {unbalanced:.3f}", file=sys.stderr, flush=True)
-            if ok and unbalanced < tol:
-                return True
-        warnings.append(f"{what}: not in equilibrium after {200 * MAX_CONSOLIDATION_CHUNKS} steps")
-        return False
-
-    print(f"preparing {len(ids)} grains in a periodic cell {side * 1e3:.1f} mm wide", file=sys.stderr, flush=True)
-    consolidate(p_prep, "preparation", 7, UNBALANCED_TOL_PREP)
-    ip2.frictAngle = ip2_friction
-    if bonded:
-        bond_ip2.frictAngle = ip2_friction
-    tan_ss = doc["contact"]["friction_soil"]
-    for i in O.interactions:
-        if i.isReal:
-            i.phys.tangensOfFrictionAngle = tan_ss
+    consolidate(O, utils, p_prep, "the specimen under the test's law", 7, UNBALANCED_TOL_PREP, warnings)
     newton.damping = doc["bonds"]["numerical_damping"]
     settle_steps = 0
     if bonded:
@@ -164,7 +200,7 @@ def run(ns, doc):
     prep_side = O.cell.hSize[0, 0]
     O.saveTmp("prepared")
     prep_steps, prep_time = O.iter, O.time
-    counts = {"steps": prep_steps, "sim_time_s": prep_time}
+    counts = {"steps": specimen_steps + prep_steps, "sim_time_s": prep_time}
     results, series = [], {}
     for sigma_kPa in g["normal_stresses_kPa"]:
         O.loadTmp("prepared")
@@ -175,7 +211,7 @@ def run(ns, doc):
         triax.goal = (0, 0, -sigma)
         triax.stressMask = 4
         triax.maxStrainRate = (rate_prep,) * 3
-        consolidate(sigma, f"{sigma_kPa:g} kPa consolidation", 4)
+        consolidate(O, utils, sigma, f"{sigma_kPa:g} kPa consolidation", 4, UNBALANCED_TOL, warnings)
         h0 = O.cell.hSize[2, 2]
         solid_consolidated = vol / O.cell.volume
         triax.maxStrainRate = (5 * rate,) * 3
@@ -191,7 +227,7 @@ def run(ns, doc):
         next_report = 0.1
         while O.iter - i0 < n_steps and O.time - t0 < c["max_sim_time_s"]:
             contact.advance(O, every)
-            s = stress()
+            s = stress(utils)
             gam.append(rate * (O.time - t0))
             tau.append(s[0][2])  # positive against a positive shear rate
             sig_zz.append(-s[2][2])
@@ -204,9 +240,9 @@ def run(ns, doc):
                 next_report += 0.1
             if len(gam) % 20 == 0:
                 fast = max(O.bodies[i].state.vel.norm() for i in ids)
-                if fast > max(20.0, 1000 * rate * side):
+                if fast > max(20.0, 1000 * rate * prep_side):
                     raise RuntimeError(f"{sigma_kPa:g} kPa shearing: the sample is unstable (a grain at "
-                                       f"{fast:.3g} m/s, shear speed across the cell {rate * side:.3g} m/s)")
+                                       f"{fast:.3g} m/s, shear speed across the cell {rate * prep_side:.3g} m/s)")
         if O.iter - i0 < n_steps:
             warnings.append(f"{sigma_kPa:g} kPa: stopped at gamma = {gam[-1]:.3f} by control.max_sim_time_s")
         counts["steps"] += O.iter - prep_steps
@@ -253,7 +289,8 @@ def run(ns, doc):
     metrics = {
         "loads": results, "particles": len(ids), "cell_size_m": prep_side, "solid_fraction": solid_fraction,
         "particle_density_kg_m3": rho, "bulk_density_kg_m3": rho * solid_fraction, "timestep_s": sc.dt,
-        "bonds_made": n_bonds, "bond_settle_steps": settle_steps, "preparation_steps": prep_steps,
+        "bonds_made": n_bonds, "bond_settle_steps": settle_steps, "preparation_steps": specimen_steps + prep_steps,
+        "specimen_hash": specimen_hash, "specimen_steps": specimen_steps,
         "normal_stress_kPa": [r["normal_stress_kPa"] for r in results],
         "peak_shear_stress_kPa": [r["peak_shear_stress_kPa"] for r in results],
         "critical_shear_stress_kPa": [r["critical_shear_stress_kPa"] for r in results],
