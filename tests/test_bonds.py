@@ -44,7 +44,8 @@ def test_only_the_ridge_and_the_shear_test_have_bonds_and_none_by_default():
 @pytest.mark.yade
 @yade
 def test_bonds_hold_up_the_ridge_that_hertz_mindlin_lets_slump(tmp_path):
-    free, bonded = _pair("ridge", {**BONDED, "anchored_base": True}, tmp_path)
+    short = {"length_m": 0.15}  # half the smoke segment, at under half the cost
+    free, bonded = _pair("ridge", {**BONDED, "anchored_base": True, **short}, tmp_path, first=short)
     h = free.params["geometry"]["height_m"]
     assert free.metrics["height_before_m"] < 0.6 * h  # the cohesionless ridge slumps before the scraper comes
     assert free.metrics["bonds_made"] == 0 and free.metrics["anchored_clumps"] == 0

@@ -44,19 +44,22 @@ def test_contact_law_on_every_wall_kind():
 
 
 def test_same_seed_same_result_other_seed_other_packing(tmp_path):
-    a, b, c = _parallel([dict(test="ridge", seed=3, tmp=tmp_path / "a"), dict(test="ridge", seed=3, tmp=tmp_path / "b"),
-                         dict(test="ridge", seed=4, tmp=tmp_path / "c")])
+    short = {"length_m": 0.15}  # half the smoke segment: about 730 aggregates instead of 1490, at under half the cost
+    a, b, c = _parallel([dict(test="ridge", seed=3, overrides=short, tmp=tmp_path / "a"),
+                         dict(test="ridge", seed=3, overrides=short, tmp=tmp_path / "b"),
+                         dict(test="ridge", seed=4, overrides=short, tmp=tmp_path / "c")])
     assert a.metrics == b.metrics  # to the last digit
     assert a.metrics["heights_before_m"] != c.metrics["heights_before_m"]
     assert (tmp_path / "a" / "result.section.csv").read_text() == (tmp_path / "b" / "result.section.csv").read_text()
 
 
 def test_repose_rises_with_sliding_and_rolling_friction():
+    soft = {"shear_modulus_Pa": 1e6}  # the standard level's modulus: a step 2.2 times the smoke's
     low_mu, high_mu, low_mur, high_mur = _parallel([
-        dict(test="repose", contact={"friction_soil": 0.1, "rolling_soil": 0.05}),
-        dict(test="repose", contact={"friction_soil": 0.9, "rolling_soil": 0.05}),
-        dict(test="repose", contact={"friction_soil": 0.7, "rolling_soil": 0.01}),
-        dict(test="repose", contact={"friction_soil": 0.7, "rolling_soil": 0.5}),
+        dict(test="repose", contact={"friction_soil": 0.1, "rolling_soil": 0.05}, overrides=soft),
+        dict(test="repose", contact={"friction_soil": 0.9, "rolling_soil": 0.05}, overrides=soft),
+        dict(test="repose", contact={"friction_soil": 0.7, "rolling_soil": 0.01}, overrides=soft),
+        dict(test="repose", contact={"friction_soil": 0.7, "rolling_soil": 0.5}, overrides=soft),
     ])
     a = {k: r.metrics["repose_angle_deg"] for k, r in
          zip(("low_mu", "high_mu", "low_mur", "high_mur"), (low_mu, high_mu, low_mur, high_mur), strict=True)}
@@ -78,11 +81,35 @@ def test_grains_hanging_under_a_jammed_funnel_are_not_heap(tmp_path):
     assert tops == pytest.approx(m["heap_height_m"])  # the profiles are the heap's alone
 
 
-def test_shear_peak_rises_with_vertical_stress():
-    res = _run("shear")
+# The standard level's grains and stiffness in a 50 mm ring, without and with adhesion, side by side:
+# one pair of runs for the two tests below, at about a third of the standard cell's cost (10 of the
+# largest grains across instead of 12; about 600 grains instead of 950; sheared twice as fast).
+# At the smoke level (soft grains, 2.5 mm of shear, no peak) a cohesionless material has an
+# intercept of about 40 kPa whose confidence interval excludes 0 (make bench), and so has the small
+# study's 32 mm ring sheared past its peaks (seven loads, seed 1: 38 kPa, CI 15 to 61 kPa; six grains
+# across, the envelope bends). In this ring every load passed its peak and the cohesionless
+# intercept's interval held 0 (seeds 1 and 2: 13 kPa, CI -22 to 48; 20 kPa, CI -92 to 132).
+# At 0.12 m/s the inertial number is 2e-3 at 100 kPa: the cohesionless peaks of seed 1 came out within
+# 1 % of those at the standard 0.06 m/s (130, 249, 354, 482 kPa against 128, 247, 354, 485). 1000 J/m2 is
+# far above Table 2's range, so that the adhesive pull-off is a large share of the contact forces at
+# 100-400 kPa: its intercept's interval lay well above 0 (seeds 1 and 2: 173 kPa, CI 126 to 219; 153 kPa,
+# CI 112 to 194); with 600 J/m2 it did not always (seed 1 at 0.06 m/s: -12 to 120 kPa).
+CELL = {"box_diameter_m": 0.05, "shear_velocity_m_s": 0.12}
+STICKY = {"adhesion": True, "surface_energy_J_m2": 1000.0}
+
+
+@pytest.fixture(scope="module")
+def shear_pair():
+    return _parallel([dict(test="shear", fidelity="standard", overrides=CELL),
+                      dict(test="shear", fidelity="standard", contact=STICKY, overrides=CELL)])
+
+
+def test_shear_peak_rises_with_vertical_stress(shear_pair):
+    res = shear_pair[0]
     loads = res.metrics["loads"]
     peaks = [ld["peak_shear_stress_kPa"] for ld in loads]
-    assert [ld["normal_stress_kPa"] for ld in loads] == [100, 250, 400]
+    assert [ld["normal_stress_kPa"] for ld in loads] == res.params["geometry"]["normal_stresses_kPa"]
+    assert len(loads) >= 3
     assert all(b > a for a, b in zip(peaks, peaks[1:], strict=False))
     for ld in loads:  # the platen held the vertical stress
         assert ld["mean_normal_stress_kPa"] == pytest.approx(ld["normal_stress_kPa"], rel=0.02)
@@ -91,14 +118,8 @@ def test_shear_peak_rises_with_vertical_stress():
     assert 10 < fit.friction_angle_deg < 60
 
 
-def test_cohesionless_intercept_is_zero_and_adhesion_raises_it():
-    # the standard shear cell: at the smoke level (soft grains, 2.5 mm of shear, no peak) a
-    # cohesionless material has an intercept of about 40 kPa whose confidence interval excludes 0
-    # (make bench); the standard cell shears past the peak. 600 J/m2 is far above Table 2's range,
-    # so that the adhesive pull-off is a measurable share of the contact forces at 100-400 kPa
-    plain, sticky = _parallel([dict(test="shear", fidelity="standard"),
-                               dict(test="shear", fidelity="standard",
-                                    contact={"adhesion": True, "surface_energy_J_m2": 600.0})])
+def test_cohesionless_intercept_is_zero_and_adhesion_raises_it(shear_pair):
+    plain, sticky = shear_pair
 
     def fit(r):
         return mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"])
@@ -108,8 +129,11 @@ def test_cohesionless_intercept_is_zero_and_adhesion_raises_it():
     # the loads whose peak was behind them stopped early, a millimetre or more past it
     stopped = [ld for ld in plain.metrics["loads"] if ld["stopped_after_peak"]]
     assert stopped, plain.metrics["loads"]
+    g = plain.params["geometry"]
+    assert g["stop_after_peak_m"] >= 1e-3
     for ld in stopped:
-        assert ld["displacement_at_peak_m"] + 1e-3 <= ld["displacement_sheared_m"] < 0.006
+        assert ld["displacement_at_peak_m"] + g["stop_after_peak_m"] <= ld["displacement_sheared_m"] \
+            < g["shear_displacement_m"]
     assert f0.cohesion_ci95[0] <= 0 <= f0.cohesion_ci95[1], f0.summary()
     assert f1.cohesion_ci95[0] > 0, f1.summary()
     assert f1.cohesion_kPa > f0.cohesion_kPa
