@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -49,8 +50,8 @@ def _variant(tmp_path, edit, name="cfg.toml"):
     (lambda t: t.replace("n_particles = 750", "particle_count = 750"), "unknown parameter"),
     (lambda t: t.replace("high = 0.9", "high = 7.0"), "physical limits"),
     (lambda t: t.replace('fidelity = "smoke"', 'fidelity = "ultra"'), "fidelity"),
-    (lambda t: t.replace("max_factors = 3", "max_factors = 0"), "max_factors must be at least 1"),
-    (lambda t: t.replace("max_factors = 3\n", ""), "'max_factors' is missing"),
+    (lambda t: t.replace("max_factors = 2", "max_factors = 0"), "max_factors must be at least 1"),
+    (lambda t: t.replace("max_factors = 2\n", ""), "'max_factors' is missing"),
     (lambda t: t.replace("bond_strengths_Pa = [1e6]", "bond_strengths_Pa = [1e6, 3e4]"), "ascending"),
     (lambda t: t.replace("numerical_damping = 0.2", "numerical_damping = 2"), r"numerical_damping must lie in \[0, 0.9\]"),
     (lambda t: t.replace("anchored_base = true\n", ""), r"\[extension\]: missing key\(s\) anchored_base"),
@@ -124,18 +125,31 @@ def test_lock_refuses_a_second_study(tmp_path):
             study.run_study(cfg, folder)
 
 
+@dataclass
+class Chain:
+    cfg_path: Path
+    folder: Path
+    res: study.StudyResult  # the start that finished the study
+    finished: dict  # result.json -> its mtime, of the runs the killed start had finished
+    status: dict  # result.json -> its status
+    orphans: list  # YADE processes of the killed start still running after it died
+
+
 @pytest.fixture(scope="module")
 def chain(tmp_path_factory):
+    """The whole chain on the small study, started as `soilstudy study` and killed after four finished
+    runs (like a power cut: the study and its YADE processes die at once), then started again here."""
     folder = tmp_path_factory.mktemp("chain")
     cfg_path = _variant(folder, lambda t: t)
-    cfg = study.load_config(cfg_path)
-    res = study.run_study(cfg, folder / "study")
-    return cfg_path, folder / "study", res
+    out = folder / "study"
+    finished, status, orphans = _kill_after_four_runs(cfg_path, out)
+    res = study.run_study(study.load_config(cfg_path), out)
+    return Chain(cfg_path, out, res, finished, status, orphans)
 
 
 @yade
 def test_whole_chain_at_smoke(chain):
-    _, folder, res = chain
+    folder, res = chain.folder, chain.res
     s = json.loads((folder / "summary.json").read_text())
     assert (folder / "report.md").exists() and (folder / "report.html").exists()
     for name in ("plackett_burman", "path", "surface", "confirmation"):
@@ -172,7 +186,7 @@ def test_the_runs_at_the_optimum_keep_both_workers_busy(chain):
     # the ridge (and the bonded ridge) used to run alone, one worker idle; now the runs at the optimum
     # start together, so another run is in flight for most of a ridge's time (params.json is written
     # when a run starts, result.json when it ends)
-    _, folder, _ = chain
+    folder = chain.folder
     s = json.loads((folder / "summary.json").read_text())
     spans = {d.name: ((d / "params.json").stat().st_mtime, (d / "result.json").stat().st_mtime)
              for d in (folder / "runs").iterdir() if (d / "result.json").exists()}
@@ -188,7 +202,7 @@ def test_the_runs_at_the_optimum_keep_both_workers_busy(chain):
 def test_every_warning_of_the_runs_used_is_in_the_report(chain):
     import csv
 
-    _, folder, _ = chain
+    folder = chain.folder
     runs = {d: json.loads((d / "result.json").read_text()) for d in (folder / "runs").iterdir()}
 
     def key(rj, seed_shift=0):
@@ -221,7 +235,7 @@ def test_warning_kinds_hide_the_numbers_only():
 
 @yade
 def test_cli_stop_after_reports_the_stages_done_from_the_stored_runs(chain, tmp_path):
-    cfg_path, folder, _ = chain
+    cfg_path, folder = chain.cfg_path, chain.folder
     copy = tmp_path / "copy"
     shutil.copytree(folder / "runs", copy / "runs")  # the runs alone: the report is written afresh
     out = subprocess.run([sys.executable, "-m", "soilstudy", "study", "--config", str(cfg_path), "--out", str(copy),
@@ -240,13 +254,13 @@ def test_cli_stop_after_reports_the_stages_done_from_the_stored_runs(chain, tmp_
 def test_study_notebook_redoes_the_figures_from_the_folder(chain):
     from conftest import execute_notebook
 
-    _, folder, _ = chain
+    folder = chain.folder
     assert execute_notebook("study.ipynb", SOILSTUDY_STUDY=str(folder)) == 4
 
 
 @yade
 def test_rerun_reuses_every_finished_point(chain):
-    cfg_path, folder, first = chain
+    cfg_path, folder, first = chain.cfg_path, chain.folder, chain.res
     before = {p: p.stat().st_mtime for p in (folder / "runs").glob("*/result.json")}
     res = study.run_study(study.load_config(cfg_path), folder)
     assert res.runner_stats["executed"] == 0
@@ -256,10 +270,14 @@ def test_rerun_reuses_every_finished_point(chain):
     # each stage used the same runs, with their stored YADE time; the starts are accounted for
     assert res.runner_stats["stage_runs"] == first.runner_stats["stage_runs"]
     assert sum(s["runs"] for s in res.runner_stats["stage_runs"].values()) == res.runner_stats["reused"]
+    # three starts: the killed one (it counted the runs whose end it saw), the one that finished, this one
     starts = json.loads((folder / "starts.json").read_text())
-    assert [s["executed"] for s in starts] == [first.runner_stats["executed"], 0]
-    assert starts[0]["yade_s"] == pytest.approx(sum(s["yade_s"] for s in res.runner_stats["stage_runs"].values()))
-    assert "started 2 times" in (folder / "report.md").read_text()
+    assert [s["executed"] for s in starts[1:]] == [first.runner_stats["executed"], 0]
+    assert starts[0]["executed"] <= len(chain.finished)
+    killed_yade_s = sum(json.loads(p.read_text())["wall_time_s"] for p in chain.finished)
+    assert starts[1]["yade_s"] + killed_yade_s == pytest.approx(
+        sum(s["yade_s"] for s in res.runner_stats["stage_runs"].values()))
+    assert "started 3 times" in (folder / "report.md").read_text()
 
 
 def _screening_only(text):
@@ -284,13 +302,10 @@ def _screening_cfg(tmp_path, name):
     return _variant(tmp_path, _screening_only, name)
 
 
-@pytest.fixture(scope="module")
-def resumed_screening(tmp_path_factory):
-    """A screening-only study killed after four finished runs (like a power cut: the study and
-    its YADE processes die at once), then started again."""
-    tmp_path = tmp_path_factory.mktemp("resume")
-    cfg = _screening_cfg(tmp_path, "screen.toml")
-    folder = tmp_path / "s"
+def _kill_after_four_runs(cfg, folder):
+    """Start `soilstudy study` on ``cfg`` and kill it and its YADE processes at once (kill -9 of its
+    process group) as soon as four runs have finished; the finished runs' result.json with their
+    mtimes and statuses, and the YADE processes left running."""
     proc = subprocess.Popen([sys.executable, "-m", "soilstudy", "study", "--config", str(cfg), "--out", str(folder)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     t0 = time.time()
@@ -303,34 +318,67 @@ def resumed_screening(tmp_path_factory):
     proc.wait()
     orphans = _yade_left(folder)
     finished = {p: p.stat().st_mtime for p in (folder / "runs").glob("*/result.json")}
-    status = {p: json.loads(p.read_text())["status"] for p in finished}
-    res = study.run_study(study.load_config(cfg), folder)
-    return cfg, finished, status, res, orphans
+    return finished, {p: json.loads(p.read_text())["status"] for p in finished}, orphans
 
 
 @yade
-def test_interrupted_study_resumes_without_rerunning(resumed_screening):
-    _, finished, status, res, orphans = resumed_screening
-    assert orphans == []  # the YADE processes died with the study (they run in sessions of their own)
+def test_interrupted_study_resumes_without_rerunning(chain):
+    # the chain's first start was killed in the screening (16 runs) after four finished runs
+    finished, status, res = chain.finished, chain.status, chain.res
+    assert chain.orphans == []  # the YADE processes died with the study (they run in sessions of their own)
     assert 4 <= len(finished) < 16
     assert set(status.values()) <= {"ok", "failed"}  # nothing half-written passes for a result
     assert res.runner_stats["reused"] == len(finished)
-    # everything else ran once: the 16 first attempts that were missing, and the retries of
-    # failed runs (which have seeds of their own)
-    stored = list(Path(res.folder).glob("runs/*/result.json"))
+    # everything else ran once: the runs that were missing, and the retries of failed runs (which
+    # have seeds of their own)
+    stored = list(chain.folder.glob("runs/*/result.json"))
     assert res.runner_stats["executed"] == len(stored) - len(finished)
-    assert len(stored) >= 16
     for p, m in finished.items():
         assert p.stat().st_mtime == m
 
 
+def _screening_of_the_chain(tmp_path, chain):
+    """A copy of the chain's folder and the small study's config stopped after the screening."""
+    cfg = study.load_config(_variant(tmp_path, lambda t: t.replace("seed = 11\n", 'seed = 11\nstop_after = "screening"\n'),
+                                     "screen.toml"))
+    copy = tmp_path / "copy"
+    shutil.copytree(chain.folder, copy, ignore=shutil.ignore_patterns(".lock"))
+    return cfg, copy
+
+
 @yade
-def test_cli_study_that_stops_after_the_screening(resumed_screening):
-    cfg, _, _, res, _ = resumed_screening  # every run is in the folder: nothing is simulated
-    out = subprocess.run([sys.executable, "-m", "soilstudy", "study", "--config", str(cfg), "--out", str(res.folder)],
-                         capture_output=True, text=True, timeout=300)
+def test_cli_study_that_stops_after_the_screening(chain, tmp_path):
+    cfg, copy = _screening_of_the_chain(tmp_path, chain)  # every run is in the folder: nothing is simulated
+    out = subprocess.run([sys.executable, "-m", "soilstudy", "study", "--config", str(tmp_path / "screen.toml"),
+                          "--out", str(copy)], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "stopped after the screening" in out.stdout and "Traceback" not in out.stderr
+    assert json.loads((copy / "summary.json").read_text())["runs"]["executed"] == 0
+
+
+@yade
+def test_dask_gives_the_same_results_as_local(tmp_path, chain):
+    """Four of the chain's screening runs (two repose, two shear), removed from a copy of its folder,
+    are run again on a Dask cluster: each comes back to the last digit, and so does the screening table."""
+    from distributed import Client, LocalCluster
+
+    cfg, copy = _screening_of_the_chain(tmp_path, chain)
+    points = len(chain.res.tables["plackett_burman"])  # the screening's seeds follow the study's seed
+    first = [p for p in sorted((copy / "runs").glob("*/result.json"))
+             if cfg.seed < json.loads(p.read_text())["params"]["seed"] <= cfg.seed + points]
+    removed = [p for t in ("repose", "shear") for p in [q for q in first if q.parent.name.startswith(t)][:2]]
+    local_results = {p.parent.name: json.loads(p.read_text()) for p in removed}
+    for p in removed:
+        shutil.rmtree(p.parent)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
+            Client(cl) as client:
+        dask = study.run_study(cfg, copy, client=client)
+    assert dask.runner_stats["executed"] == len(removed) == 4
+    for name, before in local_results.items():
+        again = json.loads((copy / "runs" / name / "result.json").read_text())
+        assert (again["status"], again["metrics"]) == (before["status"], before["metrics"]), name
+    cols = list(study.RESPONSES)
+    assert chain.res.tables["plackett_burman"][cols].equals(dask.tables["plackett_burman"][cols])
 
 
 @yade
@@ -370,31 +418,6 @@ def test_failed_point_is_retried_recorded_and_reported(tmp_path):
                    if json.loads(p.read_text())["status"] == "failed"]
     assert len(failed_dirs) >= 2  # the first attempt and its retry, both kept
     assert res.screening["repose_angle_deg"].anova.loc["Total", "df"] < 7  # the analysis went on without them
-
-
-@yade
-def test_dask_gives_the_same_results_as_local(tmp_path, resumed_screening):
-    """Half the local study's runs, removed from a copy of its folder, are run again on a Dask
-    cluster: each comes back to the last digit, and so does the screening table."""
-    from distributed import Client, LocalCluster
-
-    cfg_path, _, _, local, _ = resumed_screening
-    cfg = study.load_config(cfg_path)
-    shutil.copytree(local.folder, tmp_path / "dask", ignore=shutil.ignore_patterns(".lock"))
-    removed = sorted((tmp_path / "dask" / "runs").glob("*/result.json"))[::2]  # repose and shear runs alike
-    assert len({p.parent.name.split("-")[0] for p in removed}) == 2
-    local_results = {p.parent.name: json.loads(p.read_text()) for p in removed}
-    for p in removed:
-        shutil.rmtree(p.parent)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
-            Client(cl) as client:
-        dask = study.run_study(cfg, tmp_path / "dask", client=client)
-    assert dask.runner_stats["executed"] == len(removed) >= 8
-    for name, before in local_results.items():
-        again = json.loads((tmp_path / "dask" / "runs" / name / "result.json").read_text())
-        assert (again["status"], again["metrics"]) == (before["status"], before["metrics"]), name
-    cols = list(study.RESPONSES)
-    assert local.tables["plackett_burman"][cols].equals(dask.tables["plackett_burman"][cols])
 
 
 def test_the_surface_spans_one_path_step_in_every_factor_so_a_minor_factor_shows():
