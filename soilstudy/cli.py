@@ -14,6 +14,7 @@ import argparse
 import contextlib
 import dataclasses
 import json
+import os
 import signal
 import sys
 from pathlib import Path
@@ -621,3 +622,6 @@ def main(argv: list[str] | None = None) -> int:
         print("soilstudy: interrupted; finished runs are kept, and a new start runs only what is missing",
               file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (soilstudy ... | head): stop quietly, as SIGPIPE would
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing left to flush at exit
+        return 141

@@ -299,3 +299,12 @@ def test_the_paper_report_has_the_same_digits_with_another_blas_kernel(tmp_path)
         assert r.returncode == 0, r.stderr
         texts[kernel] = [(out / name).read_text() for name in ("report.md", "audit.json")]
     assert texts[""] == texts["Prescott"]
+
+
+def test_a_reader_that_goes_away_ends_the_output_without_a_traceback():
+    p = subprocess.Popen([sys.executable, "-m", "soilstudy", "mc-fit", str(ROOT / "data/measured/direct_shear.csv")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p.stdout.close()  # before the command prints (it takes a moment to start): its print meets a closed pipe
+    err = p.stderr.read()
+    assert p.wait(timeout=120) == 141
+    assert err == ""
