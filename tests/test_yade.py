@@ -88,12 +88,13 @@ def test_grains_hanging_under_a_jammed_funnel_are_not_heap(tmp_path):
 # intercept of about 40 kPa whose confidence interval excludes 0 (make bench), and so has the small
 # study's 32 mm ring sheared past its peaks (seven loads, seed 1: 38 kPa, CI 15 to 61 kPa; six grains
 # across, the envelope bends). In this ring every load passed its peak and the cohesionless
-# intercept's interval held 0 (seeds 1 and 2: 13 kPa, CI -22 to 48; 20 kPa, CI -92 to 132).
+# intercept's interval held 0 (seeds 1, 2, 3: 13 kPa, CI -22 to 48; 20, CI -92 to 132; -16, CI -57 to 25).
 # At 0.12 m/s the inertial number is 2e-3 at 100 kPa: the cohesionless peaks of seed 1 came out within
-# 1 % of those at the standard 0.06 m/s (130, 249, 354, 482 kPa against 128, 247, 354, 485). 1000 J/m2 is
-# far above Table 2's range, so that the adhesive pull-off is a large share of the contact forces at
-# 100-400 kPa: its intercept's interval lay well above 0 (seeds 1 and 2: 173 kPa, CI 126 to 219; 153 kPa,
-# CI 112 to 194); with 600 J/m2 it did not always (seed 1 at 0.06 m/s: -12 to 120 kPa).
+# 1 % of those at the standard 0.06 m/s (130, 249, 354, 482 kPa against 128, 247, 354, 485).
+# 1000 J/m2 is far above Table 2's range, so that the adhesive pull-off is a large share of the contact
+# forces at 100-400 kPa: its intercept's interval lay well above 0 (seeds 1, 2, 3: 173 kPa, CI 126 to
+# 219; 153, CI 112 to 194; 184, CI 141 to 227); with 600 J/m2 it did not always (seed 1 at 0.06 m/s:
+# CI -12 to 120 kPa).
 CELL = {"box_diameter_m": 0.05, "shear_velocity_m_s": 0.12}
 STICKY = {"adhesion": True, "surface_energy_J_m2": 1000.0}
 
