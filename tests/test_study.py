@@ -370,9 +370,14 @@ def test_dask_gives_the_same_results_as_local(tmp_path, chain):
     local_results = {p.parent.name: json.loads(p.read_text()) for p in removed}
     for p in removed:
         shutil.rmtree(p.parent)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
-            Client(cl) as client:
-        dask = study.run_study(cfg, copy, client=client)
+    environ = dict(os.environ)  # a LocalCluster sets OMP_NUM_THREADS=1 and others in this process for good
+    try:
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
+                Client(cl) as client:
+            dask = study.run_study(cfg, copy, client=client)
+    finally:
+        os.environ.clear()
+        os.environ.update(environ)
     assert dask.runner_stats["executed"] == len(removed) == 4
     for name, before in local_results.items():
         again = json.loads((copy / "runs" / name / "result.json").read_text())
