@@ -189,7 +189,9 @@ def paper_report(a: PaperAnalysis, out: str | Path) -> Path:
               "| optimum | " + " | ".join(f"{v:.4f}" for v in opt["optimum"].values()) + f" | {opt['desirability']:.4f} |",
               "", "| response | predicted | target | d |", "|---|---|---|---|"]
         for r in RESPONSES:
-            L.append(f"| {RESPONSE_LABEL[r]} | {opt['predictions'][r]:.3f} | {tg[r]:.2f} | {opt['d'][r]:.4f} |")
+            # two decimals, as the targets: the repose angle's prediction is 32.1735 to ten digits, and
+            # its third decimal flipped between BLAS kernels (one thread, Prescott against the default)
+            L.append(f"| {RESPONSE_LABEL[r]} | {opt['predictions'][r]:.2f} | {tg[r]:.2f} | {opt['d'][r]:.4f} |")
     text = "\n".join(L) + "\n"
     (out / "report.md").write_text(text, encoding="utf-8")
     (out / "audit.json").write_text(json.dumps([asdict(i) for i in a.items], indent=2, default=str),
