@@ -396,9 +396,7 @@ def cmd_material(args) -> int:
     if args.write:
         if not (folder / "summary.json").exists():
             raise SoilstudyError(f"{folder}: no summary.json; give a finished study's folder (results/<study>)")
-        cfg = study.load_config(args.config)
-        res = type("Finished", (), {"folder": folder, "cfg": cfg})()
-        study.write_material_card(res)
+        study.write_material_card(folder, study.load_config(args.config).measured_dir)
         print(f"material card: {folder / 'material.json'}", file=sys.stderr)
     card = material.load(folder)
     if args.yade:

@@ -96,7 +96,7 @@ def compare(runs: pd.DataFrame, alpha: float = 0.05) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def run(cfg: BiasConfig, runner, settings: list[tuple[str, dict]], seeds: list[int], point_cls) -> dict:
+def run(runner, settings: list[tuple[str, dict]], seeds: list[int], point_cls) -> dict:
     """Both shear tests at each of ``settings`` (label, contact parameters) on ``seeds``; the runs' table
     and the comparison. ``point_cls(label, contact, seed)`` makes the runner's design points."""
     points = [point_cls(label, contact, s) for label, contact in settings for s in seeds]

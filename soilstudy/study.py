@@ -789,7 +789,7 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
         name = {f.symbol: f.name for f in sspace2.factors}
         settings = [(label.replace(lean, name[lean]), _contact(cfg, to_nat([coded[sym] for sym in sspace2.symbols])))
                     for label, coded in shear_bias.design(res.optimum.coded, lean, cfg.shear_bias.points)]
-        res.shear_bias = shear_bias.run(cfg.shear_bias, runner, settings,
+        res.shear_bias = shear_bias.run(runner, settings,
                                         [next_seed() for _ in range(cfg.shear_bias.seeds)], Point)
         res.tables["shear_bias"] = res.shear_bias["runs"]
         res.tables["shear_bias_comparison"] = res.shear_bias["comparison"]
@@ -821,22 +821,21 @@ def _finish(res: StudyResult, runner: Runner) -> StudyResult:
     res.tables["run_warnings"] = pd.DataFrame(runner.warnings, columns=report.WARNING_COLUMNS)
 
     report.study_report(res)
-    write_material_card(res)
+    write_material_card(Path(res.folder), res.cfg.measured_dir)
     return res
 
 
-def write_material_card(res) -> None:
-    """``material.json`` beside the summary: the calibrated soil as a user's YADE scene needs it
+def write_material_card(folder: Path, measured_dir: Path) -> None:
+    """``material.json`` beside a study's summary: the calibrated soil as a user's YADE scene needs it
     (soilstudy.material); without YADE the card lacks the engine constants and says so."""
     from soilstudy import material
 
-    folder = Path(res.folder)
     summary = json.loads((folder / "summary.json").read_text())
     if not summary.get("material"):
         return
     try:
-        card = material.card(summary, res.cfg.measured_dir)
+        card = material.card(summary, measured_dir)
     except SoilstudyError as exc:
         print(f"soilstudy: material card without engine constants: {exc}", file=sys.stderr)
-        card = material.card(summary, res.cfg.measured_dir, constants=None)
+        card = material.card(summary, measured_dir, constants=None)
     (folder / "material.json").write_text(json.dumps(card, indent=2))

@@ -84,10 +84,6 @@ def slope(xs, ys):
     return sum((x - mx) * (y - my) for x, y in zip(xs, ys, strict=True)) / sxx if sxx > 0 else 0.0
 
 
-def soil_contacts(O, grains):
-    return sum(1 for i in O.interactions if i.isReal and i.id1 in grains and i.id2 in grains)
-
-
 # the law the specimen is prepared with, whatever the contact parameters under test: every design
 # point and bond strength of a seed then starts from the same grains at the same places
 REFERENCE_CONTACT = {"restitution_soil": 0.5, "restitution_soil_tangential": 0.5, "friction_soil": 0.0,
@@ -233,7 +229,7 @@ def run(ns, doc):
             sig_zz.append(-s[2][2])
             ratio.append(tau[-1] / sig_zz[-1] if sig_zz[-1] > 0 else 0.0)
             eps_v.append(math.log(O.cell.hSize[2, 2] / h0))
-            coord.append(2 * soil_contacts(O, grains) / len(ids))
+            coord.append(2 * bonds.contacts(O, grains) / len(ids))
             if gam[-1] >= next_report * g["shear_strain"]:
                 print(f"{sigma_kPa:g} kPa: gamma {gam[-1]:.3f} of {g['shear_strain']:g}, tau/sigma "
                       f"{ratio[-1]:.3f}", file=sys.stderr, flush=True)
