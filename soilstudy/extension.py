@@ -30,6 +30,7 @@ from scipy import stats
 
 from soilstudy.errors import ConfigError
 from soilstudy.lack_of_fit import lack_of_fit
+from soilstudy.points import Point
 
 KEYS = {"bond_strengths_Pa", "seeds", "numerical_damping", "anchored_base", "anchored_ends"}
 # A bond strength that holds nothing (1e-12 N on a 1 mm radius): the bonded model's linear contact
@@ -258,8 +259,6 @@ def shares(table: pd.DataFrame) -> list[dict]:
 
 def shear_points(ext: ExtensionConfig, contact: dict, seeds: list[int]) -> list:
     """The extension's shear runs at ``contact``: each model and strength on every seed."""
-    from soilstudy.study import Point
-
     damping = {"numerical_damping": ext.numerical_damping}
     return [Point(label, contact, seed, {**damping, "bond_strength_Pa": s}) for _, label, s in _models(ext)
             for seed in seeds]

@@ -23,6 +23,7 @@ from scipy import stats
 
 from soilstudy import mohr_coulomb
 from soilstudy.errors import ConfigError, SoilstudyError
+from soilstudy.points import Point
 
 TESTS = ("shear", "simple-shear")
 RESPONSES = ("friction_angle_deg", "cohesion_kPa")
@@ -96,10 +97,10 @@ def compare(runs: pd.DataFrame, alpha: float = 0.05) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def run(runner, settings: list[tuple[str, dict]], seeds: list[int], point_cls) -> dict:
+def run(runner, settings: list[tuple[str, dict]], seeds: list[int]) -> dict:
     """Both shear tests at each of ``settings`` (label, contact parameters) on ``seeds``; the runs' table
-    and the comparison. ``point_cls(label, contact, seed)`` makes the runner's design points."""
-    points = [point_cls(label, contact, s) for label, contact in settings for s in seeds]
+    and the comparison."""
+    points = [Point(label, contact, s) for label, contact in settings for s in seeds]
     rows = []
     for test in TESTS:
         docs = runner.docs(points, (test,))

@@ -42,6 +42,7 @@ from soilstudy import (
 )
 from soilstudy.errors import ConfigError, SoilstudyError
 from soilstudy.jsonio import jsonable
+from soilstudy.points import Point, PointResult, Seeds
 
 ROOT = Path(__file__).resolve().parent.parent
 RESPONSES = ("repose_angle_deg", "friction_angle_deg", "cohesion_kPa")
@@ -237,25 +238,6 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
 
 
 # ------------------------------------------------------------------------------------ runs
-
-@dataclass
-class Point:
-    """One design point: contact parameters (natural units), a seed, and any other parameters."""
-
-    label: str
-    contact: dict
-    seed: int
-    extra: dict = field(default_factory=dict)  # overrides of the runs' documents (the extension's bonds)
-
-
-@dataclass
-class PointResult:
-    point: Point
-    responses: dict  # response -> value (NaN when missing)
-    runs: dict  # test -> SimResult
-    missing: list  # reasons
-    attempts: int = 1
-
 
 class Progress:
     def __init__(self, folder: Path, workers: int = 1, stream=sys.stderr):
@@ -613,11 +595,7 @@ def surface_space(screen: doe.FactorSpace, names: Sequence[str], centre: dict, s
 
 def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     res = StudyResult(cfg, folder)
-    seed = [cfg.seed]
-
-    def next_seed():
-        seed[0] += 1
-        return seed[0]
+    next_seed = Seeds(cfg.seed)
 
     def stage(name):
         res.timings[name] = time.time()
@@ -790,7 +768,7 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
         settings = [(label.replace(lean, name[lean]), _contact(cfg, to_nat([coded[sym] for sym in sspace2.symbols])))
                     for label, coded in shear_bias.design(res.optimum.coded, lean, cfg.shear_bias.points)]
         res.shear_bias = shear_bias.run(runner, settings,
-                                        [next_seed() for _ in range(cfg.shear_bias.seeds)], Point)
+                                        [next_seed() for _ in range(cfg.shear_bias.seeds)])
         res.tables["shear_bias"] = res.shear_bias["runs"]
         res.tables["shear_bias_comparison"] = res.shear_bias["comparison"]
     for rec in (res.ridge, res.extension.get("ridge", {}), res.extension.get(extension.REFERENCE_RIDGE, {})):

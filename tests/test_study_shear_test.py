@@ -74,7 +74,7 @@ def test_the_ring_and_the_periodic_cell_run_on_the_same_parameters_and_seeds(tmp
     runner = study.Runner(cfg, tmp_path / "s")
     contact = study._contact(cfg, {"friction_soil": 0.5})
     try:
-        out = shear_bias.run(runner, [("optimum", contact)], [5, 6], study.Point)
+        out = shear_bias.run(runner, [("optimum", contact)], [5, 6])
     finally:
         runner.close()
     runs = out["runs"]

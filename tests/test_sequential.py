@@ -1,0 +1,120 @@
+"""The sequential route and the posterior, on planted data: an analytic simulator with seed
+scatter, known true parameters, and a third factor that no target sees."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from soilstudy import doe, posterior, rsm, sequential
+from soilstudy.posterior import Goal
+
+BOUNDS = {"a": (0.1, 0.5), "b": (0.0, 0.2), "c": (0.0, 1.0)}  # c moves no response
+SCATTER = 0.5  # the simulator's seed scatter
+SE = 0.5  # the lab's standard error of each target
+
+
+def mean_response(p):
+    a, b = (p["a"] - 0.1) / 0.4, p["b"] / 0.2
+    return {"y1": 30 + 10 * a + 4 * b, "y2": 25 + 3 * a - 8 * b + 2 * a * b}
+
+
+def simulator(rng, calls=None):
+    def run(points, seeds):
+        if calls is not None:
+            calls.extend(seeds)
+        return [{k: v + rng.normal(0, SCATTER) for k, v in mean_response(p).items()} for p in points]
+    return run
+
+
+def planted(rep):
+    """A true parameter set and the lab's targets measured on it (with the lab's own error)."""
+    rng = np.random.default_rng(rep)
+    true = {"a": rng.uniform(0.2, 0.4), "b": rng.uniform(0.05, 0.15), "c": rng.uniform(0, 1)}
+    goals = [Goal(k, v + rng.normal(0, SE), SE, 1.5) for k, v in mean_response(true).items()]
+    return rng, true, goals
+
+
+@pytest.mark.xdist_group("sequential")
+def test_sequential_route_recovers_the_planted_parameters_and_names_the_one_no_target_sees():
+    reps = 50
+    covered = {"a": 0, "b": 0}
+    runs, unseen_ratio, flags = [], [], []
+    for rep in range(reps):
+        rng, true, goals = planted(rep)
+        res = sequential.calibrate(simulator(rng), BOUNDS, goals, budget=30, seed=rep)
+        post = res.posterior
+        for k in covered:
+            lo, hi = post.credible[k]
+            covered[k] += lo <= true[k] <= hi
+        runs.append(res.n_runs)
+        unseen_ratio.append(post.sd_ratio["c"])
+        flags.append(post.identified)
+    for k, n in covered.items():
+        assert n / reps >= 0.90, f"{k}: the 95 % interval held the truth in {n} of {reps}"
+    assert min(unseen_ratio) > 0.8, f"c, which no target sees, had posterior/prior sd {min(unseen_ratio):.2f}"
+    assert all(f["a"] and f["b"] and not f["c"] for f in flags)
+    # the paper's route would take 12 + 5 + 17 + 3 = 37 runs; the goal is at most half of that
+    assert np.mean(runs) <= 18.5, np.mean(runs)
+
+
+def test_a_gp_left_to_fit_its_own_noise_calls_the_surface_known_too_early():
+    """Without replicates the GP takes the seed scatter for signal: the noise it finds is far below
+    the scatter planted, which is why the route measures it on replicates at the box's centre."""
+    rng, _, goals = planted(0)
+    fitted = sequential.calibrate(simulator(rng), BOUNDS, goals, budget=30, seed=0, replicates=0, n_start=8)
+    rng, _, goals = planted(0)
+    measured = sequential.calibrate(simulator(rng), BOUNDS, goals, budget=30, seed=0)
+    assert max(fitted.noise_sd.values()) < 0.2 * SCATTER, fitted.noise_sd
+    assert all(0.3 * SCATTER < s < 2 * SCATTER for s in measured.noise_sd.values()), measured.noise_sd
+
+
+def test_a_failed_run_is_kept_with_its_reason_and_the_route_resumes_without_rerunning():
+    rng, _, goals = planted(3)
+    base = simulator(rng)
+
+    def flaky(points, seeds):
+        out = base(points, seeds)
+        out[0] = {"reason": "jammed"}  # the first point of every batch fails
+        return out
+
+    calls = []
+    res = sequential.calibrate(lambda p, s: (calls.extend(s), flaky(p, s))[1], BOUNDS, goals, budget=20, seed=3)
+    failed = res.runs[res.runs["y1"].isna()]
+    assert len(failed) >= 2 and set(failed["reason"]) == {"jammed"}
+    assert len(res.runs) == len(calls)
+    # resumed from its runs, it runs nothing it has
+    again = []
+    res2 = sequential.calibrate(lambda p, s: (again.extend(s), flaky(p, s))[1], BOUNDS, goals, budget=20, seed=3,
+                                done=res.runs)
+    assert again == [] and len(res2.runs) == len(res.runs)
+
+
+def test_bad_bounds_and_goals_say_what_to_fix():
+    rng, _, goals = planted(0)
+    with pytest.raises(Exception, match="must exceed its low"):
+        sequential.calibrate(simulator(rng), {"a": (0.5, 0.1)}, goals)
+    with pytest.raises(Exception, match="must be positive"):
+        sequential.calibrate(simulator(rng), BOUNDS, [Goal("y1", 30.0, 0.0, 1.0)])
+
+
+@pytest.mark.xdist_group("sequential")
+def test_the_doe_routes_posterior_over_its_fitted_surfaces_covers_the_planted_parameters():
+    """The same posterior over a Box-Behnken's quadratic fits (no new runs): the truth within the 95 %
+    interval in at least 90 % of 50 planted studies, c reported as unidentified."""
+    space = doe.FactorSpace(tuple(doe.Factor(n, s, lo, hi) for (n, (lo, hi)), s in zip(BOUNDS.items(), "ABC",
+                                                                                         strict=True)))
+    design = doe.box_behnken(space, center=5, seed=0)
+    covered, ratios = {"a": 0, "b": 0}, []
+    for rep in range(50):
+        rng, true, goals = planted(rep)
+        y = pd.DataFrame([{k: v + rng.normal(0, SCATTER) for k, v in mean_response(r).items()}
+                          for _, r in design[space.names].iterrows()])
+        data = pd.concat([design[space.names], y], axis=1)
+        fits = {r: rsm.fit(data, r, space, order="quadratic") for r in ("y1", "y2")}
+        post = posterior.of(posterior.SurfaceSurrogate(fits), goals, BOUNDS, n=1500, seed=rep)
+        for k in covered:
+            lo, hi = post.credible[k]
+            covered[k] += lo <= true[k] <= hi
+        ratios.append(post.sd_ratio["c"])
+    assert all(n >= 45 for n in covered.values()), covered
+    assert min(ratios) > 0.8, min(ratios)
