@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from soilstudy import desirability, plots
+from soilstudy import desirability, plots, posterior_report
 from soilstudy.desirability import GOAL_SET_D, GOAL_SET_N
 from soilstudy.extension import LACK_OF_FIT_ALPHA, REFERENCE_RIDGE, RIDGE_STAGE, interval_text
 from soilstudy.paper import RESPONSE_LABEL, RESPONSES, PaperAnalysis
@@ -225,7 +225,7 @@ def study_report(res) -> Path:
     tg = {k: v.value for k, v in cfg.targets.items()}
     L = [f"# Calibration study `{cfg.name}` ({cfg.fidelity} fidelity)", "",
          f"Config `{cfg.path.name}`, measured data `{_shown(cfg.measured_dir)}`. The answer first; then each stage's "
-         "design, responses, ANOVA and figures (sections 1 to 7); then the warnings of every run used; the "
+         "design, responses, ANOVA and figures (sections 1 to 7), the split ring against the periodic cell where it ran (8) and what the targets identify (9); then the warnings of every run used; the "
          "accounting of the runs and their time last.", ""]
     L += answer_section(res, out, fig)
     if res.missing or res.notes:
@@ -242,6 +242,7 @@ def study_report(res) -> Path:
     if "path" in res.tables:
         L += _path_and_surface(res, out, fig, tg)
     L += shear_bias_lines(res)
+    L += posterior_report.lines(getattr(res, "posterior", {}), out, fig)
     L += _warnings_block(res)
     L += _accounting_block(res)
     return _write_study(res, out, L)
@@ -1030,6 +1031,7 @@ def _write_study(res, out: Path, L: list[str]) -> Path:
         "shear_test": cfg.shear_test,
         "shear_bias": {"seeds": res.shear_bias["seeds"], "comparison": res.shear_bias["comparison"].to_dict("records")}
         if res.shear_bias else None,
+        "posterior": posterior_report.summary(getattr(res, "posterior", {})) or None,
         "missing": res.missing, "notes": res.notes, "timings_s": res.timings, "runs": res.runner_stats,
     }
     from soilstudy.jsonio import jsonable

@@ -34,6 +34,7 @@ from soilstudy import (
     extension,
     measured,
     mohr_coulomb,
+    posterior,
     rsm,
     runstore,
     screening,
@@ -66,8 +67,12 @@ SECTIONS = {
     "overrides": {"repose", "shear", "simple-shear", "ridge"},  # optional: parameter overrides per test
     "extension": None,  # optional: the bonded soil (soilstudy.extension), checked there
     "shear_bias": None,  # optional: the split ring against the periodic cell (soilstudy.shear_bias)
+    "calibration": {"tolerance"},  # optional: how close the posterior predictive must come to each target
 }
-OPTIONAL = {"overrides", "extension", "shear_bias"}
+OPTIONAL = {"overrides", "extension", "shear_bias", "calibration"}
+# the default tolerances: about the lab's own 95 % half-widths of the angles (0.4 deg) and the cohesion
+# (2.5 kPa), widened to what an engineer reads off a heap or an envelope
+TOLERANCE = {"repose_angle_deg": 1.0, "friction_angle_deg": 1.0, "cohesion_kPa": 3.0}
 STAGES = ("screening", "path", "surface", "confirmation", "ridge", "extension")
 # the virtual shear tests a study can calibrate on: the paper's split ring, or the soil alone in a
 # periodic cell (yade_scripts/simple_shear.py)
@@ -101,6 +106,8 @@ class StudyConfig:
     targets: dict = field(default_factory=dict)
     shear_test: str = "shear"
     shear_bias: shear_bias.BiasConfig | None = None
+    # how close a calibration's simulated mean response must come to each target (soilstudy.posterior)
+    tolerance: dict = field(default_factory=lambda: dict(TOLERANCE))
 
 
 def _need(table, key, where, kind=(int, float)):
@@ -217,6 +224,12 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
         cfg.extension = extension.parse(raw["extension"], str(path))
     if "shear_bias" in raw:
         cfg.shear_bias = shear_bias.parse(raw["shear_bias"], str(path))
+    for r, v in raw.get("calibration", {}).get("tolerance", {}).items():
+        if r not in RESPONSES:
+            raise ConfigError(f"{path}: [calibration] tolerance for unknown response {r!r}; use {', '.join(RESPONSES)}")
+        if not isinstance(v, int | float) or not v > 0:
+            raise ConfigError(f"{path}: [calibration] tolerance {r} = {v!r} must be a positive number")
+        cfg.tolerance[r] = float(v)
     cfg.shear_test = st.get("shear_test", "shear")
     if cfg.shear_test not in SHEAR_TESTS:
         raise ConfigError(f"{path}: [study] shear_test = {cfg.shear_test!r} is not one of {', '.join(SHEAR_TESTS)}")
@@ -524,6 +537,8 @@ class StudyResult:
     ridge: dict = field(default_factory=dict)
     extension: dict = field(default_factory=dict)
     shear_bias: dict = field(default_factory=dict)
+    # the posterior over the surface's factors from its fitted surfaces (soilstudy.posterior), by goal set
+    posterior: dict = field(default_factory=dict)
     missing: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
@@ -703,6 +718,15 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     if res.weak and len(res.weak) < len(RESPONSES):
         res.tables["goal_set"] = desirability.goal_set(models, [g for g in goals if g.response not in res.weak],
                                                        sspace2.symbols, to_nat, region=cfg.region, seed=cfg.seed)
+    # the posterior over the surface's box from its fits and the lab's targets (no new runs): with every
+    # target, and without the weak models' targets (their surfaces do not predict)
+    bounds = {f.name: (f.low, f.high) for f in sspace2.factors}
+    pgoals = [posterior.Goal(r, cfg.targets[r].value, cfg.targets[r].se, cfg.tolerance[r]) for r in RESPONSES]
+    for key, use in (("Every target", list(RESPONSES)),
+                     ("Without the weak models' targets", [r for r in RESPONSES if r not in res.weak])):
+        if use and (key == "Every target" or len(use) < len(RESPONSES)):
+            sur = posterior.SurfaceSurrogate({r: res.fits[r] for r in use})
+            res.posterior[key] = posterior.of(sur, [g for g in pgoals if g.response in use], bounds, seed=cfg.seed)
     # the paper's larger-is-better index, for comparison
     idx = desirability.paper_index(scomplete, RESPONSES)
     idx_fit = rsm.fit(scomplete.assign(evaluation_index=idx.to_numpy()), "evaluation_index", sspace2,

@@ -118,3 +118,14 @@ def test_the_doe_routes_posterior_over_its_fitted_surfaces_covers_the_planted_pa
         ratios.append(post.sd_ratio["c"])
     assert all(n >= 45 for n in covered.values()), covered
     assert min(ratios) > 0.8, min(ratios)
+
+
+def test_the_report_names_the_factor_the_targets_leave_open(tmp_path):
+    from soilstudy import posterior_report
+
+    rng, _, goals = planted(1)
+    res = sequential.calibrate(simulator(rng), BOUNDS, goals, budget=20, seed=1)
+    lines = posterior_report.lines({"Every target": res.posterior}, tmp_path, tmp_path)
+    rows = {ln.split("|")[1].strip(): ln for ln in lines if ln.startswith("| ") and ln.count("|") == 7}
+    assert rows["c"].rstrip(" |").endswith("no") and rows["a"].rstrip(" |").endswith("yes")
+    assert (tmp_path / "posterior_every_target.png").stat().st_size > 10_000
