@@ -470,6 +470,8 @@ def cmd_study(args) -> int:
     cfg = study.load_config(args.config, fidelity=args.fidelity, name=args.name)
     if args.stop_after:
         cfg.stop_after = args.stop_after
+    if args.method:
+        cfg.method = args.method
     if args.check:
         print(f"{args.config}: ok ({len(cfg.space.factors)} factors, fidelity {cfg.fidelity}, "
               f"stops after the {cfg.stop_after}, results in results/{cfg.name})")
@@ -485,7 +487,10 @@ def cmd_study(args) -> int:
         print((Path(res.folder) / "summary.json").read_text())
     else:
         print(f"report: {Path(res.folder) / 'report.md'}")
-        print(res.optimum.summary() if res.optimum is not None else f"stopped after the {cfg.stop_after} (stop_after)")
+        if isinstance(res, study.SequentialStudy):
+            print(res.summary())
+        else:
+            print(res.optimum.summary() if res.optimum is not None else f"stopped after the {cfg.stop_after} (stop_after)")
     return 0
 
 
@@ -580,6 +585,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="end (and report) after this stage; default from the config, else the ridge. On a "
                          "copy of an unfinished study's runs it reports the stages done (a run missing from "
                          "them is simulated)")
+    sp.add_argument("--method", choices=("doe", "sequential"),
+                    help="the calibration's route: the paper's designs (doe) or a sequential Bayesian calibration "
+                         "over Gaussian-process surrogates (sequential); default from the config's [calibration], "
+                         "else doe")
 
     sp = add("rekey", cmd_rekey, "Carry a study's stored runs over to the keys of the current scripts, where a "
                                  "change since REV touched only the validation (params.py, schema_*.py)")

@@ -46,14 +46,21 @@ def pair_plot(post: Posterior, path: Path, title: str = "") -> Path:
     return path
 
 
-def lines(posteriors: dict[str, Posterior], out: Path, fig: Path, section: str = "9") -> list[str]:
-    """The report's lines: one block per set of targets (``posteriors``: label -> Posterior)."""
+SURFACES = ("The fitted surfaces (section 4) taken as the simulator's mean responses, with the uncertainty of each "
+            "fit's mean (x' Cov(b) x), and the lab's targets with their standard errors, give a posterior over the "
+            "surface's box (uniform prior, no new runs; `soilstudy/posterior.py`).")
+PROCESSES = ("The Gaussian processes fitted on every run of the route taken as the simulator's mean responses, with "
+             "their own uncertainty of that mean, and the lab's targets with their standard errors, give a posterior "
+             "over the factors' ranges (uniform prior; `soilstudy/posterior.py`).")
+
+
+def lines(posteriors: dict[str, Posterior], out: Path, fig: Path, section: str = "9", how: str = SURFACES) -> list[str]:
+    """The report's lines: one block per set of targets (``posteriors``: label -> Posterior); ``how`` says
+    where the surrogate came from."""
     if not posteriors:
         return []
-    L = [f"## {section}. What the targets identify: the posterior over the surface's factors", "",
-         "The fitted surfaces (section 4) taken as the simulator's mean responses, with the uncertainty of each "
-         "fit's mean (x' Cov(b) x), and the lab's targets with their standard errors, give a posterior over the "
-         "surface's box (uniform prior, no new runs; `soilstudy/posterior.py`). A factor whose posterior sd is "
+    L = [f"## {section}. What the targets identify: the posterior over the calibrated factors", "",
+         how + " A factor whose posterior sd is "
          f"below {IDENTIFIED_BELOW:g} of its prior sd is identified by the targets; one above it is left open by "
          "them, whatever value the optimum gives it. The posterior predictive is the simulated mean response over "
          "the posterior: within tolerance when its central 95 % lies within the target ± the tolerance "

@@ -48,6 +48,7 @@ class SequentialResult:
     history: list = field(default_factory=list)  # per iteration: runs so far, the predictive's worst miss
     stopped: str = ""  # "tolerance" or "budget"
     noise_sd: dict = field(default_factory=dict)  # response -> the seed scatter the surrogate took
+    surrogate: Surrogate | None = None  # the last one, fitted on every run
 
     @property
     def n_runs(self) -> int:
@@ -195,4 +196,4 @@ def calibrate(simulate: Callable[[list[dict], list[int]], list[dict]], bounds: d
         size = min(batch, budget - len(runs))
         run(next_batch(sur, u, runs[responses].astype(float), goals, parts, size, seed=seed + it), it + 1)
     return SequentialResult(posterior=post, runs=runs, history=history, stopped=stopped,
-                            noise_sd={r: float(np.sqrt(v)) for r, v in sur.noise.items()})
+                            noise_sd={r: float(np.sqrt(v)) for r, v in sur.noise.items()}, surrogate=sur)

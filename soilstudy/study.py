@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from soilstudy import (
+    confirmation,
     desirability,
     doe,
     extension,
@@ -38,6 +39,7 @@ from soilstudy import (
     rsm,
     runstore,
     screening,
+    sequential_route,
     shear_bias,
     simulate,
 )
@@ -67,9 +69,12 @@ SECTIONS = {
     "overrides": {"repose", "shear", "simple-shear", "ridge"},  # optional: parameter overrides per test
     "extension": None,  # optional: the bonded soil (soilstudy.extension), checked there
     "shear_bias": None,  # optional: the split ring against the periodic cell (soilstudy.shear_bias)
-    "calibration": {"tolerance"},  # optional: how close the posterior predictive must come to each target
+    # optional: the route (the paper's designs, or soilstudy.sequential), and how close the posterior
+    # predictive must come to each target
+    "calibration": {"method", "tolerance", "factors", "budget", "batch", "replicates", "start"},
 }
 OPTIONAL = {"overrides", "extension", "shear_bias", "calibration"}
+METHODS = ("doe", "sequential")
 # the default tolerances: about the lab's own 95 % half-widths of the angles (0.4 deg) and the cohesion
 # (2.5 kPa), widened to what an engineer reads off a heap or an envelope
 TOLERANCE = {"repose_angle_deg": 1.0, "friction_angle_deg": 1.0, "cohesion_kPa": 3.0}
@@ -108,6 +113,8 @@ class StudyConfig:
     shear_bias: shear_bias.BiasConfig | None = None
     # how close a calibration's simulated mean response must come to each target (soilstudy.posterior)
     tolerance: dict = field(default_factory=lambda: dict(TOLERANCE))
+    method: str = "doe"  # the calibration's route: "doe" (screening, path, surface) or "sequential"
+    sequential: dict = field(default_factory=dict)  # the sequential route's factors, budget, batch, replicates, start
 
 
 def _need(table, key, where, kind=(int, float)):
@@ -230,6 +237,22 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
         if not isinstance(v, int | float) or not v > 0:
             raise ConfigError(f"{path}: [calibration] tolerance {r} = {v!r} must be a positive number")
         cfg.tolerance[r] = float(v)
+    cal = raw.get("calibration", {})
+    cfg.method = cal.get("method", "doe")
+    if cfg.method not in METHODS:
+        raise ConfigError(f"{path}: [calibration] method = {cfg.method!r} is not one of {', '.join(METHODS)}")
+    seq = {"factors": cal.get("factors", list(cfg.space.names)), "budget": cal.get("budget", 24),
+           "batch": cal.get("batch", cfg.workers), "replicates": cal.get("replicates", 4), "start": cal.get("start")}
+    for f in seq["factors"]:
+        if f not in cfg.space.names:
+            raise ConfigError(f"{path}: [calibration] factors: {f!r} is not a factor; use one of {', '.join(cfg.space.names)}")
+    for k in ("budget", "batch", "replicates", "start"):
+        if seq[k] is not None and (not isinstance(seq[k], int) or isinstance(seq[k], bool) or seq[k] < 0):
+            raise ConfigError(f"{path}: [calibration] {k} = {seq[k]!r} must be a whole number of runs, 0 or more")
+    if seq["replicates"] < 2 or seq["batch"] < 1:
+        raise ConfigError(f"{path}: [calibration] needs at least 2 replicates (they measure the seed scatter) "
+                          "and a batch of at least 1")
+    cfg.sequential = seq
     cfg.shear_test = st.get("shear_test", "shear")
     if cfg.shear_test not in SHEAR_TESTS:
         raise ConfigError(f"{path}: [study] shear_test = {cfg.shear_test!r} is not one of {', '.join(SHEAR_TESTS)}")
@@ -559,7 +582,7 @@ def run_study(cfg: StudyConfig, folder: str | Path | None = None, scheduler: str
     try:
         runner = Runner(cfg, folder, scheduler, client)
         try:
-            return _run(cfg, folder, runner)
+            return _run_sequential(cfg, folder, runner) if cfg.method == "sequential" else _run(cfg, folder, runner)
         finally:
             runner.close()
     finally:
@@ -759,20 +782,13 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
         hdoc = None if bdoc is None else extension.start_ridges(cfg.extension, runner, opt_contact, bdoc)
     runner.ahead(runner.docs(cpoints))
     stage("confirmation")
-    cres = runner.evaluate("confirmation", cpoints)
-    ctab = pd.DataFrame([{**pr.responses, "seed": pr.point.seed, "missing": "; ".join(pr.missing)} for pr in cres])
-    res.tables["confirmation"] = ctab
     x_opt = np.array([[res.optimum.coded[s] for s in sspace2.symbols]])
-    for r in RESPONSES:
-        vals = ctab[r].dropna()
+
+    def predicted(r):
         pi = res.fits[r].prediction_interval(x_opt).iloc[0]
-        t = cfg.targets[r].value
-        res.confirmation[r] = {
-            "mean": float(vals.mean()) if len(vals) else None,
-            "sd": float(vals.std(ddof=1)) if len(vals) > 1 else None, "n": int(len(vals)),
-            "target": t, "relative_error_pct": float(100 * abs(vals.mean() - t) / abs(t)) if len(vals) and t else None,
-            "predicted": float(pi["mean"]), "pi_lower": float(pi["pi_lower"]), "pi_upper": float(pi["pi_upper"]),
-        }
+        return pi["mean"], pi["pi_lower"], pi["pi_upper"]
+
+    res.tables["confirmation"], res.confirmation = confirmation.run(runner, cpoints, cfg.targets, predicted, RESPONSES)
     # 5. verification on the ridge
     ridge_data = measured.load_ridge(cfg.measured_dir)
     if do_ridge:
@@ -799,6 +815,40 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
         if rec.get("run_dir"):  # the folder can move
             rec["run_dir"] = os.path.relpath(rec["run_dir"], folder)
     return _finish(res, runner)
+
+
+@dataclass
+class SequentialStudy:
+    cfg: StudyConfig
+    folder: Path
+    route: sequential_route.RouteResult
+    runner_stats: dict
+    tables: dict
+
+    @property
+    def optimum(self):
+        return None
+
+    def summary(self) -> str:
+        c = self.route.calibration
+        return (f"sequential route: {c.stopped} after {c.n_runs} points; calibrated "
+                + ", ".join(f"{k} = {v:.4g}" for k, v in self.route.optimum.items()))
+
+
+def _run_sequential(cfg: StudyConfig, folder: Path, runner: Runner) -> SequentialStudy:
+    """The sequential route (soilstudy.sequential_route) and its confirmation; no ridge or extension yet."""
+    t0 = time.time()
+    route = sequential_route.run(runner, cfg.space, cfg.sequential, cfg.targets, cfg.tolerance, RESPONSES,
+                                 lambda natural: _contact(cfg, natural), Seeds(cfg.seed), cfg.confirm_seeds, cfg.seed)
+    wall = time.time() - t0
+    stats = {"reused": runner.reused, "executed": runner.executed, "yade_wall_s": runner.yade_seconds,
+             "study_wall_s": wall, "simulating_wall_s": runner.execute_seconds, "stage_runs": runner.stage_runs}
+    runner.save_starts()
+    from soilstudy import sequential_report
+
+    study = SequentialStudy(cfg, folder, route, stats, sequential_report.tables(route, runner.warnings))
+    sequential_report.write(study)
+    return study
 
 
 def _finish(res: StudyResult, runner: Runner) -> StudyResult:
