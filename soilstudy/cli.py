@@ -473,8 +473,10 @@ def cmd_study(args) -> int:
     if args.method:
         cfg.method = args.method
     if args.check:
-        print(f"{args.config}: ok ({len(cfg.space.factors)} factors, fidelity {cfg.fidelity}, "
-              f"stops after the {cfg.stop_after}, results in results/{cfg.name})")
+        route = (f"sequential route over {', '.join(cfg.sequential['factors'])}" if cfg.method == "sequential"
+                 else f"doe route, stops after the {cfg.stop_after}")
+        print(f"{args.config}: ok ({len(cfg.space.factors)} factors, fidelity {cfg.fidelity}, {route}, "
+              f"results in results/{cfg.name})")
         return 0
 
     def stop(signum, frame):  # kill PID or a closed terminal ends the study as Ctrl-C does
