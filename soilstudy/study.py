@@ -32,32 +32,26 @@ from soilstudy import (
     confirmation,
     desirability,
     doe,
+    doe_route,
     extension,
     measured,
     mohr_coulomb,
-    posterior,
-    rsm,
     runstore,
-    screening,
     sequential_route,
     shear_bias,
     simulate,
 )
+from soilstudy.doe_route import LIMITS, RESPONSES, carry_forward, surface_space  # noqa: F401 (the study's names)
 from soilstudy.errors import ConfigError, SoilstudyError
 from soilstudy.jsonio import jsonable
 from soilstudy.points import Point, PointResult, Seeds
 
 ROOT = Path(__file__).resolve().parent.parent
-RESPONSES = ("repose_angle_deg", "friction_angle_deg", "cohesion_kPa")
 # factor name -> contact key of the parameter document
 CONTACT_KEY = {"restitution_soil": "restitution_soil", "friction_soil": "friction_soil",
                "rolling_soil": "rolling_soil", "surface_energy": "surface_energy_J_m2",
                "restitution_steel": "restitution_steel", "friction_steel": "friction_steel",
                "rolling_steel": "rolling_steel"}
-# physical limits a path may not cross
-LIMITS = {"restitution_soil": (0.05, 0.95), "restitution_steel": (0.05, 0.95), "friction_soil": (0.0, 5.0),
-          "friction_steel": (0.0, 5.0), "rolling_soil": (0.0, 1.0), "rolling_steel": (0.0, 1.0),
-          "surface_energy": (0.0, 1e4)}
 SECTIONS = {
     "factors": None,
     "study": {"name", "fidelity", "measured_dir", "workers", "timeout_s", "seed", "stop_after", "shear_test"},
@@ -525,24 +519,6 @@ def _contact(cfg: StudyConfig, natural: dict) -> dict:
     return c
 
 
-def _frame(design: pd.DataFrame, results: list[PointResult]) -> pd.DataFrame:
-    df = design.copy()
-    for r in RESPONSES:
-        df[r] = [pr.responses[r] for pr in results]
-    df["missing"] = ["; ".join(pr.missing) for pr in results]
-    df["seed"] = [pr.point.seed for pr in results]
-    return df
-
-
-def _distance(cfg: StudyConfig, y: dict) -> float:
-    """Distance to the targets: each response's error in units of its goal half-width."""
-    tot = 0.0
-    for r in RESPONSES:
-        lo, hi = cfg.goals[r]
-        tot += ((y[r] - cfg.targets[r].value) / ((hi - lo) / 2)) ** 2
-    return math.sqrt(tot)
-
-
 @dataclass
 class StudyResult:
     cfg: StudyConfig
@@ -590,47 +566,6 @@ def run_study(cfg: StudyConfig, folder: str | Path | None = None, scheduler: str
         lock.close()
 
 
-def carry_forward(screens: dict, symbols: Sequence[str], max_factors: int) -> tuple[list[str], list[str]]:
-    """The factors carried forward: those significant for any response, at most ``max_factors`` of them.
-
-    Ranked by their smallest p-value over the responses (ties, such as p-values that underflow to
-    0, by their largest share of a response's effect sum of squares); returned in design order,
-    with the significant ones left out.
-    """
-    sig = {f for s in screens.values() for f in s.significant}
-
-    def p_of(s, f):  # no p without residual df (Lenth's method decided): rank by share alone
-        p = s.anova.loc[f, "p"] if f in s.anova.index else np.nan
-        return float(p) if np.isfinite(p) else 1.0
-
-    def rank(f):
-        p = min(p_of(s, f) for s in screens.values())
-        share = max(s.effects.loc[f, "contribution_pct"] for s in screens.values())
-        return (p, -share)
-
-    kept = sorted(sig, key=rank)[:max_factors]
-    return ([f for f in symbols if f in kept], [f for f in symbols if f in sig and f not in kept])
-
-
-def surface_space(screen: doe.FactorSpace, names: Sequence[str], centre: dict, step: float) -> doe.FactorSpace:
-    """The response surface's region: one path step (``step`` coded units of the screening design)
-    either side of ``centre`` in every factor carried forward, cut at the physical limits.
-
-    The same coded width for every factor, as the screening had: the path moves a factor in
-    proportion to its gradient, so the paper's rule (the neighbouring steps as the levels) would
-    give a factor the path barely moves a range too narrow for any effect to show (the standard
-    study's first surface spanned 0.022 J/m2 of surface energy, whose whole screening effect of
-    15 deg on the repose angle would be 0.3 deg there, against a pure-error sd of 1.6 deg).
-    """
-    fs = []
-    for n in names:
-        f = screen[n]
-        half = step * f.half_range
-        lo, hi = LIMITS[n]
-        fs.append(doe.Factor(n, f.symbol, max(centre[n] - half, lo), min(centre[n] + half, hi), f.unit, f.description))
-    return doe.FactorSpace(tuple(fs))
-
-
 def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     res = StudyResult(cfg, folder)
     next_seed = Seeds(cfg.seed)
@@ -638,126 +573,34 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
     def stage(name):
         res.timings[name] = time.time()
 
-    # 1. screening
+    def contact_of(natural):
+        return _contact(cfg, natural)
+
+    # 2-5. the paper's route (soilstudy.doe_route): each stage returns its result, kept in ``res``
     stage("screening")
-    sspace = cfg.space.subset(cfg.screen_factors)
-    design = doe.plackett_burman(sspace, seed=cfg.seed)
-    points = [Point(f"PB{int(r.std_order)}", _contact(cfg, {f.name: r[f.name] for f in sspace.factors}), next_seed())
-              for _, r in design.iterrows()]
-    pb = _frame(design, runner.evaluate("screening", points))
-    res.tables["plackett_burman"] = pb
-    dummies = [c for c in design.columns if c.startswith("X") and c not in sspace.symbols]
-    complete = pb.dropna(subset=list(RESPONSES))
-    if len(complete) < len(pb):
-        res.missing += [f"Plackett-Burman run {int(r.std_order)}: {r.missing}" for _, r in pb.iterrows() if r.missing]
-        res.notes.append(f"{len(pb) - len(complete)} screening run(s) missing: the design is no longer orthogonal, "
-                         "so the effects come from least squares on the remaining runs")
-    estimable = [s for s in sspace.symbols if complete[s].nunique() > 1]
-    lost = [sspace[s].name for s in sspace.symbols if s not in estimable]
-    if lost:
-        res.notes.append(f"{', '.join(lost)}: every remaining screening run has one level, so the effect "
-                         "cannot be estimated; not carried forward (fixed value used)")
-    for r in RESPONSES:
-        res.screening[r] = screening.screen(complete, r, estimable, dummies, alpha=cfg.alpha,
-                                            require_orthogonal=len(complete) == len(pb))
-    sig, dropped = carry_forward(res.screening, sspace.symbols, cfg.max_factors)
-    if dropped:
-        res.notes.append(f"significant but not carried forward (at most {cfg.max_factors} factors, the smallest "
-                         f"p-values kept): {', '.join(sspace[s].name for s in dropped)}, fixed at its stated value")
-    if not sig:
-        best = max(estimable, key=lambda f: max(s.effects.loc[f, "contribution_pct"] for s in res.screening.values()))
-        res.notes.append(f"no factor significant at alpha = {cfg.alpha}; the largest contributor {best} is carried forward")
-        sig = [best]
-    res.significant = [sspace[s].name for s in sig]
+    sc = doe_route.screen(cfg, runner, next_seed, contact_of)
+    res.tables["plackett_burman"], res.screening, res.significant = sc.table, sc.screens, sc.significant
+    res.notes += sc.notes
+    res.missing += sc.missing
     if cfg.stop_after == "screening":
         return _finish(res, runner)
-    # 2. path
     stage("path")
-    grad = np.zeros(len(sig))
-    for r in RESPONSES:
-        s = res.screening[r]
-        lo, hi = cfg.goals[r]
-        scale = ((hi - lo) / 2) ** 2
-        b = np.array([s.effects.loc[f, "coefficient"] for f in sig])
-        grad += (s.intercept - cfg.targets[r].value) / scale * b
-    if not grad.any():
-        grad[0] = 1e-9
-    path = doe.steepest_path({f: -g for f, g in zip(sig, grad, strict=True)}, sspace, step=cfg.path_step,
-                             n_steps=cfg.path_steps, limits={n: LIMITS[n] for n in res.significant})
-    if len(path) < 2:
-        res.notes.append("the path left the physical limits at its first step: the screening centre is used")
-    ppoints = [Point(f"path{int(r.step)}", _contact(cfg, {n: r[n] for n in res.significant}), next_seed())
-               for _, r in path.iterrows()]
-    pres = _frame(path, runner.evaluate("path", ppoints))
-    pres["distance"] = [(_distance(cfg, row) if row[list(RESPONSES)].notna().all() else np.nan)
-                        for _, row in pres.iterrows()]
-    res.tables["path"] = pres
-    if pres["distance"].notna().any():
-        res.path_choice = int(pres["distance"].idxmin())
-    else:
-        res.path_choice = 0
-        res.notes.append("every path point failed; the surface is centred on the screening centre")
-    centre = {n: float(pres.loc[res.path_choice, n]) for n in res.significant}
+    pa = doe_route.path(cfg, runner, next_seed, contact_of, sc)
+    res.tables["path"], res.path_choice = pa.table, pa.choice
+    res.notes += pa.notes
     if cfg.stop_after == "path":
         return _finish(res, runner)
-    # 3. surface around the chosen step
-    sspace2 = surface_space(sspace, res.significant, centre, cfg.path_step)
+    sspace2 = doe_route.surface_space(sc.space, sc.significant, pa.centre, cfg.path_step)
     res.surface_space = sspace2
     stage("surface")
-    fs = sspace2.factors
-    k = len(fs)
-    if k >= 3:
-        sdesign = doe.box_behnken(sspace2, center=cfg.centre_points, seed=cfg.seed)
-    elif k == 2:
-        sdesign = doe.central_composite(sspace2, center=(cfg.centre_points, 0), face="faced", seed=cfg.seed)
-    else:
-        levels = [-1.0, 0.0, 1.0] + [0.0] * (cfg.centre_points - 1)
-        coded = pd.DataFrame({fs[0].symbol: levels})
-        sdesign = pd.concat([coded, sspace2.natural(coded)], axis=1)
-        sdesign.insert(0, "std_order", range(1, len(sdesign) + 1))
-    spoints = [Point(f"RS{i + 1}", _contact(cfg, {n: r[n] for n in sspace2.names}), next_seed())
-               for i, (_, r) in enumerate(sdesign.iterrows())]
-    sres = _frame(sdesign, runner.evaluate("surface", spoints))
-    res.tables["surface"] = sres
-    scomplete = sres.dropna(subset=list(RESPONSES))
-    if len(scomplete) < len(sres):
-        res.missing += [f"surface run {i + 1}: {r.missing}" for i, (_, r) in enumerate(sres.iterrows()) if r.missing]
-    for r in RESPONSES:
-        try:
-            res.fits[r] = rsm.fit(scomplete, r, sspace2, order="quadratic")
-        except SoilstudyError as exc:
-            res.notes.append(f"{r}: no quadratic model ({exc}); a linear one is used")
-            res.fits[r] = rsm.fit(scomplete, r, sspace2, order="linear")
-    goals = [desirability.Goal(r, "target", *cfg.goals[r], target=cfg.targets[r].value) for r in RESPONSES]
-
-    def to_nat(x):
-        return {f.name: float(f.to_natural(v)) for f, v in zip(sspace2.factors, x, strict=True)}
-
-    models = {r: f.predict_coded for r, f in res.fits.items()}
-    res.optimum = desirability.optimize_desirability(models, goals, sspace2.symbols, to_nat, region=cfg.region,
-                                                     seed=cfg.seed)
-    # the settings that the goals of the models that predict (the others' d rests on scatter) cannot tell apart
-    res.weak = rsm.weak_models(res.fits, RESPONSES)
-    if res.weak and len(res.weak) < len(RESPONSES):
-        res.tables["goal_set"] = desirability.goal_set(models, [g for g in goals if g.response not in res.weak],
-                                                       sspace2.symbols, to_nat, region=cfg.region, seed=cfg.seed)
-    # the posterior over the surface's box from its fits and the lab's targets (no new runs): with every
-    # target, and without the weak models' targets (their surfaces do not predict)
-    bounds = {f.name: (f.low, f.high) for f in sspace2.factors}
-    pgoals = [posterior.Goal(r, cfg.targets[r].value, cfg.targets[r].se, cfg.tolerance[r]) for r in RESPONSES]
-    for key, use in (("Every target", list(RESPONSES)),
-                     ("Without the weak models' targets", [r for r in RESPONSES if r not in res.weak])):
-        if use and (key == "Every target" or len(use) < len(RESPONSES)):
-            sur = posterior.SurfaceSurrogate({r: res.fits[r] for r in use})
-            res.posterior[key] = posterior.of(sur, [g for g in pgoals if g.response in use], bounds, seed=cfg.seed)
-    # the paper's larger-is-better index, for comparison
-    idx = desirability.paper_index(scomplete, RESPONSES)
-    idx_fit = rsm.fit(scomplete.assign(evaluation_index=idx.to_numpy()), "evaluation_index", sspace2,
-                      order="quadratic")
-    res.fits["evaluation_index"] = idx_fit
-    res.paper_optimum = desirability.optimize_desirability(
-        {"evaluation_index": idx_fit.predict_coded}, [desirability.Goal("evaluation_index", "maximize", 0, 1)],
-        sspace2.symbols, to_nat, region=cfg.region, seed=cfg.seed)
+    su = doe_route.surface(cfg, runner, next_seed, contact_of, sspace2)
+    res.tables["surface"], res.fits, res.optimum, res.paper_optimum = su.table, su.fits, su.optimum, su.paper_optimum
+    res.weak, res.posterior = su.weak, su.posterior
+    if su.goal_set is not None:
+        res.tables["goal_set"] = su.goal_set
+    res.notes += su.notes
+    res.missing += su.missing
+    to_nat = su.to_natural
     if cfg.stop_after == "surface":
         return _finish(res, runner)
     # 4-6. The optimum's runs: the confirmation, the ridge and the extension. They are started together,
