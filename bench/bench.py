@@ -74,6 +74,9 @@ def summary(test, results):
     row["particles"] = int(statistics.mean(particles(r) for r in ok))
     row["steps"] = int(statistics.mean(r.steps for r in ok))
     row["wall_s"] = statistics.mean(r.wall_time_s for r in ok)
+    cpu = [r.cpu_s for r in ok if r.cpu_s is not None]  # runs made before it was measured lack it
+    if cpu:
+        row["cpu_s"] = statistics.mean(cpu)
     row["particle_steps_per_s"] = statistics.mean(particles(r) * r.steps / r.wall_time_s for r in ok)
     if test == "repose":
         vals = [r.metrics["repose_angle_deg"] for r in ok]
@@ -292,13 +295,14 @@ def main():
                   f"{t['one_process_two_threads']:.3g}; two processes side by side {t['two_processes_one_thread_each']:.3g} "
                   f"(ratio {t['two_processes_one_thread_each'] / t['one_process_two_threads']:.2f} against two threads).", ""]
     if report["rows"]:
-        lines += ["| test | level | particles | steps | wall per run (s) | particle-steps/s | result over seeds "
-                  "(mean ± sd) | failed |", "|---|---|---|---|---|---|---|---|"]
+        lines += ["| test | level | particles | steps | wall per run (s) | CPU per run (s) | particle-steps/s | "
+                  "result over seeds (mean ± sd) | failed |", "|---|---|---|---|---|---|---|---|---|"]
     for r in report["rows"]:
         res = "; ".join(f"{k} {fmt(v)}" for k, v in r.get("result", {}).items())
+        cpu = f"{r['cpu_s']:.0f}" if "cpu_s" in r else "-"
         lines.append(f"| {r['test']} | {r['level']} | {r.get('particles', '-')} | {r.get('steps', '-')} | "
-                     f"{r.get('wall_s', float('nan')):.0f} | {r.get('particle_steps_per_s', float('nan')):.3g} | {res} | "
-                     f"{r['failed']}/{r['runs']} |")
+                     f"{r.get('wall_s', float('nan')):.0f} | {cpu} | {r.get('particle_steps_per_s', float('nan')):.3g} | "
+                     f"{res} | {r['failed']}/{r['runs']} |")
     if report.get("modulus"):
         lines += ["", f"Shear modulus scaling ({args.modulus_level} level, {args.modulus_seeds} seeds each):", "",
                   "| test | G (Pa) | steps | wall per run (s) | result over seeds (mean ± sd) | failed |",

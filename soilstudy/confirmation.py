@@ -15,7 +15,8 @@ def run(runner, points: Sequence, targets: dict, predict: Callable[[str], tuple[
     relative error against it, and the route's prediction ``predict(response)`` -> (mean, lower,
     upper of the 95 % interval for a new run)."""
     done = runner.evaluate("confirmation", points)
-    table = pd.DataFrame([{**pr.responses, "seed": pr.point.seed, "missing": "; ".join(pr.missing)} for pr in done])
+    table = pd.DataFrame([{**pr.responses, "seed": pr.point.seed, "missing": "; ".join(pr.missing)} for pr in done],
+                         columns=[*responses, "seed", "missing"])
     record = {}
     for r in responses:
         vals = table[r].dropna()

@@ -309,6 +309,7 @@ class SimResult:
     run_dir: str | None = None
     log: str | None = None
     extra: dict = field(default_factory=dict)
+    cpu_s: float | None = None  # the process's CPU time (simulate.run measures it; older runs lack it)
 
     @property
     def ok(self) -> bool:
@@ -398,7 +399,7 @@ def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: in
                                     start_new_session=True)
             _LIVE.add(proc.pid)
         try:
-            code = proc.wait(timeout=timeout)
+            code, cpu_s = _wait(proc, timeout)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
@@ -415,7 +416,28 @@ def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: in
         why = f"exit status {code}" if code >= 0 else f"killed by signal {-code}"
         return _failed(f"YADE process ended ({why}) without a result; last log line: "
                        f"{tail[0] if tail else '(empty)'}", doc, t0, run_dir, log)
+    r = json.loads(rfile.read_text()) if rfile.exists() else None
+    if isinstance(r, dict):  # the process time, which the script cannot measure of itself after it ends
+        r["cpu_s"] = cpu_s
+        tmp = rfile.with_suffix(".tmp")
+        tmp.write_text(json.dumps(r))
+        tmp.replace(rfile)
     return load_result(run_dir, doc, code)
+
+
+def _wait(proc: subprocess.Popen, timeout: float) -> tuple[int, float]:
+    """Wait for ``proc`` (at most ``timeout`` s): its exit code and its CPU time (user and system, its
+    threads included), from the kernel's accounting when it is reaped. The CPU time is the cost of a
+    run on a shared machine; its wall time also counts the runs beside it."""
+    end = time.time() + timeout
+    while True:
+        pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+        if pid:
+            proc.returncode = os.waitstatus_to_exitcode(status)
+            return proc.returncode, usage.ru_utime + usage.ru_stime
+        if time.time() > end:
+            raise subprocess.TimeoutExpired(proc.args, timeout)
+        time.sleep(0.2)
 
 
 def load_result(run_dir: str | Path, doc: dict | None = None, code: int = 0) -> SimResult:
@@ -437,8 +459,8 @@ def load_result(run_dir: str | Path, doc: dict | None = None, code: int = 0) -> 
     if status == "ok" and code != 0:
         status, reason = "failed", f"result says ok but the process exited with status {code}"
     known = {"status", "reason", "metrics", "warnings", "params", "wall_time_s", "steps", "sim_time_s",
-             "yade_version", "script_hash", "series", "script"}
+             "yade_version", "script_hash", "series", "script", "cpu_s"}
     return SimResult(status, reason, r.get("metrics", {}), r.get("warnings", []), doc, r.get("wall_time_s", 0.0),
                      r.get("steps", 0), r.get("sim_time_s", 0.0), r.get("yade_version"), r.get("script_hash"),
                      {k: str(run_dir / v) for k, v in r.get("series", {}).items()}, str(run_dir), str(log),
-                     {k: v for k, v in r.items() if k not in known})
+                     {k: v for k, v in r.items() if k not in known}, r.get("cpu_s"))
