@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: test paper study bench yade lint clean
+.PHONY: test paper study bench compare yade lint clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -37,7 +37,22 @@ study: $(STAMP) yade
 	$(BIN)/soilstudy study $(if $(FIDELITY),--fidelity $(FIDELITY) --name $(FIDELITY))
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache
+	rm -rf $(VENV) $(GLVENV) .pytest_cache .ruff_cache
 
 bench: $(STAMP) yade
 	$(BIN)/python bench/bench.py $(BENCH_ARGS)
+
+
+# GrainLearning 2.0.5 requires numpy < 2: it gets an environment of its own, with this package in it
+# (pip then warns that pydoe asks for numpy >= 2.2.6; the designs it makes here import and run on 1.26)
+GLVENV := .venv-gl
+$(GLVENV)/.installed-stamp: pyproject.toml
+	$(PY) -m venv $(GLVENV)
+	$(GLVENV)/bin/python -m pip install -q grainlearning==2.0.5
+	$(GLVENV)/bin/python -m pip install -q -e .
+	$(GLVENV)/bin/python -m pip install -q "numpy<2" "pandas<3" "scipy<1.15"
+	touch $@
+
+# make compare [COMPARE_ARGS="--simulator yade --fidelity smoke"]: three calibration routes side by side
+compare: $(STAMP) $(GLVENV)/.installed-stamp
+	$(BIN)/python bench/compare_routes.py $(COMPARE_ARGS)

@@ -1,0 +1,55 @@
+"""What the route comparison's scripts share: the runner of a simulator (the planted soil, or the
+study's YADE runner at a fidelity), the contact parameters of a point, and the confirmation of a
+calibrated point against the lab's targets on new seeds."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+import planted_soil  # noqa: E402
+
+from soilstudy import study  # noqa: E402
+from soilstudy.points import Point  # noqa: E402
+
+CONFIRM_SEED = 900_000  # the confirmation's seeds: far from every route's own
+
+
+def load(config: str, fidelity: str | None):
+    return study.load_config(config, fidelity=fidelity)
+
+
+def runner_for(simulator: str, cfg, folder: Path):
+    """The planted soil's runner, or the study's (YADE, cached in ``folder``/runs)."""
+    if simulator == "planted":
+        return planted_soil.PlantedRunner()
+    folder.mkdir(parents=True, exist_ok=True)
+    return study.Runner(cfg, folder)
+
+
+def contact_of(cfg, natural: dict) -> dict:
+    return study._contact(cfg, natural)
+
+
+def confirm(runner, cfg, natural: dict, seeds: int = 3, first: int = CONFIRM_SEED) -> dict:
+    """The mean response over ``seeds`` new seeds (from ``first``) at ``natural`` and its relative error
+    against each target."""
+    pts = [Point(f"confirm{j + 1}", contact_of(cfg, natural), first + j) for j in range(seeds)]
+    done = runner.evaluate("confirmation", pts)
+    out = {}
+    for r in study.RESPONSES:
+        vals = np.array([pr.responses[r] for pr in done], dtype=float)
+        vals = vals[np.isfinite(vals)]
+        t = cfg.targets[r].value
+        out[r] = {"mean": float(vals.mean()) if len(vals) else None, "n": int(len(vals)),
+                  "error_pct": float(100 * abs(vals.mean() - t) / abs(t)) if len(vals) else None}
+    return out
+
+
+def truth(cfg) -> dict | None:
+    return planted_soil._truth({k: v.value for k, v in cfg.targets.items()})
