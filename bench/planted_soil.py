@@ -5,7 +5,7 @@ The calibration routes (the paper's designs, the sequential route, GrainLearning
 seconds, side by side, against a truth they do not see: ``TRUTH`` meets the lab's three targets
 exactly. Soil friction and rolling friction raise both angles, the surface energy raises the
 repose angle and the cohesion; the restitution and the steel's parameters do nothing, as the
-standard screening found for most of them. The scatter (sd 1.5 deg, 1.2 deg, 4 kPa) is the
+standard screening found for most of them. The scatter (sd 1.56 deg, 1.18 deg, 4.5 kPa) is the
 standard study's pure error (docs/findings.md).
 """
 
@@ -15,7 +15,7 @@ import numpy as np
 
 from soilstudy.points import PointResult
 
-SCATTER = {"repose_angle_deg": 1.5, "friction_angle_deg": 1.2, "cohesion_kPa": 4.0}
+SCATTER = {"repose_angle_deg": 1.56, "friction_angle_deg": 1.18, "cohesion_kPa": 4.5}
 
 
 def mean_response(c: dict) -> dict:

@@ -1,6 +1,6 @@
 """The posterior over a calibration's factors, given the lab's targets and a surrogate of the
 simulations' mean responses: samples, credible intervals, which factors the targets identify, and
-the posterior predictive of every target.
+the mean response the runs predict for every target over the posterior.
 
 A surrogate is anything with ``predict(u) -> {response: (mean, variance of the mean)}`` over the
 unit cube of the factors' box: the sequential route's Gaussian processes
@@ -59,7 +59,8 @@ class Posterior:
 
     @property
     def within(self) -> bool:
-        """Whether the 95 % posterior predictive of every target lies within its tolerance."""
+        """Whether the central 95 % of every target's predicted mean response over the posterior lies within
+        its tolerance."""
         return all(p["within"] for p in self.predictive.values())
 
     def to_dict(self) -> dict:
@@ -109,7 +110,7 @@ def _loglik(sur, goals: Sequence[Goal], u: np.ndarray) -> np.ndarray:
         m, v = pred[g.response]
         var = g.se ** 2 + v
         ll += -0.5 * (g.value - m) ** 2 / var - 0.5 * np.log(var)
-    return ll
+    return np.nan_to_num(ll, nan=-np.inf)  # a surrogate that predicts nothing there: no mass
 
 
 def _systematic(w: np.ndarray, rng) -> np.ndarray:
@@ -158,8 +159,14 @@ def sample(sur, goals: Sequence[Goal], d: int, n: int = 2000, moves: int = 5,
 
 
 def predictive(sur, goals: Sequence[Goal], particles: np.ndarray, seed: int = 0) -> dict:
-    """The posterior predictive of each target's mean response: the surrogate's mean and its own
-    uncertainty, over the posterior."""
+    """What the simulations would give over the posterior: the surrogate's mean response mu(theta) ~
+    N(m, v) at the posterior's particles, as the runs alone know it. It is not conditioned on the lab's
+    value again: given z too, mu would be pulled towards z by v / (v + se^2), so a response the runs
+    know poorly would seem to meet its target, and a model that cannot reach the target (the
+    Hertz-Mindlin soil's cohesion: 4.5 kPa at the confirmation against the lab's 32.3) would look as
+    if it did. The surrogate's variance v thus enters twice, as it should: once in the likelihood (a
+    poorly known surface widens the posterior over theta), once here (it widens what the next runs
+    would show)."""
     rng = np.random.default_rng(seed)
     pred = sur.predict(particles)
     out = {}

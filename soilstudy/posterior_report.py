@@ -1,6 +1,6 @@
 """The report's section on the posterior (soilstudy.posterior): for each set of targets, what the
-targets identify and what they leave open, the factors' correlations, the posterior predictive of
-every target against its tolerance, and a pair plot of the samples."""
+targets identify and what they leave open, the factors' correlations, the mean response the runs
+predict over the posterior for every target, against its tolerance, and a pair plot of the samples."""
 
 from __future__ import annotations
 
@@ -62,7 +62,7 @@ def lines(posteriors: dict[str, Posterior], out: Path, fig: Path, section: str =
     L = [f"## {section}. What the targets identify: the posterior over the calibrated factors", "",
          how + " A factor whose posterior sd is "
          f"below {IDENTIFIED_BELOW:g} of its prior sd is identified by the targets; one above it is left open by "
-         "them, whatever value the optimum gives it. The posterior predictive is the simulated mean response over "
+         "them, whatever value the optimum gives it. The predicted mean response is the surrogate's, over "
          "the posterior: within tolerance when its central 95 % lies within the target ± the tolerance "
          "(`[calibration] tolerance`).", ""]
     for label, post in posteriors.items():
@@ -81,7 +81,7 @@ def lines(posteriors: dict[str, Posterior], out: Path, fig: Path, section: str =
         pairs = [(a, b, corr.loc[a, b]) for i, a in enumerate(post.names) for b in post.names[i + 1:]]
         if pairs:
             L += ["", "Posterior correlations: " + "; ".join(f"{a} with {b} {r:+.2f}" for a, b, r in pairs) + "."]
-        L += ["", "| target | lab value | tolerance | predictive mean | predictive 95 % | within |", "|---|---|---|---|---|---|"]
+        L += ["", "| target | lab value | tolerance | predicted mean response | its 95 % | within |", "|---|---|---|---|---|---|"]
         for r, p in post.predictive.items():
             L.append(f"| {r} | {p['target']:.4g} | ± {p['tolerance']:.3g} | {p['mean']:.4g} | "
                      f"{p['lower']:.4g} to {p['upper']:.4g} | {'yes' if p['within'] else 'no'} |")

@@ -15,7 +15,7 @@ In the order it runs:
    run narrows the posterior most; the next point of the batch after the GP has been told the
    first one's predicted value (the "kriging believer"), so that a batch of two keeps both cores
    busy on two different points.
-5. The stop: when the central 95 % of the posterior predictive of every target's mean response
+5. The stop: when the central 95 % of every target's mean response predicted over the posterior
    lies within its tolerance of the target, or at the run budget.
 
 Why scikit-learn's ``GaussianProcessRegressor``: the maintained, documented GP of the scientific
@@ -78,7 +78,7 @@ class Surrogate:
                 # the seed scatter measured on replicates, fixed (in the GP's normalised units); fitted
                 # only when there are none: a GP fitted on a few runs takes the scatter for signal
                 level = noise[r] / np.var(yr) if noise and np.isfinite(noise.get(r, np.nan)) else None
-                white = WhiteKernel(level, "fixed") if level else WhiteKernel(1e-2, (1e-6, 1.0))
+                white = WhiteKernel(max(level, 1e-10), "fixed") if level is not None else WhiteKernel(1e-2, (1e-6, 1.0))
                 k = ConstantKernel(1.0, (1e-3, 1e3)) * Matern([0.5] * d, (0.03, 30.0), nu=2.5) + white
                 gp = GaussianProcessRegressor(k, normalize_y=True, n_restarts_optimizer=restarts,
                                               random_state=seed)
@@ -159,7 +159,11 @@ def calibrate(simulate: Callable[[list[dict], list[int]], list[dict]], bounds: d
         if not (g.se > 0 and g.tolerance > 0):
             raise AnalysisError(f"{g.response}: the target's standard error and tolerance must be positive")
     lo_, hi_ = np.array([bounds[n][0] for n in names]), np.array([bounds[n][1] for n in names])
-    seeds = iter(range(seed * 100_000 + 1, 10 ** 12))
+    if batch < 1:
+        raise AnalysisError(f"a batch of {batch} points: give at least 1")
+    # the route's own seeds, after any a resumed calibration has used
+    used = int(done["seed"].max()) if done is not None and len(done) else seed * 100_000
+    seeds = iter(range(max(used, seed * 100_000) + 1, 10 ** 12))
     draw_seed = next_seed or (lambda: next(seeds))
     runs = done.copy() if done is not None else pd.DataFrame(columns=["iteration", "seed", *names, *responses,
                                                                       "reason"])

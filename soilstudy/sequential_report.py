@@ -64,7 +64,7 @@ def write(study) -> Path:
           "scatter the surrogate took (sd, from the replicates): " + "; ".join(
               f"{r} {v:.3g}" for r, v in cal.noise_sd.items()) + ".", "",
           report.md_table(cal.runs.round(4)), "",
-          "| iteration | runs so far | worst end of the predictive 95 %, in tolerances |", "|---|---|---|"]
+          "| iteration | runs so far | worst end of the predicted 95 %, in tolerances |", "|---|---|---|"]
     L += [f"| {h['iteration']} | {h['runs']} | {h['worst_miss']:.2f} |" for h in cal.history]
     L += [""] + report._warnings_block(study)
     L += ["## Runs and time", "", f"Simulations: {rs['executed']} run, {rs['reused']} reused from earlier starts; "

@@ -20,18 +20,22 @@ def test_the_sequential_route_runs_resumes_and_reports(tmp_path, monkeypatch):
     assert cfg.method == "sequential"
     res = study.run_study(cfg, tmp_path / "seq")
     runs = res.route.calibration.runs
-    assert len(runs) == 4 and set(runs["iteration"]) == {0}
+    assert len(runs) == 6 and list(runs["iteration"]) == [0, 0, 0, 0, 1, 1]
     centre = runs[np.isclose(runs["friction_soil"].astype(float), 0.55)]
-    assert len(centre) == 2 and centre["seed"].nunique() == 2  # the replicates: one point, two specimens
+    assert len(centre) >= 2 and centre["seed"].nunique() == len(centre)  # the replicates: one point, two specimens
+    assert runs["seed"].is_unique
     assert runs["repose_angle_deg"].notna().all() and runs["friction_angle_deg"].notna().all()
-    lo, hi = res.route.calibration.posterior.credible["friction_soil"]
-    assert 0.2 <= lo <= res.route.optimum["friction_soil"] <= hi <= 0.9
+    batch = runs[runs["iteration"] == 1]["friction_soil"].astype(float)
+    assert batch.nunique() == 2  # the kriging believer sent the batch's second point elsewhere
+    samples = res.route.calibration.posterior.samples["friction_soil"]
+    assert res.route.optimum["friction_soil"] == pytest.approx(float(samples.median()))
     assert res.route.contact["friction_soil"] == res.route.optimum["friction_soil"]
     assert res.route.contact["rolling_soil"] == cfg.fixed["rolling_soil"]
     summary = json.loads((tmp_path / "seq" / "summary.json").read_text())
-    assert summary["route"] == "sequential" and summary["runs"]["calibration_runs"] == 4
+    assert summary["route"] == "sequential" and summary["runs"]["calibration_runs"] == 6
     assert summary["confirmation"]["repose_angle_deg"]["n"] == 1
-    assert summary["stopped"] in ("tolerance", "budget")
+    # the tiny runs' heaps are far below the lab's 32 deg: no tolerance is met, the budget ends the route
+    assert summary["stopped"] == "budget" and summary["runs"]["executed"] == 2 * 7
     text = (tmp_path / "seq" / "report.md").read_text()
     assert text.index("## The calibrated material") < text.index("## 1. What the targets identify")
 
@@ -51,7 +55,8 @@ def test_a_bad_calibration_section_names_the_key(tmp_path):
     base = TINY.read_text().replace('measured_dir = "../../data/measured"',
                                     f'measured_dir = "{(TINY.parent / "../../data/measured").resolve()}"')
     for bad, words in (('method = "sequential"', 'method = "bayes"'), ('factors = ["friction_soil"]', 'factors = ["mu"]'),
-                       ("replicates = 2", "replicates = 1"), ("budget = 4", "budget = -3")):
+                       ("replicates = 2", "replicates = 1"), ("budget = 6", "budget = -3")):
+        assert bad in base, bad  # the case must change the config
         p = tmp_path / "bad.toml"
         p.write_text(base.replace(bad, words))
         with pytest.raises(study.ConfigError, match=r"\[calibration\]"):
