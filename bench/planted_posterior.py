@@ -13,9 +13,10 @@ import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from test_sequential import BOUNDS, SCATTER, mean_response, planted, simulator  # noqa: E402
+import test_sequential  # noqa: E402
+from test_sequential import BOUNDS, SCATTER, planted, simulator  # noqa: E402
 
-from soilstudy import doe, posterior, rsm, sequential  # noqa: E402
+from soilstudy import sequential  # noqa: E402
 
 
 def main():
@@ -45,21 +46,8 @@ def sequential_cases(tolerance, budget):
 
 
 def doe_cases():
-    space = doe.FactorSpace(tuple(doe.Factor(n, s, lo, hi) for (n, (lo, hi)), s in zip(BOUNDS.items(), "ABC",
-                                                                                         strict=True)))
-    design = doe.box_behnken(space, center=5, seed=0)
-    covered, ratio = {"a": 0, "b": 0}, []
-    for rep in range(50):
-        rng, true, goals = planted(rep)
-        y = pd.DataFrame([{k: v + rng.normal(0, SCATTER) for k, v in mean_response(r).items()}
-                          for _, r in design[space.names].iterrows()])
-        fits = {r: rsm.fit(pd.concat([design[space.names], y], axis=1), r, space, order="quadratic")
-                for r in ("y1", "y2")}
-        post = posterior.of(posterior.SurfaceSurrogate(fits), goals, BOUNDS, n=1500, seed=rep)
-        for k in covered:
-            covered[k] += post.credible[k][0] <= true[k] <= post.credible[k][1]
-        ratio.append(post.sd_ratio["c"])
-    print(f"doe posterior ({len(design)} Box-Behnken points): truth within the 95 % interval {covered} of 50; "
+    covered, ratio = test_sequential.doe_cases()
+    print(f"doe posterior (17 Box-Behnken points): truth within the 95 % interval {covered} of 50; "
           f"unseen factor's sd ratio {min(ratio):.2f} to {max(ratio):.2f}")
     rng, _, goals = planted(0)
     fitted = sequential.calibrate(simulator(rng), BOUNDS, goals, budget=30, seed=0, replicates=0, n_start=8)

@@ -117,15 +117,14 @@ def test_bad_bounds_and_goals_say_what_to_fix():
         sequential.calibrate(simulator(rng), BOUNDS, goals, batch=0)
 
 
-@pytest.mark.xdist_group("sequential")
-def test_the_doe_routes_posterior_over_its_fitted_surfaces_covers_the_planted_parameters():
-    """The same posterior over a Box-Behnken's quadratic fits (no new runs): the truth within the 95 %
-    interval in at least 90 % of 50 planted studies, c reported as unidentified."""
+def doe_cases(reps: int = 50):
+    """The planted studies on a 17-point Box-Behnken: (number of replicates whose 95 % interval held the
+    truth, by factor a and b; the unseen factor c's posterior sd over prior sd in each replicate)."""
     space = doe.FactorSpace(tuple(doe.Factor(n, s, lo, hi) for (n, (lo, hi)), s in zip(BOUNDS.items(), "ABC",
                                                                                          strict=True)))
     design = doe.box_behnken(space, center=5, seed=0)
     covered, ratios = {"a": 0, "b": 0}, []
-    for rep in range(50):
+    for rep in range(reps):
         rng, true, goals = planted(rep)
         y = pd.DataFrame([{k: v + rng.normal(0, SCATTER) for k, v in mean_response(r).items()}
                           for _, r in design[space.names].iterrows()])
@@ -136,6 +135,14 @@ def test_the_doe_routes_posterior_over_its_fitted_surfaces_covers_the_planted_pa
             lo, hi = post.credible[k]
             covered[k] += lo <= true[k] <= hi
         ratios.append(post.sd_ratio["c"])
+    return covered, ratios
+
+
+@pytest.mark.xdist_group("sequential")
+def test_the_doe_routes_posterior_over_its_fitted_surfaces_covers_the_planted_parameters():
+    """The same posterior over a Box-Behnken's quadratic fits (no new runs): the truth within the 95 %
+    interval in at least 90 % of 50 planted studies, c reported as unidentified."""
+    covered, ratios = doe_cases()
     assert all(n >= 45 for n in covered.values()), covered
     assert min(ratios) > 0.8, min(ratios)
 
