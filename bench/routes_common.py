@@ -7,14 +7,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
-
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import planted_soil  # noqa: E402
 
-from soilstudy import study  # noqa: E402
+from soilstudy import confirmation, study  # noqa: E402
 from soilstudy.points import Point  # noqa: E402
 
 CONFIRM_SEED = 900_000  # the confirmation's seeds: far from every route's own
@@ -40,15 +38,8 @@ def confirm(runner, cfg, natural: dict, seeds: int = 3, first: int = CONFIRM_SEE
     """The mean response over ``seeds`` new seeds (from ``first``) at ``natural`` and its relative error
     against each target."""
     pts = [Point(f"confirm{j + 1}", contact_of(cfg, natural), first + j) for j in range(seeds)]
-    done = runner.evaluate("confirmation", pts)
-    out = {}
-    for r in study.RESPONSES:
-        vals = np.array([pr.responses[r] for pr in done], dtype=float)
-        vals = vals[np.isfinite(vals)]
-        t = cfg.targets[r].value
-        out[r] = {"mean": float(vals.mean()) if len(vals) else None, "n": int(len(vals)),
-                  "error_pct": float(100 * abs(vals.mean() - t) / abs(t)) if len(vals) else None}
-    return out
+    _, record = confirmation.run(runner, pts, cfg.targets, None, study.RESPONSES)
+    return {r: {"mean": c["mean"], "n": c["n"], "error_pct": c["relative_error_pct"]} for r, c in record.items()}
 
 
 def truth(cfg) -> dict | None:

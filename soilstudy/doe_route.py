@@ -250,7 +250,7 @@ def surface_posterior(cfg, fits: dict, weak: Sequence[str], space: doe.FactorSpa
     """The posterior over the surface's box from its fits and the lab's targets (no new runs): with every
     target, and without the weak models' targets (their surfaces do not predict)."""
     bounds = {f.name: (f.low, f.high) for f in space.factors}
-    pgoals = [posterior.Goal(r, cfg.targets[r].value, cfg.targets[r].se, cfg.tolerance[r]) for r in RESPONSES]
+    pgoals = posterior.goals(cfg.targets, cfg.tolerance, RESPONSES)
     out = {}
     for key, use in (("Every target", list(RESPONSES)),
                      ("Without the weak models' targets", [r for r in RESPONSES if r not in weak])):

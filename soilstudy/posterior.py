@@ -40,6 +40,11 @@ class Goal:
     tolerance: float
 
 
+def goals(targets: dict, tolerance: dict, responses: Sequence[str]) -> list[Goal]:
+    """The lab's targets (``measured.Target`` by response) with their tolerances, as goals."""
+    return [Goal(r, targets[r].value, targets[r].se, tolerance[r]) for r in responses]
+
+
 @dataclass
 class Posterior:
     names: list[str]

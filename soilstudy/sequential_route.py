@@ -15,9 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from soilstudy import confirmation, sequential
+from soilstudy import confirmation, posterior, sequential
 from soilstudy.points import Point
-from soilstudy.posterior import Goal
 
 ROUTE = "sequential"
 
@@ -29,10 +28,6 @@ class RouteResult:
     contact: dict  # the contact parameters of the optimum (fixed factors included)
     confirmation_table: pd.DataFrame
     confirmation: dict
-
-
-def goals(targets: dict, tolerance: dict, responses) -> list[Goal]:
-    return [Goal(r, targets[r].value, targets[r].se, tolerance[r]) for r in responses]
 
 
 def run(runner, space, settings: dict, targets: dict, tolerance: dict, responses, contact_of: Callable[[dict], dict],
@@ -56,7 +51,7 @@ def run(runner, space, settings: dict, targets: dict, tolerance: dict, responses
             out.append(y)
         return out
 
-    cal = sequential.calibrate(simulate, bounds, goals(targets, tolerance, responses), budget=settings["budget"],
+    cal = sequential.calibrate(simulate, bounds, posterior.goals(targets, tolerance, responses), budget=settings["budget"],
                                n_start=settings["start"], batch=settings["batch"],
                                replicates=settings["replicates"], seed=seed, next_seed=next_seed)
     optimum = dict(cal.posterior.estimate)

@@ -225,13 +225,13 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
         cfg.extension = extension.parse(raw["extension"], str(path))
     if "shear_bias" in raw:
         cfg.shear_bias = shear_bias.parse(raw["shear_bias"], str(path))
-    for r, v in raw.get("calibration", {}).get("tolerance", {}).items():
+    cal = raw.get("calibration", {})
+    for r, v in cal.get("tolerance", {}).items():
         if r not in RESPONSES:
             raise ConfigError(f"{path}: [calibration] tolerance for unknown response {r!r}; use {', '.join(RESPONSES)}")
         if not isinstance(v, int | float) or not v > 0:
             raise ConfigError(f"{path}: [calibration] tolerance {r} = {v!r} must be a positive number")
         cfg.tolerance[r] = float(v)
-    cal = raw.get("calibration", {})
     cfg.method = cal.get("method", "doe")
     if cfg.method not in METHODS:
         raise ConfigError(f"{path}: [calibration] method = {cfg.method!r} is not one of {', '.join(METHODS)}")
@@ -667,10 +667,6 @@ class SequentialStudy:
     route: sequential_route.RouteResult
     runner_stats: dict
     tables: dict
-
-    @property
-    def optimum(self):
-        return None
 
     def summary(self) -> str:
         c = self.route.calibration
