@@ -102,15 +102,16 @@ COST = {"repose": 0.65, "shear": 1.0, "simple-shear": 1.5, "ridge": 0.26, "conta
 LEVEL_COST = {"smoke": 1, "standard": 5, "fine": 25}
 
 
-def cost(test, level, seed, g, n=None):
-    """Relative cost: the step count grows as the square root of the modulus; a step as the grains."""
+def cost(test, level, seed, g, n=None, scale=None):
+    """Relative cost: the step count grows as the square root of the modulus; a step as the grains
+    (smaller grains in a cell of a fixed number of grains cost the same steps at one inertial number)."""
     stiffer = (g / simulate.FIDELITY[test][level]["G"]) ** 0.5 if g else 1.0
     bigger = n / simulate.FIDELITY[test][level]["geometry"]["n_particles"] if n else 1.0
     return COST[test] * LEVEL_COST[level] * stiffer * bigger
 
 
-def job_key(test, level, seed, g=None, n=None):
-    return (test, level, seed, g, n)
+def job_key(test, level, seed, g=None, n=None, scale=None):
+    return (test, level, seed, g, n, scale)
 
 
 def applicable(test, level, sets):
@@ -130,14 +131,18 @@ def run_jobs(keys, out, sets=None):
     """Run (test, level, seed, G or None, grains or None) jobs two at a time, in one pool; results
     by key. A folder holding the result of the same document is read instead."""
     def one(key):
-        test, level, seed, g, n = key
+        test, level, seed, g, n, scale = key
         over = applicable(test, level, sets or {})
         if g is not None:
             over["material.shear_modulus_Pa"] = g
         if n is not None:
             over["geometry.n_particles"] = n
+        if scale is not None:
+            d = simulate.build_params(test, level, seed)["material"]["psd_diameters_m"]
+            over["material.psd_diameters_m"] = [x * scale for x in d]
         doc = simulate.build_params(test, level, seed, overrides=over)
-        tag = (f"-G{g:.3g}" if g is not None else "") + (f"-n{n}" if n is not None else "")
+        tag = (f"-G{g:.3g}" if g is not None else "") + (f"-n{n}" if n is not None else "") + \
+            (f"-d{scale:g}" if scale is not None else "")
         run_dir = out / "runs" / f"{test}-{level}{tag}-{seed}"
         key = simulate.params_hash(doc)  # the document and the version of the scripts it runs
         stamp = run_dir / "key.txt"
@@ -169,6 +174,18 @@ def modulus_keys(tests, factor, seeds, level="smoke"):
         keys += [job_key(test, level, s) for s in range(1, seeds + 1)]
         keys += [job_key(test, level, s, g0 * factor) for s in range(1, seeds + 1)]
     return keys
+
+
+def grain_keys(tests, scale, seeds, level="standard"):
+    """The shear tests at ``level`` with every grain ``scale`` times its size (and the baseline)."""
+    return [job_key(t, level, s, None, None, sc) for t in tests if t in ("shear", "simple-shear")
+            for sc in (None, scale) for s in range(1, seeds + 1)]
+
+
+def grain_rows(tests, scale, seeds, results, level="standard"):
+    return [row_of(t, [results[job_key(t, level, s, None, None, sc)] for s in range(1, seeds + 1)],
+                   level=level, grain_scale=sc or 1.0)
+            for t in tests if t in ("shear", "simple-shear") for sc in (None, scale)]
 
 
 def row_of(test, res, **extra):
@@ -256,6 +273,8 @@ def main():
     ap.add_argument("--study-config", default=str(ROOT / "study.toml"), help="the config that study was run with")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a parameter of every run whose test has it, e.g. friction_soil=0.1875 (repeat)")
+    ap.add_argument("--grain-scale", type=float,
+                    help="also run the shear tests at --modulus-level with every grain this times its size")
     ap.add_argument("--sizes", help="grains of the periodic simple-shear cell, comma-separated: one row each")
     args = ap.parse_args()
     sets = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
@@ -271,6 +290,8 @@ def main():
     keys = level_keys(levels, tests, args.seeds, sizes)
     if args.modulus:
         keys += modulus_keys(tests, args.modulus, args.modulus_seeds, args.modulus_level)
+    if args.grain_scale:
+        keys += grain_keys(tests, args.grain_scale, args.modulus_seeds, args.modulus_level)
     t0 = time.time()
     results = run_jobs(keys, out, sets)
     report["simulations"] = {"runs": len(results), "wall_s": time.time() - t0,
@@ -279,6 +300,8 @@ def main():
     report["set"] = sets
     if args.modulus:
         report["modulus"] = modulus_rows(tests, args.modulus, args.modulus_seeds, results, args.modulus_level)
+    if args.grain_scale:
+        report["grain_scale"] = grain_rows(tests, args.grain_scale, args.modulus_seeds, results, args.modulus_level)
     (out / "bench.json").write_text(json.dumps(report, indent=2))
     if args.study:
         report["study"] = study_rows(Path(args.study), out, Path(args.study_config))
@@ -311,6 +334,15 @@ def main():
             res = "; ".join(f"{k} {fmt(v)}" for k, v in r.get("result", {}).items())
             lines.append(f"| {r['test']} | {r['shear_modulus_Pa']:.3g} | {r.get('steps', '-')} | "
                          f"{r.get('wall_s', float('nan')):.0f} | {res} | {r['failed']}/{r['runs']} |")
+    if report.get("grain_scale"):
+        lines += ["", f"Grain size ({args.modulus_level} level, {args.modulus_seeds} seeds each):", "",
+                  "| test | grains x | particles | steps | CPU per run (s) | result over seeds (mean ± sd) | failed |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in report["grain_scale"]:
+            res = "; ".join(f"{k} {fmt(v)}" for k, v in r.get("result", {}).items())
+            cpu = f"{r['cpu_s']:.0f}" if "cpu_s" in r else "-"
+            lines.append(f"| {r['test']} | {r['grain_scale']:g} | {r.get('particles', '-')} | {r.get('steps', '-')} | "
+                         f"{cpu} | {res} | {r['failed']}/{r['runs']} |")
     if report.get("study"):
         st = report["study"]
         lines += ["", f"Study `{st['study']}` ({st['fidelity']}): {st['executed']} simulations in {st['starts']} "

@@ -339,7 +339,8 @@ def cmd_simulate(args) -> int:
     if args.vtk:
         overrides["control.vtk_dir"] = str(Path(args.vtk).resolve())
     doc = simulate.build_params(args.test, args.fidelity, args.seed, overrides=overrides)
-    res = simulate.run(args.test, doc, timeout=args.timeout, run_dir=args.out)
+    res = simulate.run(args.test, doc, timeout=args.timeout, run_dir=args.out,
+                       echo=None if args.quiet else sys.stderr)
     if args.plot and res.ok:
         from soilstudy import plots
 
@@ -565,6 +566,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--timeout", type=_positive, default=3600.0, metavar="S",
                     help="stop the run after this many seconds of wall time (default 3600)")
     sp.add_argument("--plot", action="store_true", help="draw the test's figures into the run folder")
+    sp.add_argument("--quiet", action="store_true", help="print no progress lines on stderr while it runs")
 
     sp = add("batch-table", cmd_batch_table, "Write a yade-batch parameter table from a design CSV")
     sp.add_argument("test", choices=TESTS, help="the virtual lab test of every job")

@@ -369,11 +369,14 @@ def _finite(obj) -> bool:
 
 
 def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: int = 0,
-        timeout: float = 3600.0, run_dir: str | Path | None = None, contact: dict | None = None) -> SimResult:
+        timeout: float = 3600.0, run_dir: str | Path | None = None, contact: dict | None = None,
+        echo=None) -> SimResult:
     """Run one simulation in its own YADE process and return its validated result.
 
     ``params`` is a complete document (validated here, before any process starts), or
-    None to build one from ``test``, ``fidelity``, ``seed`` and ``contact``.
+    None to build one from ``test``, ``fidelity``, ``seed`` and ``contact``. With ``echo`` (a
+    text stream) the script's progress lines are written to it as the run goes, each with the
+    wall time since the start.
     """
     doc = validate(params) if params is not None else build_params(test, fidelity, seed, contact)
     if doc["test"] != test:
@@ -398,6 +401,10 @@ def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: in
             proc = subprocess.Popen(cmd, stdout=lf, stderr=subprocess.STDOUT, env=env, cwd=run_dir,
                                     start_new_session=True)
             _LIVE.add(proc.pid)
+        done = threading.Event()
+        relay = threading.Thread(target=_relay, args=(log, echo, done, t0), daemon=True) if echo else None
+        if relay:
+            relay.start()
         try:
             code, cpu_s = _wait(proc, timeout)
         except subprocess.TimeoutExpired:
@@ -409,6 +416,9 @@ def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: in
             proc.wait()
             raise
         finally:
+            done.set()
+            if relay:
+                relay.join()
             with _LIVE_LOCK:
                 _LIVE.discard(proc.pid)
     if not rfile.exists():
@@ -423,6 +433,26 @@ def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: in
         tmp.write_text(json.dumps(r))
         tmp.replace(rfile)
     return load_result(run_dir, doc, code)
+
+
+# what Debian's python3 prints when YADE is imported: not the script's progress
+_NOT_PROGRESS = ("Using python version",)
+
+
+def _relay(log: Path, echo, done: threading.Event, t0: float) -> None:
+    """Copy the lines the YADE process writes to ``log`` onto ``echo`` until ``done`` (then the rest)."""
+    with open(log, errors="replace") as fh:
+        partial = ""
+        while True:
+            finished = done.is_set()
+            partial += fh.read()
+            *lines, partial = partial.split("\n")
+            for line in lines:
+                if line.strip() and not line.startswith(_NOT_PROGRESS):
+                    print(f"[{time.time() - t0:6.0f} s] {line}", file=echo, flush=True)
+            if finished:
+                return
+            done.wait(0.5)
 
 
 def _wait(proc: subprocess.Popen, timeout: float) -> tuple[int, float]:

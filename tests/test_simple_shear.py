@@ -88,3 +88,39 @@ def test_bonds_give_the_periodic_soil_a_cohesion_that_the_unbonded_soil_lacks(tm
     assert c["bonded"] > c["free"] + 20
     # the bonds break as the soil shears: fewer at the end than made
     assert all(ld["bonds_at_end"] < bonded.metrics["bonds_made"] for ld in bonded.metrics["loads"])
+
+
+class _Recorder:
+    """A text stream that notes when each line reached it."""
+
+    def __init__(self):
+        self.lines = []
+
+    def write(self, text):
+        for line in text.splitlines():
+            if line.strip():
+                self.lines.append((time.time(), line))
+
+    def flush(self):
+        pass
+
+
+@pytest.mark.yade
+@needs_yade
+def test_a_run_relays_its_progress_while_it_runs(tmp_path):
+    echo = _Recorder()
+    doc = simulate.build_params("simple-shear", "smoke", 1,
+                                overrides={**SMALL, "normal_stresses_kPa": [100.0], "prep_stress_kPa": 20.0})
+    res = simulate.run("simple-shear", doc, timeout=900, run_dir=tmp_path, echo=echo)
+    end = time.time()
+    assert res.ok, res.reason
+    text = [line for _, line in echo.lines]
+    assert any("preparing 150 grains" in line for line in text)
+    assert any("100 kPa: gamma" in line for line in text)
+    assert not any("Using python version" in line for line in text)  # the interpreter's banner is not progress
+    assert all(line.startswith("[") and " s] " in line for line in text)
+    # the lines came as the run went, not all at its end
+    assert echo.lines[0][0] < end - 2
+    # and what reached the stream is the log, line for line
+    log = [line for line in Path(res.log).read_text().splitlines() if line.strip() and "Using python" not in line]
+    assert [line.split(" s] ", 1)[1] for line in text] == log
