@@ -243,6 +243,7 @@ def study_report(res) -> Path:
         L += _path_and_surface(res, out, fig, tg)
     L += shear_bias_lines(res)
     L += posterior_report.lines(getattr(res, "posterior", {}), out, fig)
+    L += convergence_lines(getattr(res, "convergence", None))
     L += _warnings_block(res)
     L += _accounting_block(res)
     return _write_study(res, out, L)
@@ -267,6 +268,30 @@ def shear_bias_lines(res) -> list[str]:
                  f"{r['periodic_mean']:.2f} ± {r['periodic_sd']:.2f} ({r['periodic_n']}) | {r['difference']:+.2f} "
                  f"({r['ci_low']:+.2f} to {r['ci_high']:+.2f}) | {r['p']:.3g} |")
     return L + ["", "Every run: `shear_bias.csv`; the comparison: `shear_bias_comparison.csv`.", ""]
+
+
+def convergence_lines(conv) -> list[str]:
+    """Each test at the optimum with a stiffer modulus and smaller grains, against its seed scatter."""
+    if conv is None:
+        return []
+    c = conv.config
+    L = ["## 10. Converged in the modulus and the grain size?", "",
+         f"Each test at the optimum on seeds {', '.join(str(s) for s in conv.seeds)}: as the study ran it "
+         f"(baseline), with the particle shear modulus {c.modulus_factor:g} times higher, and (the shear tests) "
+         f"with every grain {c.grain_scale:g} times its size. A response is converged in a choice when its mean "
+         "moves by less than the baseline's seed sd; the change's 95 % interval is paired by seed.", "",
+         "| test | variant | G (Pa) | d50 (mm) | response | mean ± sd (n) | change (95 % CI) | seed sd | converged "
+         "| steps | CPU (s) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for _, r in conv.table.iterrows():
+        ch = "" if pd.isna(r.get("change")) else f"{r['change']:+.3g}" + (
+            "" if pd.isna(r.get("change_ci_low")) else f" ({r['change_ci_low']:+.3g} to {r['change_ci_high']:+.3g})")
+        conv_txt = "" if pd.isna(r.get("converged")) else ("yes" if r["converged"] else "**no**")
+        sd = "" if pd.isna(r.get("seed_sd")) else f"{r['seed_sd']:.3g}"
+        L.append(f"| {r['test']} | {r['variant']} | {r['G_Pa']:.3g} | {1e3 * r['d50_m']:.3g} | {r['response']} | "
+                 f"{r['mean']:.4g} ± {r['sd']:.2g} ({r['n']}) | {ch} | {sd} | {conv_txt} | {r['steps']:.0f} | "
+                 f"{r['cpu_s']:.0f} |")
+    L += [""] + ([f"- Not converged: {n}." for n in conv.not_converged] or ["- Every response is converged."])
+    return L + ["", "Every run: `convergence_runs.csv`; the table: `convergence.csv`.", ""]
 
 
 def _accounting_block(res) -> list[str]:
@@ -1031,6 +1056,7 @@ def _write_study(res, out: Path, L: list[str]) -> Path:
         "shear_test": cfg.shear_test,
         "shear_bias": {"seeds": res.shear_bias["seeds"], "comparison": res.shear_bias["comparison"].to_dict("records")}
         if res.shear_bias else None,
+        "convergence": res.convergence.to_dict() if getattr(res, "convergence", None) is not None else None,
         "posterior": posterior_report.summary(getattr(res, "posterior", {})) or None,
         "missing": res.missing, "notes": res.notes, "timings_s": res.timings, "runs": res.runner_stats,
     }

@@ -30,6 +30,7 @@ import pandas as pd
 
 from soilstudy import (
     confirmation,
+    convergence,
     desirability,
     doe,
     doe_route,
@@ -63,11 +64,12 @@ SECTIONS = {
     "overrides": {"repose", "shear", "simple-shear", "ridge"},  # optional: parameter overrides per test
     "extension": None,  # optional: the bonded soil (soilstudy.extension), checked there
     "shear_bias": None,  # optional: the split ring against the periodic cell (soilstudy.shear_bias)
+    "convergence": None,  # optional: each test at 10 G and with smaller grains (soilstudy.convergence)
     # optional: the route (the paper's designs, or soilstudy.sequential), and how close the posterior
     # predictive must come to each target
     "calibration": {"method", "tolerance", "factors", "budget", "batch", "replicates", "start"},
 }
-OPTIONAL = {"overrides", "extension", "shear_bias", "calibration"}
+OPTIONAL = {"overrides", "extension", "shear_bias", "calibration", "convergence"}
 METHODS = ("doe", "sequential")
 # the default tolerances: about the lab's own 95 % half-widths of the angles (0.4 deg) and the cohesion
 # (2.5 kPa), widened to what an engineer reads off a heap or an envelope
@@ -105,6 +107,7 @@ class StudyConfig:
     targets: dict = field(default_factory=dict)
     shear_test: str = "shear"
     shear_bias: shear_bias.BiasConfig | None = None
+    convergence: convergence.ConvergenceConfig | None = None
     # how close a calibration's simulated mean response must come to each target (soilstudy.posterior)
     tolerance: dict = field(default_factory=lambda: dict(TOLERANCE))
     method: str = "doe"  # the calibration's route: "doe" (screening, path, surface) or "sequential"
@@ -225,6 +228,10 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
         cfg.extension = extension.parse(raw["extension"], str(path))
     if "shear_bias" in raw:
         cfg.shear_bias = shear_bias.parse(raw["shear_bias"], str(path))
+    if "convergence" in raw:
+        conv = dict(raw["convergence"])
+        conv.setdefault("tests", ["repose", cfg.shear_test])
+        cfg.convergence = convergence.parse(conv, str(path), ("repose", "shear", "simple-shear", "ridge"))
     cal = raw.get("calibration", {})
     for r, v in cal.get("tolerance", {}).items():
         if r not in RESPONSES:
@@ -536,6 +543,7 @@ class StudyResult:
     ridge: dict = field(default_factory=dict)
     extension: dict = field(default_factory=dict)
     shear_bias: dict = field(default_factory=dict)
+    convergence: object = None  # soilstudy.convergence.Convergence
     # the posterior over the surface's factors from its fitted surfaces (soilstudy.posterior), by goal set
     posterior: dict = field(default_factory=dict)
     missing: list = field(default_factory=list)
@@ -654,6 +662,15 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
                                         [next_seed() for _ in range(cfg.shear_bias.seeds)])
         res.tables["shear_bias"] = res.shear_bias["runs"]
         res.tables["shear_bias_comparison"] = res.shear_bias["comparison"]
+    # 8. convergence: each test at the optimum with a stiffer modulus and smaller grains, on seeds of its own
+    # (drawn last: adding the stage changes no other run)
+    if cfg.convergence is not None:
+        stage("convergence")
+        res.convergence = convergence.run(runner, opt_contact, cfg.convergence,
+                                          [next_seed() for _ in range(cfg.convergence.seeds)])
+        res.tables["convergence_runs"] = res.convergence.runs
+        res.tables["convergence"] = res.convergence.table
+        res.notes += [f"not converged: {n}" for n in res.convergence.not_converged]
     for rec in (res.ridge, res.extension.get("ridge", {}), res.extension.get(extension.REFERENCE_RIDGE, {})):
         if rec.get("run_dir"):  # the folder can move
             rec["run_dir"] = os.path.relpath(rec["run_dir"], folder)

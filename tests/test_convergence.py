@@ -1,0 +1,114 @@
+"""The convergence stage: each test again with a stiffer modulus and smaller grains, against its scatter."""
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import ROOT
+
+from soilstudy import convergence, simulate, study
+from soilstudy.errors import ConfigError
+
+TINY = ROOT / "tests" / "data" / "tiny_study.toml"
+TESTS = ("repose", "shear", "simple-shear", "ridge")
+
+
+def _planted(change: float, scatter: float, seed_sd: float = 0.5) -> pd.DataFrame:
+    """Three seeds of a baseline and a stiffer variant that moves every seed by ``change`` (+- ``scatter``)."""
+    rng = np.random.default_rng(1)
+    base = 30 + rng.normal(0, seed_sd, 3)
+    rows = [{"test": "repose", "variant": "baseline", "seed": s, "G_Pa": 1e6, "d50_m": 0.005, "steps": 100,
+             "cpu_s": 10.0, "repose_angle_deg": b} for s, b in zip((1, 2, 3), base, strict=True)]
+    rows += [{"test": "repose", "variant": "10 G", "seed": s, "G_Pa": 1e7, "d50_m": 0.005, "steps": 316,
+              "cpu_s": 31.0, "repose_angle_deg": b + change + e}
+             for s, b, e in zip((1, 2, 3), base, rng.normal(0, scatter, 3), strict=True)]
+    return pd.DataFrame(rows), base
+
+
+def test_a_change_larger_than_the_seed_scatter_is_not_converged_and_a_small_one_is():
+    runs, base = _planted(change=2.0, scatter=0.05)
+    row = convergence.compare(runs).set_index("variant").loc["10 G"]
+    assert row["seed_sd"] == pytest.approx(np.std(base, ddof=1))
+    assert row["change"] == pytest.approx(2.0, abs=0.1)
+    assert not row["converged"]
+    assert row["change_ci_low"] > 1.5  # paired by seed: the seeds' own scatter cancels
+    runs, _ = _planted(change=0.1, scatter=0.05)
+    row = convergence.compare(runs).set_index("variant").loc["10 G"]
+    assert row["converged"] and abs(row["change"]) < row["seed_sd"]
+
+
+@pytest.mark.parametrize("raw, msg", [
+    ({"seeds": 1}, "at least 2"),
+    ({"modulus_factor": 0.5}, "above 1"),
+    ({"grain_scale": 0}, "above 0"),
+    ({"tests": ["funnel"]}, "each one of"),
+    ({"colour": 1}, "unknown key"),
+])
+def test_bad_convergence_settings_are_refused(raw, msg):
+    with pytest.raises(ConfigError, match=msg):
+        convergence.parse(raw, "study.toml", TESTS)
+
+
+@pytest.mark.yade
+@pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
+                    reason="Debian's yade package is not installed (make test installs it)")
+def test_the_variants_run_stiffer_and_finer_on_the_same_seeds(tmp_path):
+    text = TINY.read_text().replace("../../data/measured", str(ROOT / "data" / "measured"))
+    text = text.replace("[overrides]\n", "[overrides]\nsimple-shear = { n_particles = 150, shear_strain = 0.1 }\n", 1)
+    (tmp_path / "study.toml").write_text(text)
+    cfg = study.load_config(tmp_path / "study.toml")
+    runner = study.Runner(cfg, tmp_path / "s")
+    conv_cfg = convergence.parse({"seeds": 2, "tests": ["simple-shear"]}, "test", TESTS)
+    try:
+        out = convergence.run(runner, study._contact(cfg, {"friction_soil": 0.5}), conv_cfg, [7, 8])
+    finally:
+        runner.close()
+    runs = out.runs
+    assert (runs["status"] == "ok").all(), runs[["test", "variant", "status"]]
+    by = {(r.variant, r.seed): r for r in runs.itertuples()}
+    assert set(by) == {(v, s) for v in ("baseline", "10 G", "0.7 d") for s in (7, 8)}
+
+    def metrics(row):
+        return json.loads((runner.folder / row.run / "result.json").read_text())["metrics"]
+
+    for seed in (7, 8):
+        base, stiff, fine = (metrics(by[(v, seed)]) for v in ("baseline", "10 G", "0.7 d"))
+        assert by[("10 G", seed)].G_Pa == pytest.approx(10 * by[("baseline", seed)].G_Pa)
+        # the stiffer run really ran stiffer: its time step is sqrt(10) times shorter
+        assert base["timestep_s"] / stiff["timestep_s"] == pytest.approx(math.sqrt(10), rel=0.02)
+        # and the finer one on grains 0.7 times the size: the same number of grains in a cell 0.7 times as wide
+        assert fine["particles"] == base["particles"]
+        assert fine["cell_size_m"] == pytest.approx(0.7 * base["cell_size_m"], rel=0.05)
+    # the table's means are those of the runs' own peaks, fitted here by least squares
+    t = out.table.set_index(["variant", "response"])
+    for v in ("baseline", "10 G", "0.7 d"):
+        phis = []
+        for s in (7, 8):
+            m = metrics(by[(v, s)])
+            slope = np.polyfit(m["normal_stress_kPa"], m["peak_shear_stress_kPa"], 1)[0]
+            phis.append(math.degrees(math.atan(slope)))
+        assert t.loc[(v, "friction_angle_deg"), "mean"] == pytest.approx(np.mean(phis), rel=1e-9)
+    change = t.loc[("10 G", "friction_angle_deg")]
+    assert change["converged"] == (abs(change["change"]) < change["seed_sd"])
+    from soilstudy import report
+
+    text = "\n".join(report.convergence_lines(out))
+    assert "## 10. Converged in the modulus and the grain size?" in text
+    assert text.count("| simple-shear | 10 G |") == 3  # friction angle, cohesion, critical-state angle
+    assert json.dumps(out.to_dict(), allow_nan=False)  # summary.json takes it as it is
+
+
+def test_the_report_names_what_is_not_converged():
+    from soilstudy import report
+
+    runs, _ = _planted(change=2.0, scatter=0.05)
+    cfg = convergence.ConvergenceConfig(tests=("repose",))
+    table = convergence.compare(runs)
+    conv = convergence.Convergence(runs, table, [1, 2, 3], cfg,
+                                   ["repose repose_angle_deg: 10 G moves it by +2 against a seed sd of 0.5"])
+    text = "\n".join(report.convergence_lines(conv))
+    assert "| repose | 10 G |" in text and "**no**" in text and "Not converged: repose" in text
