@@ -2,7 +2,7 @@
 
 :func:`card` turns a finished study's ``summary.json`` into ``material.json``: every parameter
 the calibrated soil needs in YADE (the contact law and its parameters per pair of materials,
-each test's modulus and grain sizes, Poisson's ratio, density, the coarse-graining factor of
+each test's modulus, its dimensionless stiffness at its largest stress (``soilstudy.stiffness``) and grain sizes, Poisson's ratio, density, the coarse-graining factor of
 each test's grains against the measured grading, the bonds if any with their stretch to
 failure), the engine constants each test's runs used (the damping ratios that give the
 restitution coefficients in this build, the time step, the rolling stiffness; measured by
@@ -20,7 +20,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from soilstudy import measured
+from soilstudy import measured, stiffness
 from soilstudy.errors import DataError
 
 FORMAT = "soilstudy-material/1"
@@ -80,8 +80,11 @@ def card(summary: dict, measured_dir: Path, constants=engine_constants) -> dict:
              "particle_density_kg_m3": m["particle_density_kg_m3"], "psd_diameters_m": m["psd_diameters_m"],
              "psd_cumulative": m["psd_cumulative"],
              "coarse_graining_factor": _d50(m["psd_diameters_m"], m["psd_cumulative"]) / lab_d50}
+        doc = test_document(summary, test)
+        st = stiffness.of_doc(doc)  # the overlap the test's largest stress gives its grains
+        t["confining_stress_Pa"], t["kappa"] = st["confining_stress_Pa"], st["kappa"]
         if constants is not None:
-            t["engine"] = constants(test_document(summary, test))
+            t["engine"] = constants(doc)
         tests[test] = t
     bonds = None
     if mat.get("bond_strength_Pa"):
@@ -132,10 +135,16 @@ def checks(summary: dict) -> list[dict]:
 def differences(tests: dict, bonds: dict | None) -> list[str]:
     """Where the tests did not simulate one material (a card should have none)."""
     out = []
-    for key, what in (("shear_modulus_Pa", "shear modulus"), ("particle_density_kg_m3", "particle density")):
-        vals = {t: v[key] for t, v in tests.items()}
-        if len(set(vals.values())) > 1:
-            out.append(f"the {what} differs between tests: " + ", ".join(f"{t} {v:g}" for t, v in vals.items()))
+    vals = {t: v["particle_density_kg_m3"] for t, v in tests.items()}
+    if len(set(vals.values())) > 1:
+        out.append("the particle density differs between tests: " + ", ".join(f"{t} {v:g}" for t, v in vals.items()))
+    # one stiffness rule: the same kappa at each test's largest stress (soilstudy.stiffness), within 10 %
+    k = {t: v["kappa"] for t, v in tests.items() if "kappa" in v}
+    if k and max(k.values()) > 1.1 * min(k.values()):
+        out.append("the dimensionless stiffness (E / ((1 - nu^2) p))^(2/3) at each test's largest stress differs "
+                   "between tests: " + ", ".join(f"{t} {v:.0f} (G {tests[t]['shear_modulus_Pa']:g} Pa at "
+                                                 f"{tests[t]['confining_stress_Pa'] / 1e3:.3g} kPa)"
+                                                 for t, v in k.items()))
     if bonds and len({round(math.log10(v), 1) for v in bonds["stretch_to_failure"].values()}) > 1:
         out.append("a bond's stretch to failure differs between tests: "
                    + ", ".join(f"{t} {v:.2g}" for t, v in bonds["stretch_to_failure"].items()))

@@ -71,8 +71,13 @@ def test_the_card_carries_every_parameter_and_says_where_the_tests_are_not_one_m
     ss = c["pairs"]["soil-soil"]
     assert ss["friction"] == pytest.approx(0.1875, abs=1e-4) and ss["restitution"] == 0.45
     assert c["bonds"]["strength_Pa"] == pytest.approx(1.353e6, rel=1e-3)
-    # the committed study ran its funnel at 1e6 Pa and its shear cell at 5e8 Pa: the card must say so
-    assert any("shear modulus differs" in d for d in c["not_one_material"])
+    # the committed study ran its funnel at 1e6 Pa and its shear cell at 5e8 Pa, its ridge at 1e6 Pa: not
+    # one rule either, since the ridge's base carries 9.7 kPa and the heap's under 1.7 kPa
+    k = {t: v["kappa"] for t, v in c["tests"].items()}
+    young, nu = 2 * 1e6 * 1.35, 0.35
+    assert k["ridge"] == pytest.approx((young / ((1 - nu ** 2) * 1655 * 9.81 * 0.6)) ** (2 / 3), rel=0.01)
+    assert k["repose"] > 3 * k["ridge"]
+    assert any("dimensionless stiffness" in d and "ridge 46" in d for d in c["not_one_material"])
     assert c["bonds"]["stretch_to_failure"]["ridge"] > 100 * c["bonds"]["stretch_to_failure"]["shear"]
     # the coarse-graining factor: the measured grading's d50 against each test's
     # (the measured d50 is 0.39 mm; the shear cell's grains 3.5-5 mm, the ridge's 30-45 mm)
@@ -124,7 +129,7 @@ def test_the_command_line_prints_the_card_and_its_snippet_and_refuses_a_folder_w
 
     assert cli.main(["material", str(STANDARD)]) == 0
     out = capsys.readouterr().out
-    assert "cohesion_kPa" in out and "-86.0 %" in out and "not one material: the shear modulus differs" in out
+    assert "cohesion_kPa" in out and "-86.0 %" in out and "not one material: the dimensionless stiffness" in out
     assert cli.main(["material", str(STANDARD), "--yade", "--test", "repose"]) == 0
     snippet = capsys.readouterr().out
     assert snippet.startswith("# soilstudy material card") and "young=2700000.0" in snippet  # G 1e6 Pa, nu 0.35
