@@ -5,9 +5,10 @@ grains are coarse-grained. A test measures the soil only where its response no l
 on either: this stage runs every test at the calibrated optimum again with the modulus
 ``modulus_factor`` times higher and, for the shear tests, with every grain ``grain_scale`` times
 its size, on the same seeds as the baseline (so that each seed is compared with itself), and
-calls a test converged in a choice when its mean response moves by less than the baseline's
-seed-to-seed standard deviation (the issue's criterion; the paired difference's 95 % interval is
-reported beside it, since three seeds say little about an sd).
+calls a test converged in a choice when its response moves by less than the baseline's
+seed-to-seed standard deviation: the move is the mean of the per-seed differences, reported with
+its 95 % interval, since three seeds say little about an sd. A verdict needs two seeds on which
+both ran; a variant without them is reported as having none.
 """
 
 from __future__ import annotations
@@ -19,11 +20,16 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from soilstudy import mohr_coulomb
+from soilstudy import material, mohr_coulomb
 from soilstudy.errors import ConfigError
 from soilstudy.points import Point
 
 SHEAR_TESTS = ("shear", "simple-shear")
+# what each test answers (``responses``): the calibration's responses, the ridge's verification
+RESPONSES = {"repose": ("repose_angle_deg",),
+             "shear": ("friction_angle_deg", "cohesion_kPa"),
+             "simple-shear": ("friction_angle_deg", "cohesion_kPa", "critical_friction_angle_deg"),
+             "ridge": ("height_after_m",)}
 KEYS = {"modulus_factor", "grain_scale", "seeds", "tests"}
 
 
@@ -81,36 +87,65 @@ def variants(test: str, base_doc: dict, cfg: ConvergenceConfig) -> list[tuple[st
     return out
 
 
+NOT_RESPONSES = {"test", "variant", "seed", "G_Pa", "d50_m", "steps", "cpu_s", "status", "run"}
+
+
 def compare(runs: pd.DataFrame, alpha: float = 0.05) -> pd.DataFrame:
-    """Per test, variant and response: the mean and sd over seeds, the change from the baseline (paired
-    by seed where both ran) with its 1 - alpha interval, and whether the change is below the baseline's
-    seed sd. ``runs`` has one row per run: ``test``, ``variant``, ``seed``, ``G_Pa``, ``d50_m``,
-    ``steps``, ``cpu_s`` and the responses."""
+    """Per test, variant and response: the mean and sd over seeds, the change from the baseline (the
+    mean of the per-seed differences over the seeds where both ran) with its 1 - alpha interval, and
+    whether that change is below the baseline's seed sd. A verdict needs two seeds where both ran and a
+    baseline of two seeds; without them ``converged`` is left empty. ``runs`` has one row per run:
+    ``test``, ``variant``, ``seed``, ``G_Pa``, ``d50_m``, ``steps``, ``cpu_s`` and the responses (NaN
+    where the run failed)."""
     rows = []
+    responses = [c for c in runs.columns if c not in NOT_RESPONSES]
     for test, g in runs.groupby("test", sort=False):
         base = g[g["variant"] == "baseline"].set_index("seed")
         for variant, v in g.groupby("variant", sort=False):
             v = v.set_index("seed")
-            for r in [c for c in v.columns if c not in ("test", "variant", "G_Pa", "d50_m", "steps", "cpu_s",
-                                                          "status", "run") and v[c].notna().any()]:
+            for r in responses:
+                if not g[r].notna().any():  # a response of another test
+                    continue
                 x = v[r].dropna()
-                b = base[r].dropna() if r in base else pd.Series(dtype=float)
+                b = base[r].dropna()
                 row = {"test": test, "variant": variant, "G_Pa": float(v["G_Pa"].iloc[0]),
                        "d50_m": float(v["d50_m"].iloc[0]), "response": r, "n": len(x),
                        "mean": x.mean() if len(x) else np.nan, "sd": x.std(ddof=1) if len(x) > 1 else np.nan,
                        "steps": float(v["steps"].mean()), "cpu_s": float(v["cpu_s"].mean())}
-                if variant != "baseline" and len(b) > 1:
+                if variant != "baseline":
                     both = x.index.intersection(b.index)
                     d = (x[both] - b[both]).to_numpy(float)
-                    row["change"] = x.mean() - b.mean()
-                    row["seed_sd"] = b.std(ddof=1)
-                    if len(d) > 1:
+                    row["paired"] = len(d)
+                    row["seed_sd"] = b.std(ddof=1) if len(b) > 1 else np.nan
+                    if len(d):
+                        row["change"] = float(d.mean())
+                    if len(d) > 1 and len(b) > 1:
                         t = stats.ttest_1samp(d, 0.0)
                         ci = t.confidence_interval(1 - alpha)
                         row.update(change_ci_low=float(ci.low), change_ci_high=float(ci.high), p=float(t.pvalue))
-                    row["converged"] = bool(abs(row["change"]) < row["seed_sd"])
+                        row["converged"] = bool(abs(row["change"]) < row["seed_sd"])
                 rows.append(row)
-    return pd.DataFrame(rows)
+    out = pd.DataFrame(rows)
+    for col in ("paired", "seed_sd", "change", "change_ci_low", "change_ci_high", "p", "converged"):
+        if col not in out:
+            out[col] = np.nan  # no variant had what it takes: the columns are there, empty
+    return out
+
+
+def verdicts(table: pd.DataFrame) -> list[str]:
+    """One line per variant and response that is not converged, or that has no verdict (and why)."""
+    base_n = {(r["test"], r["response"]): r["n"] for r in table[table["variant"] == "baseline"].to_dict("records")}
+    out = []
+    for r in table[table["variant"] != "baseline"].to_dict("records"):
+        conv = r.get("converged")
+        what = f"{r['test']} {r['response']}, {r['variant']}"
+        if isinstance(conv, bool | np.bool_):
+            if not conv:
+                out.append(f"{what}: moves it by {r['change']:+.3g} against a seed sd of {r['seed_sd']:.3g}")
+            continue
+        out.append(f"{what}: no verdict ({r.get('paired', 0):.0f} seed(s) where both ran, a baseline of "
+                   f"{base_n.get((r['test'], r['response']), 0):.0f}; two of each are needed)")
+    return out
 
 
 @dataclass
@@ -138,16 +173,18 @@ def run(runner, contact: dict, cfg: ConvergenceConfig, seeds: list[int]) -> Conv
         docs = runner.docs([p for _, p in points], (test,))
         for (label, p), doc, res in zip(points, docs, runner.results("convergence", docs), strict=True):
             runner.note_warnings("convergence", p.label, test, res)
-            row = {"test": test, "variant": label, "seed": p.seed, "G_Pa": doc["material"]["shear_modulus_Pa"],
-                   "d50_m": 0.5 * (doc["material"]["psd_diameters_m"][0] + doc["material"]["psd_diameters_m"][-1]),
+            m = doc["material"]
+            row = {"test": test, "variant": label, "seed": p.seed, "G_Pa": m["shear_modulus_Pa"],
+                   "d50_m": material.d50(m["psd_diameters_m"], m["psd_cumulative"]),
                    "steps": res.steps if res.ok else np.nan, "cpu_s": res.cpu_s if res.cpu_s is not None else np.nan,
                    "status": res.status, "run": os.path.relpath(res.run_dir, runner.folder) if res.run_dir else ""}
             if res.ok:
                 row.update(responses(test, res.metrics))
             rows.append(row)
     table = pd.DataFrame(rows)
+    for test in cfg.tests:  # a response whose runs all failed still gets its column (and a "no verdict")
+        for r in RESPONSES[test]:
+            if r not in table:
+                table[r] = np.nan
     comp = compare(table)
-    bad = comp[comp.get("converged", pd.Series(dtype=object)) == False]  # noqa: E712 (NaN rows are neither)
-    notes = [f"{r.test} {r.response}: {r.variant} moves it by {r.change:+.3g} against a seed sd of {r.seed_sd:.3g}"
-             for r in bad.itertuples()]
-    return Convergence(table, comp, list(seeds), cfg, notes)
+    return Convergence(table, comp, list(seeds), cfg, verdicts(comp))

@@ -29,7 +29,7 @@ BOND_SHEAR_TO_NORMAL = 0.3
 BOND_ROLLING_STIFFNESS = 1.0
 
 
-def _d50(sizes, cum) -> float:
+def d50(sizes, cum) -> float:
     """The mass median diameter, interpolated in log size."""
     for k in range(1, len(cum)):
         if cum[k] >= 0.5:
@@ -71,7 +71,7 @@ def card(summary: dict, measured_dir: Path, constants=engine_constants) -> dict:
         raise DataError("summary.json has no 'material': the study did not reach its optimum; finish it first")
     soil = measured.load_soil(measured_dir)
     lab_sizes, lab_cum = soil.psd_cumulative()
-    lab_d50 = _d50(lab_sizes, lab_cum) / 1000  # the grading is in mm
+    lab_d50 = d50(lab_sizes, lab_cum) / 1000  # the grading is in mm
     contact = mat["contact"]
     tests = {}
     for test, m in mat["by_test"].items():
@@ -79,7 +79,7 @@ def card(summary: dict, measured_dir: Path, constants=engine_constants) -> dict:
         t = {"shear_modulus_Pa": g, "poisson": nu, "young_Pa": 2 * g * (1 + nu),
              "particle_density_kg_m3": m["particle_density_kg_m3"], "psd_diameters_m": m["psd_diameters_m"],
              "psd_cumulative": m["psd_cumulative"],
-             "coarse_graining_factor": _d50(m["psd_diameters_m"], m["psd_cumulative"]) / lab_d50}
+             "coarse_graining_factor": d50(m["psd_diameters_m"], m["psd_cumulative"]) / lab_d50}
         doc = test_document(summary, test)
         st = stiffness.of_doc(doc)  # the overlap the test's largest stress gives its grains
         t["confining_stress_Pa"], t["kappa"] = st["confining_stress_Pa"], st["kappa"]

@@ -278,19 +278,25 @@ def convergence_lines(conv) -> list[str]:
     L = ["## 10. Converged in the modulus and the grain size?", "",
          f"Each test at the optimum on seeds {', '.join(str(s) for s in conv.seeds)}: as the study ran it "
          f"(baseline), with the particle shear modulus {c.modulus_factor:g} times higher, and (the shear tests) "
-         f"with every grain {c.grain_scale:g} times its size. A response is converged in a choice when its mean "
-         "moves by less than the baseline's seed sd; the change's 95 % interval is paired by seed.", "",
-         "| test | variant | G (Pa) | d50 (mm) | response | mean ± sd (n) | change (95 % CI) | seed sd | converged "
+         f"with every grain {c.grain_scale:g} times its size. The change is the mean of the per-seed differences, "
+         "with its 95 % interval; a response is converged in a choice when it moves by less than the "
+         "baseline's seed sd.", "",
+         "| test | variant | G (Pa) | d50 by mass (mm) | response | mean ± sd (n) | change (95 % CI) | seed sd | converged "
          "| steps | CPU (s) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for _, r in conv.table.iterrows():
         ch = "" if pd.isna(r.get("change")) else f"{r['change']:+.3g}" + (
             "" if pd.isna(r.get("change_ci_low")) else f" ({r['change_ci_low']:+.3g} to {r['change_ci_high']:+.3g})")
         conv_txt = "" if pd.isna(r.get("converged")) else ("yes" if r["converged"] else "**no**")
         sd = "" if pd.isna(r.get("seed_sd")) else f"{r['seed_sd']:.3g}"
+        def num(v, fmt):
+            return "" if pd.isna(v) else format(v, fmt)
+
+        spread = "" if pd.isna(r["sd"]) else f" ± {r['sd']:.2g}"
         L.append(f"| {r['test']} | {r['variant']} | {r['G_Pa']:.3g} | {1e3 * r['d50_m']:.3g} | {r['response']} | "
-                 f"{r['mean']:.4g} ± {r['sd']:.2g} ({r['n']}) | {ch} | {sd} | {conv_txt} | {r['steps']:.0f} | "
-                 f"{r['cpu_s']:.0f} |")
-    L += [""] + ([f"- Not converged: {n}." for n in conv.not_converged] or ["- Every response is converged."])
+                 f"{num(r['mean'], '.4g')}{spread} ({r['n']}) | {ch} | {sd} | {conv_txt} | {num(r['steps'], '.0f')} | "
+                 f"{num(r['cpu_s'], '.0f')} |")
+    L += [""] + ([f"- Not converged, or no verdict: {n}." for n in conv.not_converged]
+                 or ["- Every response is converged."])
     return L + ["", "Every run: `convergence_runs.csv`; the table: `convergence.csv`.", ""]
 
 

@@ -9,9 +9,12 @@ stresses of the test: for Hertz contacts the overlap over the diameter scales as
 E = 2 G (1 + nu) the Young's modulus and p the confining stress. Two tests at very different
 stresses (a funnel's heap under about a kPa, a shear cell under hundreds) simulate the same
 soil if they run at the same kappa, not at the same G. ``confining_stress`` is each test's
-largest stress, the one at which its grains overlap most: the base of the heap (the heap stays
-below the funnel's outlet, so the outlet's height bounds it), the largest normal stress of a
-shear test, the base of the ridge.
+largest vertical stress in the state it measures, where its grains overlap most: the base of the
+heap (the heap stays below the funnel's outlet, so the outlet's height bounds its weight), the
+largest normal stress of a shear test, the base of the carved ridge. It is a vertical stress, not
+the mean pressure of Agnolin and Roux: the same measure in every test, and the larger of the two.
+Transients are left out: the grains' impact in the funnel, the mould's fill before the ridge is
+carved (about 1.3 times its height), the scraper's push.
 """
 
 from __future__ import annotations

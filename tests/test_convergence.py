@@ -38,7 +38,21 @@ def test_a_change_larger_than_the_seed_scatter_is_not_converged_and_a_small_one_
     assert row["change_ci_low"] > 1.5  # paired by seed: the seeds' own scatter cancels
     runs, _ = _planted(change=0.1, scatter=0.05)
     row = convergence.compare(runs).set_index("variant").loc["10 G"]
-    assert row["converged"] and abs(row["change"]) < row["seed_sd"]
+    assert row["converged"] and row["change"] == pytest.approx(0.1, abs=0.1)
+
+
+def test_a_variant_without_two_paired_seeds_gets_no_verdict_and_says_so():
+    runs, _ = _planted(change=10.0, scatter=0.05)
+    runs.loc[(runs["variant"] == "10 G") & (runs["seed"] > 1), "repose_angle_deg"] = np.nan  # two runs failed
+    table = convergence.compare(runs)
+    row = table.set_index("variant").loc["10 G"]
+    assert row["paired"] == 1 and pd.isna(row["converged"])
+    assert row["change"] == pytest.approx(10.0, abs=0.2)  # the one seed's own difference, not a mean of others
+    (note,) = convergence.verdicts(table)
+    assert "no verdict" in note and "1 seed(s) where both ran" in note
+    runs.loc[runs["variant"] == "10 G", "repose_angle_deg"] = np.nan  # every run of the variant failed
+    (note,) = convergence.verdicts(convergence.compare(runs))
+    assert "no verdict (0 seed(s)" in note
 
 
 @pytest.mark.parametrize("raw, msg", [
@@ -92,8 +106,16 @@ def test_the_variants_run_stiffer_and_finer_on_the_same_seeds(tmp_path):
             slope = np.polyfit(m["normal_stress_kPa"], m["peak_shear_stress_kPa"], 1)[0]
             phis.append(math.degrees(math.atan(slope)))
         assert t.loc[(v, "friction_angle_deg"), "mean"] == pytest.approx(np.mean(phis), rel=1e-9)
-    change = t.loc[("10 G", "friction_angle_deg")]
-    assert change["converged"] == (abs(change["change"]) < change["seed_sd"])
+    # and its change is each seed's own difference, averaged: worked out here from the runs
+    base = [math.degrees(math.atan(np.polyfit(metrics(by[("baseline", s)])["normal_stress_kPa"],
+                                              metrics(by[("baseline", s)])["peak_shear_stress_kPa"], 1)[0]))
+            for s in (7, 8)]
+    stiff = [math.degrees(math.atan(np.polyfit(metrics(by[("10 G", s)])["normal_stress_kPa"],
+                                               metrics(by[("10 G", s)])["peak_shear_stress_kPa"], 1)[0]))
+             for s in (7, 8)]
+    row = t.loc[("10 G", "friction_angle_deg")]
+    assert row["change"] == pytest.approx(np.mean(np.subtract(stiff, base)), rel=1e-9)
+    assert row["seed_sd"] == pytest.approx(np.std(base, ddof=1), rel=1e-9)
     from soilstudy import report
 
     text = "\n".join(report.convergence_lines(out))
@@ -108,7 +130,8 @@ def test_the_report_names_what_is_not_converged():
     runs, _ = _planted(change=2.0, scatter=0.05)
     cfg = convergence.ConvergenceConfig(tests=("repose",))
     table = convergence.compare(runs)
-    conv = convergence.Convergence(runs, table, [1, 2, 3], cfg,
-                                   ["repose repose_angle_deg: 10 G moves it by +2 against a seed sd of 0.5"])
+    conv = convergence.Convergence(runs, table, [1, 2, 3], cfg, convergence.verdicts(table))
     text = "\n".join(report.convergence_lines(conv))
-    assert "| repose | 10 G |" in text and "**no**" in text and "Not converged: repose" in text
+    assert "| repose | 10 G |" in text and "**no**" in text
+    assert "Not converged, or no verdict: repose repose_angle_deg, 10 G: moves it by +2" in text
+    assert "nan" not in text

@@ -148,3 +148,17 @@ def test_a_shear_run_prints_its_envelopes_and_says_when_it_has_none():
     two = cli._envelope_lines({"normal_stress_kPa": [100, 200], "peak_shear_stress_kPa": [60.0, 110.0]})
     assert len(two) == 1 and "none" in two[0]
     assert cli._envelope_lines({"repose_angle_deg": 30.0}) == []
+
+
+def test_the_dimensionless_stiffness_and_its_inverse():
+    from soilstudy import stiffness
+
+    # G = 1e6 Pa, nu = 0.35 at 1 kPa: E = 2.7e6 Pa, E / (1 - nu^2) = 3.0769e6 Pa, over 1 kPa to the 2/3
+    assert stiffness.kappa(1e6, 0.35, 1e3) == pytest.approx(3076.92 ** (2 / 3), rel=1e-5)
+    assert stiffness.kappa(1e6, 0.35, 1e3) == pytest.approx(211.6, abs=0.1)
+    assert stiffness.shear_modulus(211.6, 0.35, 1e3) == pytest.approx(1e6, rel=1e-3)
+    # each test's largest stress: the heap's base under the outlet, the largest load, the ridge's base
+    for test, expected in (("repose", 1655 * 9.81 * 0.10), ("shear", 400e3), ("simple-shear", 400e3),
+                           ("ridge", 1655 * 9.81 * 0.60)):
+        doc = simulate.build_params(test, "standard", 1)
+        assert stiffness.confining_stress(doc) == pytest.approx(expected, rel=1e-6), test
