@@ -102,10 +102,15 @@ COST = {"repose": 0.65, "shear": 1.0, "simple-shear": 1.5, "ridge": 0.26, "conta
 LEVEL_COST = {"smoke": 1, "standard": 5, "fine": 25}
 
 
+def modulus(test, level):
+    """The shear modulus of ``test`` at ``level`` (the stiffness rule's where the level sets none)."""
+    return simulate.build_params(test, level, 1)["material"]["shear_modulus_Pa"]
+
+
 def cost(test, level, seed, g, n=None, scale=None):
     """Relative cost: the step count grows as the square root of the modulus; a step as the grains
     (smaller grains in a cell of a fixed number of grains cost the same steps at one inertial number)."""
-    stiffer = (g / simulate.FIDELITY[test][level]["G"]) ** 0.5 if g else 1.0
+    stiffer = (g / modulus(test, level)) ** 0.5 if g else 1.0
     bigger = n / simulate.FIDELITY[test][level]["geometry"]["n_particles"] if n else 1.0
     return COST[test] * LEVEL_COST[level] * stiffer * bigger
 
@@ -170,7 +175,7 @@ def level_keys(levels, tests, seeds, sizes=()):
 def modulus_keys(tests, factor, seeds, level="smoke"):
     keys = []
     for test in tests:
-        g0 = simulate.FIDELITY[test][level]["G"]
+        g0 = modulus(test, level)
         keys += [job_key(test, level, s) for s in range(1, seeds + 1)]
         keys += [job_key(test, level, s, g0 * factor) for s in range(1, seeds + 1)]
     return keys
@@ -208,7 +213,7 @@ def level_rows(levels, tests, seeds, results, sizes=()):
 def modulus_rows(tests, factor, seeds, results, level="smoke"):
     rows = []
     for test in tests:
-        g0 = simulate.FIDELITY[test][level]["G"]
+        g0 = modulus(test, level)
         for g in (None, g0 * factor):
             rows.append(row_of(test, [results[job_key(test, level, s, g)] for s in range(1, seeds + 1)],
                                level=level, shear_modulus_Pa=g or g0))
