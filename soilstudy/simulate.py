@@ -31,7 +31,6 @@ from pathlib import Path
 
 import numpy as np
 
-from soilstudy import stiffness
 from soilstudy.errors import ParameterError
 from soilstudy.measured import DEFAULT_DIR as MEASURED_DIR
 from soilstudy.measured import load_soil
@@ -71,12 +70,7 @@ PAPER_CONTACT = {
 # their bounds mapped (log-linearly) onto [d_min, d_max]: a coarse-grained soil whose
 # grading has the measured shape over a span a 2-core machine can afford.
 # G: the particle shear modulus actually simulated (2.89e10 Pa measured; scaled down for
-# a tractable time step, the scaling and its effect are measured by `make bench`). A level
-# without G sets it by one rule in every test (soilstudy.stiffness): the same dimensionless
-# stiffness kappa = (E / ((1 - nu^2) p))^(2/3) at each test's largest stress p, KAPPA of the
-# level. The smoke level, a first look at the pipeline in seconds per run, runs at kappa = 50:
-# overlaps of about 2 % of a diameter, too soft for the soil's numbers.
-KAPPA = {"smoke": 50.0}
+# a tractable time step, the scaling and its effect are measured by `make bench`).
 FIDELITY = {
     "contact": {
         "smoke": {"d": (0.005, 0.005), "G": 1e7, "safety": 0.2,
@@ -84,10 +78,10 @@ FIDELITY = {
                   "max_time": 5.0},
     },
     "repose": {
-        "smoke": {"d": (0.004, 0.006), "safety": 0.25, "max_time": 3.0,
+        "smoke": {"d": (0.004, 0.006), "G": 5e6, "safety": 0.25, "max_time": 3.0,
                   "geometry": {"funnel_top_diameter_m": 0.24, "funnel_outlet_diameter_m": 0.05,
                                "funnel_height_m": 0.10, "outlet_height_m": 0.04, "plate_diameter_m": 0.30,
-                               "n_particles": 1000}},
+                               "n_particles": 1500}},
         # the outlet stands above the top of the finished heap (6000 grains at 40 deg: 8 cm high;
         # with the outlet at 6 cm the heap reached it and 731 grains stayed in the funnel)
         "standard": {"d": (0.004, 0.006), "G": 1e6, "safety": 0.25, "max_time": 5.0,
@@ -100,14 +94,13 @@ FIDELITY = {
                               "n_particles": 16000}},
     },
     "shear": {
-        "smoke": {"d": (0.0035, 0.005), "safety": 0.25, "max_time": 2.0,
-                  "geometry": {"box_diameter_m": 0.032, "sample_height_m": 0.020,
-                               "normal_stresses_kPa": [100, 250, 400], "shear_displacement_m": 0.0012,
+        "smoke": {"d": (0.0035, 0.005), "G": 5e7, "safety": 0.25, "max_time": 2.0,
+                  "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
+                               "normal_stresses_kPa": [100, 250, 400], "shear_displacement_m": 0.0025,
                                "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "stop_after_peak_m": 0.0,
                                "n_particles": 0}},
-        # smoke: a 32 mm ring sheared 1.2 mm, a first look at the pipeline (no peak is reached: the
-        # stress at the end is reported, and said so)
-        # standard: the smoke grains, stiffer (mean overlap 1-3 % instead of 3-5 %) and
+        # smoke: 2.5 mm, too short for most peaks (stop_after_peak_m = 0: the whole displacement)
+        # standard: the smoke grains, ten times stiffer (mean overlap 1-3 % instead of 3-5 %) and
         # sheared 6 mm at four loads, far enough to pass the peak (it came at 2.3-5.5 mm): a
         # cohesionless material then has a zero intercept (make bench, README "Cost and precision")
         "standard": {"d": (0.0035, 0.005), "G": 5e8, "safety": 0.25, "max_time": 3.0,
@@ -124,9 +117,8 @@ FIDELITY = {
     # the periodic cell: the soil without walls (yade_scripts/simple_shear.py); the grains and
     # stiffness of the ring's level, sheared at the inertial number 1e-3 of a quasi-static test
     "simple-shear": {
-        # smoke: a first look at the pipeline in seconds per run, not the soil's numbers
-        "smoke": {"d": (0.0035, 0.005), "safety": 0.25, "max_time": 3.0,
-                  "geometry": {"n_particles": 100, "normal_stresses_kPa": [100, 250, 400], "shear_strain": 0.1,
+        "smoke": {"d": (0.0035, 0.005), "G": 5e7, "safety": 0.25, "max_time": 3.0,
+                  "geometry": {"n_particles": 300, "normal_stresses_kPa": [100, 250, 400], "shear_strain": 0.2,
                                "inertial_number": 1e-3, "critical_state_from": 0.6, "prep_stress_kPa": 20.0}},
         # standard: the ring's grains and modulus; 500 grains sheared to gamma = 0.25 cost about what
         # the ring's 930 do (make bench --sizes measures the scatter and cost of the cell's size). At the
@@ -138,7 +130,7 @@ FIDELITY = {
                                   "prep_stress_kPa": 20.0}},
     },
     "ridge": {
-        "smoke": {"d": (0.05, 0.07), "safety": 0.25, "max_time": 3.0,
+        "smoke": {"d": (0.05, 0.07), "G": 1e6, "safety": 0.25, "max_time": 3.0,
                   "geometry": {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6, "length_m": 0.3,
                                "scraper_length_m": 1.4, "scraper_height_m": 0.6, "scraper_radius_m": 0.4,
                                "scraper_depth_m": 0.3, "scraper_inclination_deg": 45.0,
@@ -227,7 +219,7 @@ def build_params(test: str, fidelity: str = "smoke", seed: int = 0, contact: dic
     doc = {
         "test": test, "fidelity": fidelity, "seed": int(seed),
         "material": {"particle_density_kg_m3": PARTICLE_DENSITY, "bulk_density_kg_m3": soil.bulk_density_kg_m3,
-                     "shear_modulus_Pa": f.get("G", 0.0),  # 0: set below by the stiffness rule
+                     "shear_modulus_Pa": f["G"],
                      "poisson": soil.poisson_ratio, **STEEL, "psd_diameters_m": sizes, "psd_cumulative": cum},
         "contact": {**PAPER_CONTACT, **(contact or {})},
         "geometry": copy.deepcopy(f["geometry"]),
@@ -240,11 +232,6 @@ def build_params(test: str, fidelity: str = "smoke", seed: int = 0, contact: dic
         doc["geometry"]["n_particles"] = 0  # 0: the cell is filled to the measured bulk density
         doc["geometry"]["gap_m"] = 0.9 * sizes[0]  # wide enough that no grain jams in it, too narrow to escape
     doc = apply_overrides(doc, overrides or {})
-    if "G" not in f and not {"shear_modulus_Pa", "material.shear_modulus_Pa"} & set(overrides or {}):
-        # the one stiffness rule: KAPPA of the level at the test's largest stress, after the overrides
-        # (a cell under other loads, a higher heap) have set that stress
-        doc["material"]["shear_modulus_Pa"] = stiffness.shear_modulus(
-            KAPPA[fidelity], doc["material"]["poisson"], stiffness.confining_stress(doc))
     return validate(doc)
 
 

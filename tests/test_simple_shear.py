@@ -12,9 +12,8 @@ from soilstudy.errors import ParameterError
 
 needs_yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
                                 reason="Debian's yade package is not installed (make test installs it)")
-# a small cell: 150 grains, the smoke level's three loads, sheared to gamma = 0.15, at the modulus these
-# tests were written for (5e7 Pa; the smoke level's kappa of 50 gives 4.6e7 Pa)
-SMALL = {"n_particles": 150, "shear_strain": 0.15, "shear_modulus_Pa": 5e7}
+# a small cell: 150 grains, the smoke level's three loads and stiffness, sheared to gamma = 0.15
+SMALL = {"n_particles": 150, "shear_strain": 0.15}
 
 
 def _run(tmp, seed=1, **over):

@@ -54,9 +54,7 @@ def test_same_seed_same_result_other_seed_other_packing(tmp_path):
 
 
 def test_repose_rises_with_sliding_and_rolling_friction():
-    # the standard level's modulus, 1500 grains in the smoke funnel (the smoke level's 1000 grains at its
-    # kappa of 50 leave a low-friction heap 13 mm high, with no flank to fit)
-    soft = {"shear_modulus_Pa": 1e6, "n_particles": 1500}
+    soft = {"shear_modulus_Pa": 1e6}  # the standard level's modulus: a step 2.2 times the smoke's
     low_mu, high_mu, low_mur, high_mur = _parallel([
         dict(test="repose", contact={"friction_soil": 0.1, "rolling_soil": 0.05}, overrides=soft),
         dict(test="repose", contact={"friction_soil": 0.9, "rolling_soil": 0.05}, overrides=soft),
@@ -74,8 +72,7 @@ def test_repose_rises_with_sliding_and_rolling_friction():
 def test_grains_hanging_under_a_jammed_funnel_are_not_heap(tmp_path):
     # at 1 J/m2 the smoke funnel keeps about 390 grains, and a few hang under its outlet from them:
     # counted as heap, they made the outlet's height the heap's (40.1 mm against 31.1 mm, seed 1)
-    res = _run("repose", contact={"surface_energy_J_m2": 1.0, "adhesion": True}, tmp=tmp_path,
-               overrides={"shear_modulus_Pa": 5e6, "n_particles": 1500})  # the funnel these numbers were seen in
+    res = _run("repose", contact={"surface_energy_J_m2": 1.0, "adhesion": True}, tmp=tmp_path)
     m, g = res.metrics, res.params["geometry"]
     d_max = max(res.params["material"]["psd_diameters_m"])
     assert m["particles_in_funnel"] > 0 and m["particles_apart"] > 0, m
