@@ -264,6 +264,15 @@ def fmt(v):
     return f"{mean:.3g}" + (f" ± {sd:.2g}" if sd is not None else "")
 
 
+def result_text(row):
+    """A row's results over seeds, as its table cell."""
+    return "; ".join(f"{k} {fmt(v)}" for k, v in row.get("result", {}).items())
+
+
+def cpu_text(row):
+    return f"{row['cpu_s']:.0f}" if "cpu_s" in row else "-"
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--levels", default="smoke,standard")
@@ -326,28 +335,23 @@ def main():
         lines += ["| test | level | particles | steps | wall per run (s) | CPU per run (s) | particle-steps/s | "
                   "result over seeds (mean ± sd) | failed |", "|---|---|---|---|---|---|---|---|---|"]
     for r in report["rows"]:
-        res = "; ".join(f"{k} {fmt(v)}" for k, v in r.get("result", {}).items())
-        cpu = f"{r['cpu_s']:.0f}" if "cpu_s" in r else "-"
         lines.append(f"| {r['test']} | {r['level']} | {r.get('particles', '-')} | {r.get('steps', '-')} | "
-                     f"{r.get('wall_s', float('nan')):.0f} | {cpu} | {r.get('particle_steps_per_s', float('nan')):.3g} | "
-                     f"{res} | {r['failed']}/{r['runs']} |")
+                     f"{r.get('wall_s', float('nan')):.0f} | {cpu_text(r)} | "
+                     f"{r.get('particle_steps_per_s', float('nan')):.3g} | {result_text(r)} | {r['failed']}/{r['runs']} |")
     if report.get("modulus"):
         lines += ["", f"Shear modulus scaling ({args.modulus_level} level, {args.modulus_seeds} seeds each):", "",
                   "| test | G (Pa) | steps | wall per run (s) | result over seeds (mean ± sd) | failed |",
                   "|---|---|---|---|---|---|"]
         for r in report["modulus"]:
-            res = "; ".join(f"{k} {fmt(v)}" for k, v in r.get("result", {}).items())
             lines.append(f"| {r['test']} | {r['shear_modulus_Pa']:.3g} | {r.get('steps', '-')} | "
-                         f"{r.get('wall_s', float('nan')):.0f} | {res} | {r['failed']}/{r['runs']} |")
+                         f"{r.get('wall_s', float('nan')):.0f} | {result_text(r)} | {r['failed']}/{r['runs']} |")
     if report.get("grain_scale"):
         lines += ["", f"Grain size ({args.modulus_level} level, {args.modulus_seeds} seeds each):", "",
                   "| test | grains x | particles | steps | CPU per run (s) | result over seeds (mean ± sd) | failed |",
                   "|---|---|---|---|---|---|---|"]
         for r in report["grain_scale"]:
-            res = "; ".join(f"{k} {fmt(v)}" for k, v in r.get("result", {}).items())
-            cpu = f"{r['cpu_s']:.0f}" if "cpu_s" in r else "-"
             lines.append(f"| {r['test']} | {r['grain_scale']:g} | {r.get('particles', '-')} | {r.get('steps', '-')} | "
-                         f"{cpu} | {res} | {r['failed']}/{r['runs']} |")
+                         f"{cpu_text(r)} | {result_text(r)} | {r['failed']}/{r['runs']} |")
     if report.get("study"):
         st = report["study"]
         lines += ["", f"Study `{st['study']}` ({st['fidelity']}): {st['executed']} simulations in {st['starts']} "

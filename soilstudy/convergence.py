@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from soilstudy import material, mohr_coulomb
+from soilstudy import material, mohr_coulomb, shear_bias
 from soilstudy.errors import ConfigError
 from soilstudy.points import Point
 
@@ -66,8 +66,7 @@ def responses(test: str, metrics: dict) -> dict[str, float]:
     if test == "repose":
         return {"repose_angle_deg": metrics["repose_angle_deg"]}
     if test in SHEAR_TESTS:
-        fit = mohr_coulomb.fit(metrics["normal_stress_kPa"], metrics["peak_shear_stress_kPa"])
-        out = {"friction_angle_deg": fit.friction_angle_deg, "cohesion_kPa": fit.cohesion_kPa}
+        out = shear_bias.envelope(metrics)  # the peak envelope, as the ring-against-cell stage reads it
         if "critical_shear_stress_kPa" in metrics:
             cs = mohr_coulomb.fit(metrics["normal_stress_kPa"], metrics["critical_shear_stress_kPa"])
             out["critical_friction_angle_deg"] = cs.friction_angle_deg

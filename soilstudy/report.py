@@ -283,18 +283,15 @@ def convergence_lines(conv) -> list[str]:
          "baseline's seed sd.", "",
          "| test | variant | G (Pa) | d50 by mass (mm) | response | mean ± sd (n) | change (95 % CI) | seed sd | converged "
          "| steps | CPU (s) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for _, r in conv.table.iterrows():
-        ch = "" if pd.isna(r.get("change")) else f"{r['change']:+.3g}" + (
-            "" if pd.isna(r.get("change_ci_low")) else f" ({r['change_ci_low']:+.3g} to {r['change_ci_high']:+.3g})")
-        conv_txt = "" if pd.isna(r.get("converged")) else ("yes" if r["converged"] else "**no**")
-        sd = "" if pd.isna(r.get("seed_sd")) else f"{r['seed_sd']:.3g}"
-        def num(v, fmt):
-            return "" if pd.isna(v) else format(v, fmt)
+    def num(v, fmt, text="{}"):
+        return "" if pd.isna(v) else text.format(format(v, fmt))
 
-        spread = "" if pd.isna(r["sd"]) else f" ± {r['sd']:.2g}"
+    for _, r in conv.table.iterrows():
+        ch = num(r["change"], "+.3g") + num(r["change_ci_low"], "+.3g", " ({} to ") + num(r["change_ci_high"], "+.3g", "{})")
+        conv_txt = "" if pd.isna(r["converged"]) else ("yes" if r["converged"] else "**no**")
         L.append(f"| {r['test']} | {r['variant']} | {r['G_Pa']:.3g} | {1e3 * r['d50_m']:.3g} | {r['response']} | "
-                 f"{num(r['mean'], '.4g')}{spread} ({r['n']}) | {ch} | {sd} | {conv_txt} | {num(r['steps'], '.0f')} | "
-                 f"{num(r['cpu_s'], '.0f')} |")
+                 f"{num(r['mean'], '.4g')}{num(r['sd'], '.2g', ' ± {}')} ({r['n']}) | {ch} | {num(r['seed_sd'], '.3g')} | "
+                 f"{conv_txt} | {num(r['steps'], '.0f')} | {num(r['cpu_s'], '.0f')} |")
     L += [""] + ([f"- Not converged, or no verdict: {n}." for n in conv.not_converged]
                  or ["- Every response is converged."])
     return L + ["", "Every run: `convergence_runs.csv`; the table: `convergence.csv`.", ""]

@@ -670,7 +670,7 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
                                           [next_seed() for _ in range(cfg.convergence.seeds)])
         res.tables["convergence_runs"] = res.convergence.runs
         res.tables["convergence"] = res.convergence.table
-        res.notes += [f"not converged: {n}" for n in res.convergence.not_converged]
+        res.notes += [f"convergence: {n}" for n in res.convergence.not_converged]  # not converged, or no verdict
     for rec in (res.ridge, res.extension.get("ridge", {}), res.extension.get(extension.REFERENCE_RIDGE, {})):
         if rec.get("run_dir"):  # the folder can move
             rec["run_dir"] = os.path.relpath(rec["run_dir"], folder)
