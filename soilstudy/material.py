@@ -59,7 +59,11 @@ def test_document(summary: dict, test: str) -> dict:
 
     mat = summary["material"]
     doc = simulate.build_params(test, summary["fidelity"], 1, contact=mat["contact"])
-    doc["material"].update({k: v for k, v in mat["by_test"][test].items() if k in doc["material"]})
+    m = mat["by_test"][test]
+    doc["material"].update({k: v for k, v in m.items() if k in doc["material"]})
+    # the density the test's grains had (the split ring sets its own, to reach the measured bulk density)
+    doc["material"]["particle_density_kg_m3"] = m.get("simulated_particle_density_kg_m3",
+                                                      doc["material"]["particle_density_kg_m3"])
     return simulate.validate(doc)
 
 
@@ -77,7 +81,9 @@ def card(summary: dict, measured_dir: Path, constants=engine_constants) -> dict:
     for test, m in mat["by_test"].items():
         g, nu = m["shear_modulus_Pa"], m["poisson"]
         t = {"shear_modulus_Pa": g, "poisson": nu, "young_Pa": 2 * g * (1 + nu),
-             "particle_density_kg_m3": m["particle_density_kg_m3"], "psd_diameters_m": m["psd_diameters_m"],
+             # the density the run simulated (the split ring rescales it to reach the measured bulk density)
+             "particle_density_kg_m3": m.get("simulated_particle_density_kg_m3", m["particle_density_kg_m3"]),
+             "psd_diameters_m": m["psd_diameters_m"],
              "psd_cumulative": m["psd_cumulative"],
              "coarse_graining_factor": d50(m["psd_diameters_m"], m["psd_cumulative"]) / lab_d50}
         doc = test_document(summary, test)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 from dataclasses import asdict
 from pathlib import Path
@@ -382,16 +383,28 @@ def _docs(res, out: Path) -> dict[str, dict]:
     for t, v in optimum_runs(res, out).items():
         if v:
             seed, rj = next(iter(sorted(v.items())))
-            docs[t] = {**rj["params"], "_from": f"the confirmation's {t} run on seed {seed}"}
+            docs[t] = {**rj["params"], "_from": f"the confirmation's {t} run on seed {seed}",
+                       "_metrics": rj.get("metrics") or {}}
     for rec, what in ((res.extension.get("ridge") if res.extension else None, "the bonded ridge"),
                       (res.ridge, "the Hertz-Mindlin ridge")):
         if rec and rec.get("status") == "ok" and rec.get("run_dir"):
             try:
-                docs["ridge"] = {**json.loads((out / rec["run_dir"] / "params.json").read_text()), "_from": what}
+                rj = json.loads((out / rec["run_dir"] / "result.json").read_text())
+                docs["ridge"] = {**rj["params"], "_from": what, "_metrics": rj.get("metrics") or {}}
                 break
-            except (OSError, ValueError):
+            except (OSError, ValueError, KeyError):
                 continue
     return docs
+
+
+def _as_simulated(d: dict) -> dict:
+    """A test's material section, with the particle density its run actually simulated where the run
+    reports one (the split ring rescales it to reach the measured bulk density)."""
+    m = dict(d.get("material") or {})
+    rho = (d.get("_metrics") or {}).get("particle_density_kg_m3")
+    if rho is not None:
+        m["simulated_particle_density_kg_m3"] = rho
+    return m
 
 
 UNIT_SUFFIX = (("_kg_m3", "kg/m3"), ("_J_m2", "J/m2"), ("_Pa", "Pa"), ("_m", "m"))
@@ -476,7 +489,7 @@ def material(res, out: Path) -> dict | None:
             "bond_strength_chosen_by": bonds["chosen_by"] if bonds else None,
             "bond_strength_ci95_Pa": bonds["ci95_Pa"] if bonds else None,
             "numerical_damping": bonds["numerical_damping"] if bonds else None,
-            "by_test": {t: d.get("material") for t, d in docs.items()},
+            "by_test": {t: _as_simulated(d) for t, d in docs.items()},
             "read_from": {t: d["_from"] for t, d in docs.items()}}
 
 
@@ -549,6 +562,13 @@ def _material_lines(res, out: Path) -> list[str]:
         how = MATERIAL_HOW.get(key, "fixed by the test's fidelity")
         L.append(f"| {MATERIAL_WORDS.get(key, key)} (`{key}`) | {_per_test(docs, 'material', key)} | {_unit(key)} | "
                  f"{how}{'' if '`' in how else ' (`soilstudy/simulate.py`)'} | - |")
+    key, doc_key = "simulated_particle_density_kg_m3", "particle_density_kg_m3"
+    sim = {t: {"material": {key: _as_simulated(d).get(key, d["material"][doc_key])}}
+           for t, d in docs.items() if doc_key in d.get("material", {})}
+    if any(not math.isclose(m["material"][key], docs[t]["material"][doc_key]) for t, m in sim.items()):
+        L.append(f"| particle density as simulated (`{key}`) | {_per_test(sim, 'material', key)} | kg/m3 | "
+                 "the run's own: the split ring rescales it until the specimen has the measured bulk density "
+                 "(`yade_scripts/shear.py`) | - |")
     law = ("Contact laws: the Hertz-Mindlin soil of the paper (with JKR adhesion where the surface energy is above 0) "
            "in the confirmation and the paper's ridge")
     if b:

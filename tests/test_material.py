@@ -79,6 +79,15 @@ def test_the_card_carries_every_parameter_and_says_where_the_tests_are_not_one_m
     assert k["repose"] > 3 * k["ridge"]
     assert any("dimensionless stiffness" in d and "ridge 46" in d for d in c["not_one_material"])
     assert c["bonds"]["stretch_to_failure"]["ridge"] > 100 * c["bonds"]["stretch_to_failure"]["shear"]
+    # the split ring rescales its grains' density until the specimen has the measured bulk density: the card
+    # carries the density the confirmation's shear run on seed 35 simulated, read here from that run
+    rho = [json.loads(f.read_text())["metrics"]["particle_density_kg_m3"] for f in (STANDARD / "runs").glob("shear-*/result.json")
+           if (r := json.loads(f.read_text()))["params"]["seed"] == 35 and r["status"] == "ok"
+           and not r["params"]["bonds"]["bond_strength_Pa"] and not r["params"]["bonds"]["numerical_damping"]]
+    assert len(rho) == 1 and rho[0] > 2700
+    assert c["tests"]["shear"]["particle_density_kg_m3"] == pytest.approx(rho[0], rel=1e-12)
+    assert c["tests"]["repose"]["particle_density_kg_m3"] == 2650
+    assert any(d.startswith("the particle density differs") and "shear 2797" in d for d in c["not_one_material"])
     # the coarse-graining factor: the measured grading's d50 against each test's
     # (the measured d50 is 0.39 mm; the shear cell's grains 3.5-5 mm, the ridge's 30-45 mm)
     f = {t: v["coarse_graining_factor"] for t, v in c["tests"].items()}
