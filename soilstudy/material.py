@@ -59,11 +59,7 @@ def test_document(summary: dict, test: str) -> dict:
 
     mat = summary["material"]
     doc = simulate.build_params(test, summary["fidelity"], 1, contact=mat["contact"])
-    m = mat["by_test"][test]
-    doc["material"].update({k: v for k, v in m.items() if k in doc["material"]})
-    # the density the test's grains had (the split ring sets its own, to reach the measured bulk density)
-    doc["material"]["particle_density_kg_m3"] = m.get("simulated_particle_density_kg_m3",
-                                                      doc["material"]["particle_density_kg_m3"])
+    doc["material"].update({k: v for k, v in mat["by_test"][test].items() if k in doc["material"]})
     return simulate.validate(doc)
 
 
@@ -86,6 +82,10 @@ def card(summary: dict, measured_dir: Path, constants=engine_constants) -> dict:
              "psd_diameters_m": m["psd_diameters_m"],
              "psd_cumulative": m["psd_cumulative"],
              "coarse_graining_factor": d50(m["psd_diameters_m"], m["psd_cumulative"]) / lab_d50}
+        if not math.isclose(t["particle_density_kg_m3"], m["particle_density_kg_m3"]):
+            # the density the scene was built with, which set its time step (the ring rescales its grains' masses
+            # only once it is filled)
+            t["scene_particle_density_kg_m3"] = m["particle_density_kg_m3"]
         doc = test_document(summary, test)
         st = stiffness.of_doc(doc)  # the overlap the test's largest stress gives its grains
         t["confining_stress_Pa"], t["kappa"] = st["confining_stress_Pa"], st["kappa"]
@@ -186,12 +186,16 @@ def yade_snippet(c: dict, test: str) -> str:
         f"friction {st['friction']:g}, rolling {st['rolling_friction']:g}",
         "# grains: " + ", ".join(f"{d * 1e3:.4g}" for d in t["psd_diameters_m"]) + " mm at cumulative mass "
         + ", ".join(f"{f:.4g}" for f in t["psd_cumulative"]) + f" (coarse-graining factor {t['coarse_graining_factor']:.3g})",
+        *([f"# the test built its scene at {t['scene_particle_density_kg_m3']:g} kg/m3 (its time step's) and then gave "
+           f"its grains {t['particle_density_kg_m3']:.6g} kg/m3, to reach the measured bulk density"]
+          if "scene_particle_density_kg_m3" in t else []),
         "import math",
         "from yade.wrapper import (FrictMat, Ip2_FrictMat_FrictMat_MindlinPhys, Law2_ScGeom_MindlinPhys_Mindlin,",
         "                          MatchMaker, Omega)",
         "O = Omega()",
         f"soil = O.materials.append(FrictMat(young={t['young_Pa']!r}, poisson={t['poisson']!r}, "
-        f"density={t['particle_density_kg_m3']!r}, frictionAngle=math.atan({ss['friction']!r}), label='soil'))",
+        f"density={t.get('scene_particle_density_kg_m3', t['particle_density_kg_m3'])!r}, "
+        f"frictionAngle=math.atan({ss['friction']!r}), label='soil'))",
         f"steel = O.materials.append(FrictMat(young={2 * steel['steel_shear_modulus_Pa'] * (1 + steel['steel_poisson'])!r}, "
         f"poisson={steel['steel_poisson']!r}, density={steel['steel_density_kg_m3']!r}, "
         f"frictionAngle=math.atan({st['friction']!r}), label='steel'))",

@@ -398,11 +398,11 @@ def _docs(res, out: Path) -> dict[str, dict]:
 
 
 def _as_simulated(d: dict) -> dict:
-    """A test's material section, with the particle density its run actually simulated where the run
-    reports one (the split ring rescales it to reach the measured bulk density)."""
+    """A test's material section, with the particle density its run actually simulated where that differs
+    from its document's (the split ring rescales it to reach the measured bulk density)."""
     m = dict(d.get("material") or {})
     rho = (d.get("_metrics") or {}).get("particle_density_kg_m3")
-    if rho is not None:
+    if rho is not None and "particle_density_kg_m3" in m and not math.isclose(rho, m["particle_density_kg_m3"]):
         m["simulated_particle_density_kg_m3"] = rho
     return m
 

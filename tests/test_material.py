@@ -87,6 +87,8 @@ def test_the_card_carries_every_parameter_and_says_where_the_tests_are_not_one_m
     assert len(rho) == 1 and rho[0] > 2700
     assert c["tests"]["shear"]["particle_density_kg_m3"] == pytest.approx(rho[0], rel=1e-12)
     assert c["tests"]["repose"]["particle_density_kg_m3"] == 2650
+    assert c["tests"]["shear"]["scene_particle_density_kg_m3"] == 2650  # what its scene and time step were built at
+    assert "scene_particle_density_kg_m3" not in c["tests"]["repose"]
     assert any(d.startswith("the particle density differs") and "shear 2797" in d for d in c["not_one_material"])
     # the coarse-graining factor: the measured grading's d50 against each test's
     # (the measured d50 is 0.39 mm; the shear cell's grains 3.5-5 mm, the ridge's 30-45 mm)
@@ -120,6 +122,12 @@ def _impacts(tmp_path, *args) -> dict:
 def test_a_scene_built_from_the_snippet_is_the_soil_the_study_simulated(tmp_path):
     summary = json.loads((STANDARD / "summary.json").read_text())
     c = material.card(summary, ROOT / "data" / "measured")
+    # the card's time step is the one the ring ran with: that of the confirmation's shear run on seed 35
+    run = [r for f in (STANDARD / "runs").glob("shear-*/result.json") if (r := json.loads(f.read_text()))["status"] == "ok"
+           and r["params"]["seed"] == 35 and not any(r["params"]["bonds"].values())]
+    assert len(run) == 1
+    assert c["tests"]["shear"]["engine"]["timestep_s"] == pytest.approx(run[0]["metrics"]["timestep_s"], rel=1e-12)
+    assert "then gave its grains 2797.64 kg/m3" in material.yade_snippet(c, "shear")
     (tmp_path / "soil.py").write_text(material.yade_snippet(c, "shear"))
     (tmp_path / "doc.json").write_text(json.dumps(material.test_document(summary, "shear")))
     theirs = _impacts(tmp_path, "snippet", tmp_path / "soil.py")
@@ -171,3 +179,14 @@ def test_the_dimensionless_stiffness_and_its_inverse():
                            ("ridge", 1655 * 9.81 * 0.60)):
         doc = simulate.build_params(test, "standard", 1)
         assert stiffness.confining_stress(doc) == pytest.approx(expected, rel=1e-6), test
+
+
+def test_only_a_run_that_changed_its_grains_density_gets_a_simulated_one():
+    from soilstudy import report
+
+    doc = {"material": {"particle_density_kg_m3": 2650.0}}
+    # the periodic cell reports the density it was given; the split ring the one it rescaled to
+    assert "simulated_particle_density_kg_m3" not in report._as_simulated({**doc, "_metrics": {"particle_density_kg_m3": 2650.0}})
+    assert "simulated_particle_density_kg_m3" not in report._as_simulated({**doc, "_metrics": {}})
+    ring = report._as_simulated({**doc, "_metrics": {"particle_density_kg_m3": 2797.6}})
+    assert ring == {"particle_density_kg_m3": 2650.0, "simulated_particle_density_kg_m3": 2797.6}
