@@ -77,14 +77,13 @@ def card(summary: dict, measured_dir: Path, constants=engine_constants) -> dict:
     for test, m in mat["by_test"].items():
         g, nu = m["shear_modulus_Pa"], m["poisson"]
         t = {"shear_modulus_Pa": g, "poisson": nu, "young_Pa": 2 * g * (1 + nu),
-             # the density the run simulated (the split ring rescales it to reach the measured bulk density)
-             "particle_density_kg_m3": m.get("simulated_particle_density_kg_m3", m["particle_density_kg_m3"]),
-             "psd_diameters_m": m["psd_diameters_m"],
+             "particle_density_kg_m3": m["particle_density_kg_m3"], "psd_diameters_m": m["psd_diameters_m"],
              "psd_cumulative": m["psd_cumulative"],
              "coarse_graining_factor": d50(m["psd_diameters_m"], m["psd_cumulative"]) / lab_d50}
-        if not math.isclose(t["particle_density_kg_m3"], m["particle_density_kg_m3"]):
-            # the density the scene was built with, which set its time step (the ring rescales its grains' masses
-            # only once it is filled)
+        if "simulated_particle_density_kg_m3" in m:
+            # the run's grains had another density than the one its scene (and time step) was built with: the
+            # split ring rescales their masses once it is filled, to reach the measured bulk density
+            t["particle_density_kg_m3"] = m["simulated_particle_density_kg_m3"]
             t["scene_particle_density_kg_m3"] = m["particle_density_kg_m3"]
         doc = test_document(summary, test)
         st = stiffness.of_doc(doc)  # the overlap the test's largest stress gives its grains

@@ -383,28 +383,31 @@ def _docs(res, out: Path) -> dict[str, dict]:
     for t, v in optimum_runs(res, out).items():
         if v:
             seed, rj = next(iter(sorted(v.items())))
-            docs[t] = {**rj["params"], "_from": f"the confirmation's {t} run on seed {seed}",
-                       "_metrics": rj.get("metrics") or {}}
+            docs[t] = _run_doc(rj, f"the confirmation's {t} run on seed {seed}")
     for rec, what in ((res.extension.get("ridge") if res.extension else None, "the bonded ridge"),
                       (res.ridge, "the Hertz-Mindlin ridge")):
         if rec and rec.get("status") == "ok" and rec.get("run_dir"):
             try:
-                rj = json.loads((out / rec["run_dir"] / "result.json").read_text())
-                docs["ridge"] = {**rj["params"], "_from": what, "_metrics": rj.get("metrics") or {}}
+                docs["ridge"] = _run_doc(json.loads((out / rec["run_dir"] / "result.json").read_text()), what)
                 break
             except (OSError, ValueError, KeyError):
                 continue
     return docs
 
 
-def _as_simulated(d: dict) -> dict:
-    """A test's material section, with the particle density its run actually simulated where that differs
-    from its document's (the split ring rescales it to reach the measured bulk density)."""
-    m = dict(d.get("material") or {})
-    rho = (d.get("_metrics") or {}).get("particle_density_kg_m3")
+SIMULATED_DENSITY = "simulated_particle_density_kg_m3"
+
+
+def _run_doc(rj: dict, source: str) -> dict:
+    """A material run's parameter document (``source``: which run, under ``"_from"``), its material section
+    with the particle density the run simulated where that differs from the document's (the split ring
+    rescales it to reach the measured bulk density)."""
+    doc = {**rj["params"], "_from": source}
+    m = doc.get("material") or {}
+    rho = (rj.get("metrics") or {}).get("particle_density_kg_m3")
     if rho is not None and "particle_density_kg_m3" in m and not math.isclose(rho, m["particle_density_kg_m3"]):
-        m["simulated_particle_density_kg_m3"] = rho
-    return m
+        doc["material"] = {**m, SIMULATED_DENSITY: rho}
+    return doc
 
 
 UNIT_SUFFIX = (("_kg_m3", "kg/m3"), ("_J_m2", "J/m2"), ("_Pa", "Pa"), ("_m", "m"))
@@ -416,7 +419,7 @@ MATERIAL_WORDS = {
     "psd_cumulative": "cumulative mass fraction at those diameters",
     "restitution_soil_tangential": "soil-soil tangential restitution", "adhesion": "JKR adhesion on",
     "rolling_stiffness_factor": "rolling stiffness factor", "bond_strength_Pa": "bond strength sigma_b",
-    "numerical_damping": "numerical (Cundall local) damping",
+    "numerical_damping": "numerical (Cundall local) damping", SIMULATED_DENSITY: "particle density as simulated",
 }
 # how a material property of the run documents is set (``soilstudy/simulate.py``)
 MATERIAL_HOW = {
@@ -427,6 +430,8 @@ MATERIAL_HOW = {
     "psd_cumulative": "measured grading (`particle_size.csv`)",
     "steel_density_kg_m3": "fixed: the paper's Q235 steel", "steel_shear_modulus_Pa": "fixed: the paper's Q235 steel",
     "steel_poisson": "fixed: the paper's Q235 steel",
+    SIMULATED_DENSITY: "the run's own: the split ring rescales it until the specimen has the measured bulk density "
+                       "(`yade_scripts/shear.py`)",
 }
 
 
@@ -447,11 +452,11 @@ def _fmt(v) -> str:
 
 
 def _per_test(docs: dict[str, dict], section: str, key: str) -> str:
-    """A parameter's value, one for every test when the tests agree, else each test's."""
+    """A parameter's value, one for every test when every test has it and the tests agree, else each test's."""
     vals = {t: d.get(section, {}).get(key) for t, d in docs.items() if key in d.get(section, {})}
     shown = {t: (_fmt(v) if key != "psd_diameters_m" else f"{v[0] * 1e3:.4g} to {v[-1] * 1e3:.4g} mm")
              for t, v in vals.items()}
-    if len(set(shown.values())) <= 1:
+    if len(set(shown.values())) <= 1 and len(vals) == len(docs):
         return next(iter(shown.values()), "-")
     by_value: dict[str, list[str]] = {}
     for t, v in shown.items():
@@ -489,7 +494,7 @@ def material(res, out: Path) -> dict | None:
             "bond_strength_chosen_by": bonds["chosen_by"] if bonds else None,
             "bond_strength_ci95_Pa": bonds["ci95_Pa"] if bonds else None,
             "numerical_damping": bonds["numerical_damping"] if bonds else None,
-            "by_test": {t: _as_simulated(d) for t, d in docs.items()},
+            "by_test": {t: d.get("material") for t, d in docs.items()},
             "read_from": {t: d["_from"] for t, d in docs.items()}}
 
 
@@ -562,13 +567,6 @@ def _material_lines(res, out: Path) -> list[str]:
         how = MATERIAL_HOW.get(key, "fixed by the test's fidelity")
         L.append(f"| {MATERIAL_WORDS.get(key, key)} (`{key}`) | {_per_test(docs, 'material', key)} | {_unit(key)} | "
                  f"{how}{'' if '`' in how else ' (`soilstudy/simulate.py`)'} | - |")
-    key, doc_key = "simulated_particle_density_kg_m3", "particle_density_kg_m3"
-    sim = {t: {"material": {key: _as_simulated(d).get(key, d["material"][doc_key])}}
-           for t, d in docs.items() if doc_key in d.get("material", {})}
-    if any(not math.isclose(m["material"][key], docs[t]["material"][doc_key]) for t, m in sim.items()):
-        L.append(f"| particle density as simulated (`{key}`) | {_per_test(sim, 'material', key)} | kg/m3 | "
-                 "the run's own: the split ring rescales it until the specimen has the measured bulk density "
-                 "(`yade_scripts/shear.py`) | - |")
     law = ("Contact laws: the Hertz-Mindlin soil of the paper (with JKR adhesion where the surface energy is above 0) "
            "in the confirmation and the paper's ridge")
     if b:

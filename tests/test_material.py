@@ -63,6 +63,15 @@ print(json.dumps(out))
 '''
 
 
+def _confirmation_shear_run() -> dict:
+    """The committed study's confirmation shear run on seed 35 (the card's shear test): the one finished,
+    unbonded shear run on that seed."""
+    runs = [r for f in (STANDARD / "runs").glob("shear-*/result.json") if (r := json.loads(f.read_text()))["status"] == "ok"
+            and r["params"]["seed"] == 35 and not any(r["params"]["bonds"].values())]
+    assert len(runs) == 1
+    return runs[0]
+
+
 @needs_study
 def test_the_card_carries_every_parameter_and_says_where_the_tests_are_not_one_material():
     c = material.card(json.loads((STANDARD / "summary.json").read_text()), ROOT / "data" / "measured",
@@ -81,11 +90,9 @@ def test_the_card_carries_every_parameter_and_says_where_the_tests_are_not_one_m
     assert c["bonds"]["stretch_to_failure"]["ridge"] > 100 * c["bonds"]["stretch_to_failure"]["shear"]
     # the split ring rescales its grains' density until the specimen has the measured bulk density: the card
     # carries the density the confirmation's shear run on seed 35 simulated, read here from that run
-    rho = [json.loads(f.read_text())["metrics"]["particle_density_kg_m3"] for f in (STANDARD / "runs").glob("shear-*/result.json")
-           if (r := json.loads(f.read_text()))["params"]["seed"] == 35 and r["status"] == "ok"
-           and not r["params"]["bonds"]["bond_strength_Pa"] and not r["params"]["bonds"]["numerical_damping"]]
-    assert len(rho) == 1 and rho[0] > 2700
-    assert c["tests"]["shear"]["particle_density_kg_m3"] == pytest.approx(rho[0], rel=1e-12)
+    rho = _confirmation_shear_run()["metrics"]["particle_density_kg_m3"]
+    assert rho > 2700
+    assert c["tests"]["shear"]["particle_density_kg_m3"] == pytest.approx(rho, rel=1e-12)
     assert c["tests"]["repose"]["particle_density_kg_m3"] == 2650
     assert c["tests"]["shear"]["scene_particle_density_kg_m3"] == 2650  # what its scene and time step were built at
     assert "scene_particle_density_kg_m3" not in c["tests"]["repose"]
@@ -123,10 +130,8 @@ def test_a_scene_built_from_the_snippet_is_the_soil_the_study_simulated(tmp_path
     summary = json.loads((STANDARD / "summary.json").read_text())
     c = material.card(summary, ROOT / "data" / "measured")
     # the card's time step is the one the ring ran with: that of the confirmation's shear run on seed 35
-    run = [r for f in (STANDARD / "runs").glob("shear-*/result.json") if (r := json.loads(f.read_text()))["status"] == "ok"
-           and r["params"]["seed"] == 35 and not any(r["params"]["bonds"].values())]
-    assert len(run) == 1
-    assert c["tests"]["shear"]["engine"]["timestep_s"] == pytest.approx(run[0]["metrics"]["timestep_s"], rel=1e-12)
+    run = _confirmation_shear_run()
+    assert c["tests"]["shear"]["engine"]["timestep_s"] == pytest.approx(run["metrics"]["timestep_s"], rel=1e-12)
     assert "then gave its grains 2797.64 kg/m3" in material.yade_snippet(c, "shear")
     (tmp_path / "soil.py").write_text(material.yade_snippet(c, "shear"))
     (tmp_path / "doc.json").write_text(json.dumps(material.test_document(summary, "shear")))
@@ -184,9 +189,14 @@ def test_the_dimensionless_stiffness_and_its_inverse():
 def test_only_a_run_that_changed_its_grains_density_gets_a_simulated_one():
     from soilstudy import report
 
-    doc = {"material": {"particle_density_kg_m3": 2650.0}}
+    params = {"material": {"particle_density_kg_m3": 2650.0}}
+
+    def material(metrics):
+        return report._run_doc({"params": params, "metrics": metrics}, "a run")["material"]
+
     # the periodic cell reports the density it was given; the split ring the one it rescaled to
-    assert "simulated_particle_density_kg_m3" not in report._as_simulated({**doc, "_metrics": {"particle_density_kg_m3": 2650.0}})
-    assert "simulated_particle_density_kg_m3" not in report._as_simulated({**doc, "_metrics": {}})
-    ring = report._as_simulated({**doc, "_metrics": {"particle_density_kg_m3": 2797.6}})
+    assert "simulated_particle_density_kg_m3" not in material({"particle_density_kg_m3": 2650.0})
+    assert "simulated_particle_density_kg_m3" not in material({})
+    ring = material({"particle_density_kg_m3": 2797.6})
     assert ring == {"particle_density_kg_m3": 2650.0, "simulated_particle_density_kg_m3": 2797.6}
+    assert params == {"material": {"particle_density_kg_m3": 2650.0}}  # the run's own document is left as it was
