@@ -2,16 +2,20 @@
 
 A run's folder is keyed by its document and the version of every file it executes
 (``simulate.params_hash``). A change to the validation alone (``params.py``, a
-``schema_<test>.py``) changes the keys of runs whose simulation it leaves as it was:
-``validate`` returns the document unchanged, so a run whose document still validates and
-whose executed code (the test's script and the modules it imports, other than the
-validation files) is byte for byte the same at ``since`` and now would give the same
-result. Such runs are renamed to their new key; any other run is left where it is, with
-the reason, and the study reruns it.
+``schema_<test>.py``), to comments, or to the progress lines a script prints on stderr changes
+the keys of runs whose simulation it leaves as it was: ``validate`` returns the document
+unchanged, so a run whose document still validates and whose executed code (the test's script
+and the modules it imports, other than the validation files) is the same program at ``since``
+and now would give the same result. The same program: equal syntax trees once comments and
+progress lines are left out (``program``); a progress line is a ``print(..., file=sys.stderr)``
+statement, or an ``if`` that only prints them and whose condition calls nothing but PURE's
+functions. Such runs are renamed to their new key; any other run is left where it is, with the reason,
+and the study reruns it.
 """
 
 from __future__ import annotations
 
+import ast
 import json
 import subprocess
 import tarfile
@@ -23,6 +27,62 @@ from soilstudy import simulate
 from soilstudy.errors import SoilstudyError
 
 VALIDATION = ("params.py",)  # with every schema_<test>.py
+# calls a progress line's condition may make: none of them changes the state of a simulation
+PURE = {"len", "abs", "int", "float", "round", "min", "max", "sum", "str", "isinstance"}
+
+
+def _prints_on_stderr(node: ast.stmt) -> bool:
+    """``print(..., file=sys.stderr, ...)`` as a statement, of pure arguments."""
+    call = node.value if isinstance(node, ast.Expr) else None
+    return (isinstance(call, ast.Call) and isinstance(call.func, ast.Name) and call.func.id == "print"
+            and any(k.arg == "file" and ast.unparse(k.value) == "sys.stderr" for k in call.keywords)
+            and all(_pure(a) for a in call.args) and all(_pure(k.value) for k in call.keywords))
+
+
+def _joins_text(func: ast.expr) -> bool:
+    """``"...".join`` or ``"...".format``."""
+    return (isinstance(func, ast.Attribute) and func.attr in ("join", "format")
+            and isinstance(func.value, ast.Constant) and isinstance(func.value.value, str))
+
+
+def _pure(expr: ast.expr) -> bool:
+    """No call in ``expr`` but to a function of PURE or a text's join, no assignment expression."""
+    for n in ast.walk(expr):
+        if isinstance(n, ast.NamedExpr):
+            return False
+        if isinstance(n, ast.Call) and not (isinstance(n.func, ast.Name) and n.func.id in PURE
+                                            or _joins_text(n.func)):
+            return False
+    return True
+
+
+class _Progress(ast.NodeTransformer):
+    """Drops the progress lines: prints on stderr, and ifs with a pure condition that only print."""
+
+    def generic_visit(self, node):
+        super().generic_visit(node)
+        for field in ("body", "orelse", "finalbody"):
+            stmts = getattr(node, field, None)
+            if isinstance(stmts, list) and stmts and isinstance(stmts[0], ast.stmt):
+                kept = [s for s in stmts if not self._progress(s)]
+                setattr(node, field, kept or ([] if field != "body" else [ast.Pass()]))
+        return node
+
+    @staticmethod
+    def _progress(s: ast.stmt) -> bool:
+        if _prints_on_stderr(s):
+            return True
+        return (isinstance(s, ast.If) and _pure(s.test) and not s.orelse
+                and all(isinstance(b, ast.Pass) for b in s.body))
+
+
+def program(source: bytes) -> str:
+    """The program a script's ``source`` runs: its syntax tree without comments and progress lines."""
+    try:
+        tree = ast.parse(source)
+    except SyntaxError:
+        return source.decode(errors="replace")  # not Python: compared as text
+    return ast.dump(_Progress().visit(tree), include_attributes=False)
 
 
 @dataclass
@@ -63,7 +123,8 @@ def rekey(runs_dir: Path, old_scripts: Path, dry_run: bool = False) -> list[Outc
             out.append(Outcome(d.name, None, "not keyed under the old scripts"))
             continue
         old, new = _executed(test, old_scripts), _executed(test, simulate.SCRIPTS)
-        changed = sorted(n for n in set(old) | set(new) if old.get(n) != new.get(n))
+        changed = sorted(n for n in set(old) | set(new)
+                         if n not in old or n not in new or program(old[n]) != program(new[n]))
         if changed:
             out.append(Outcome(d.name, None, f"executed code changed: {', '.join(changed)}"))
             continue

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from soilstudy import stiffness
 from soilstudy.errors import ParameterError
 from soilstudy.measured import DEFAULT_DIR as MEASURED_DIR
 from soilstudy.measured import load_soil
@@ -70,7 +71,8 @@ PAPER_CONTACT = {
 # their bounds mapped (log-linearly) onto [d_min, d_max]: a coarse-grained soil whose
 # grading has the measured shape over a span a 2-core machine can afford.
 # G: the particle shear modulus actually simulated (2.89e10 Pa measured; scaled down for
-# a tractable time step, the scaling and its effect are measured by `make bench`).
+# a tractable time step, the scaling and its effect are measured by `make bench`). The contact
+# test states its own; every other test's follows one rule, KAPPA below.
 FIDELITY = {
     "contact": {
         "smoke": {"d": (0.005, 0.005), "G": 1e7, "safety": 0.2,
@@ -78,23 +80,23 @@ FIDELITY = {
                   "max_time": 5.0},
     },
     "repose": {
-        "smoke": {"d": (0.004, 0.006), "G": 5e6, "safety": 0.25, "max_time": 3.0,
+        "smoke": {"d": (0.004, 0.006), "safety": 0.25, "max_time": 3.0,
                   "geometry": {"funnel_top_diameter_m": 0.24, "funnel_outlet_diameter_m": 0.05,
                                "funnel_height_m": 0.10, "outlet_height_m": 0.04, "plate_diameter_m": 0.30,
                                "n_particles": 1500}},
         # the outlet stands above the top of the finished heap (6000 grains at 40 deg: 8 cm high;
         # with the outlet at 6 cm the heap reached it and 731 grains stayed in the funnel)
-        "standard": {"d": (0.004, 0.006), "G": 1e6, "safety": 0.25, "max_time": 5.0,
+        "standard": {"d": (0.004, 0.006), "safety": 0.25, "max_time": 5.0,
                      "geometry": {"funnel_top_diameter_m": 0.24, "funnel_outlet_diameter_m": 0.05,
                                   "funnel_height_m": 0.10, "outlet_height_m": 0.10, "plate_diameter_m": 0.40,
                                   "n_particles": 6000}},
-        "fine": {"d": (0.003, 0.0045), "G": 1e6, "safety": 0.25, "max_time": 6.0,
+        "fine": {"d": (0.003, 0.0045), "safety": 0.25, "max_time": 6.0,
                  "geometry": {"funnel_top_diameter_m": 0.24, "funnel_outlet_diameter_m": 0.05,
                               "funnel_height_m": 0.10, "outlet_height_m": 0.11, "plate_diameter_m": 0.50,
                               "n_particles": 16000}},
     },
     "shear": {
-        "smoke": {"d": (0.0035, 0.005), "G": 5e7, "safety": 0.25, "max_time": 2.0,
+        "smoke": {"d": (0.0035, 0.005), "safety": 0.25, "max_time": 2.0,
                   "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
                                "normal_stresses_kPa": [100, 250, 400], "shear_displacement_m": 0.0025,
                                "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "stop_after_peak_m": 0.0,
@@ -103,12 +105,12 @@ FIDELITY = {
         # standard: the smoke grains, ten times stiffer (mean overlap 1-3 % instead of 3-5 %) and
         # sheared 6 mm at four loads, far enough to pass the peak (it came at 2.3-5.5 mm): a
         # cohesionless material then has a zero intercept (make bench, README "Cost and precision")
-        "standard": {"d": (0.0035, 0.005), "G": 5e8, "safety": 0.25, "max_time": 3.0,
+        "standard": {"d": (0.0035, 0.005), "safety": 0.25, "max_time": 3.0,
                      "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
                                   "normal_stresses_kPa": [100, 200, 300, 400], "shear_displacement_m": 0.006,
                                   "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "stop_after_peak_m": 0.001,
                                   "n_particles": 0}},
-        "fine": {"d": (0.0025, 0.0036), "G": 5e8, "safety": 0.25, "max_time": 4.0,
+        "fine": {"d": (0.0025, 0.0036), "safety": 0.25, "max_time": 4.0,
                  "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
                               "normal_stresses_kPa": [100, 200, 300, 400], "shear_displacement_m": 0.006,
                               "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "stop_after_peak_m": 0.001,
@@ -117,20 +119,20 @@ FIDELITY = {
     # the periodic cell: the soil without walls (yade_scripts/simple_shear.py); the grains and
     # stiffness of the ring's level, sheared at the inertial number 1e-3 of a quasi-static test
     "simple-shear": {
-        "smoke": {"d": (0.0035, 0.005), "G": 5e7, "safety": 0.25, "max_time": 3.0,
+        "smoke": {"d": (0.0035, 0.005), "safety": 0.25, "max_time": 3.0,
                   "geometry": {"n_particles": 300, "normal_stresses_kPa": [100, 250, 400], "shear_strain": 0.2,
                                "inertial_number": 1e-3, "critical_state_from": 0.6, "prep_stress_kPa": 20.0}},
         # standard: the ring's grains and modulus; 500 grains sheared to gamma = 0.25 cost about what
         # the ring's 930 do (make bench --sizes measures the scatter and cost of the cell's size). At the
         # standard optimum, 1000 grains at 100 kPa peaked at tau/sigma 0.58 near gamma = 0.09 and were
         # still softening at 0.3 (0.46): the critical state is flagged where it is not reached
-        "standard": {"d": (0.0035, 0.005), "G": 5e8, "safety": 0.25, "max_time": 3.0,
+        "standard": {"d": (0.0035, 0.005), "safety": 0.25, "max_time": 3.0,
                      "geometry": {"n_particles": 500, "normal_stresses_kPa": [100, 200, 300, 400],
                                   "shear_strain": 0.25, "inertial_number": 1e-3, "critical_state_from": 0.6,
                                   "prep_stress_kPa": 20.0}},
     },
     "ridge": {
-        "smoke": {"d": (0.05, 0.07), "G": 1e6, "safety": 0.25, "max_time": 3.0,
+        "smoke": {"d": (0.05, 0.07), "safety": 0.25, "max_time": 3.0,
                   "geometry": {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6, "length_m": 0.3,
                                "scraper_length_m": 1.4, "scraper_height_m": 0.6, "scraper_radius_m": 0.4,
                                "scraper_depth_m": 0.3, "scraper_inclination_deg": 45.0,
@@ -139,7 +141,7 @@ FIDELITY = {
         # standard: aggregates 3-4.5 cm (16 across the ridge's height, 21 across its top) over
         # 0.6 m of ridge, about 12 000 clumps; 2-3 cm over 1.2 m would be 80 000 clumps and,
         # by the smoke run's cost per clump-step, close to an hour of one core
-        "standard": {"d": (0.03, 0.045), "G": 1e6, "safety": 0.25, "max_time": 4.0,
+        "standard": {"d": (0.03, 0.045), "safety": 0.25, "max_time": 4.0,
                      "geometry": {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6, "length_m": 0.6,
                                   "scraper_length_m": 1.4, "scraper_height_m": 0.6, "scraper_radius_m": 0.4,
                                   "scraper_depth_m": 0.3, "scraper_inclination_deg": 45.0,
@@ -147,6 +149,13 @@ FIDELITY = {
                                   "anchored_ends": False}},
     },
 }
+# One stiffness rule (soilstudy.stiffness): every test's G gives the same dimensionless stiffness
+# kappa = (E / ((1 - nu^2) p))^(2/3) at its own largest stress p, so that the grains of the funnel,
+# the shear tests and the ridge overlap alike and simulate one soil. At 153 the standard funnel
+# keeps the G of 1e6 Pa it was measured at (10 G moved its angle by -1.0 deg against a seed sd of
+# 1.8 deg, results/bench-convergence); the cells get 2.46e8 Pa at 400 kPa and the ridge 5.99e6 Pa.
+KAPPA = {"smoke": 153.0, "standard": 153.0, "fine": 153.0}
+
 for _t in ("contact", "simple-shear", "ridge"):
     FIDELITY[_t].setdefault("standard", FIDELITY[_t]["smoke"])
     FIDELITY[_t].setdefault("fine", FIDELITY[_t]["standard"])
@@ -219,7 +228,7 @@ def build_params(test: str, fidelity: str = "smoke", seed: int = 0, contact: dic
     doc = {
         "test": test, "fidelity": fidelity, "seed": int(seed),
         "material": {"particle_density_kg_m3": PARTICLE_DENSITY, "bulk_density_kg_m3": soil.bulk_density_kg_m3,
-                     "shear_modulus_Pa": f["G"],
+                     "shear_modulus_Pa": f.get("G"),  # None: by the rule, below
                      "poisson": soil.poisson_ratio, **STEEL, "psd_diameters_m": sizes, "psd_cumulative": cum},
         "contact": {**PAPER_CONTACT, **(contact or {})},
         "geometry": copy.deepcopy(f["geometry"]),
@@ -232,6 +241,10 @@ def build_params(test: str, fidelity: str = "smoke", seed: int = 0, contact: dic
         doc["geometry"]["n_particles"] = 0  # 0: the cell is filled to the measured bulk density
         doc["geometry"]["gap_m"] = 0.9 * sizes[0]  # wide enough that no grain jams in it, too narrow to escape
     doc = apply_overrides(doc, overrides or {})
+    m = doc["material"]
+    if m["shear_modulus_Pa"] is None:  # not set: the rule's kappa at the test's own stress, as overridden
+        m["shear_modulus_Pa"] = stiffness.shear_modulus(KAPPA[doc["fidelity"]], m["poisson"],
+                                                        stiffness.confining_stress(doc))
     return validate(doc)
 
 

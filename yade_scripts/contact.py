@@ -274,6 +274,9 @@ def advance(O, n: int) -> None:
     """n steps, synchronously: ``O.run(n, True)`` polls every 0.1 s, far slower in short chunks."""
     for _ in range(n):
         O.step()
+        if n > 50000 and _ % 50000 == 49999:  # a long stretch: how far it has come
+            print(f"  {_ + 1} of {n} steps ({100 * (_ + 1) / n:.0f} %), t = {O.time:.3f} s", file=sys.stderr,
+                  flush=True)
 
 
 def script_hash(paths) -> str:

@@ -132,6 +132,8 @@ def run(ns, doc):
              "in_funnel": len(ids)}
     dt_check = 0.02
     d_max = m["psd_diameters_m"][-1]
+    print(f"funnel: {len(ids)} grains over a {2 * R_out * 1e3:g} mm outlet, G {m['shear_modulus_Pa']:.3g} Pa, "
+          f"time step {sc.dt:.3g} s, at most {c['max_sim_time_s']:g} s of flow", file=sys.stderr, flush=True)
 
     def below_outlet():
         """The grains below the outlet (by id) and how many are at or above it, in one pass."""
@@ -214,6 +216,10 @@ def run(ns, doc):
         if vmax < c["settle_speed_m_s"] and O.time > 0.2:
             state["settled"] = "at rest"
             O.pause()
+        if int(O.time / 0.25) != int((O.time - max(1, int(dt_check / sc.dt)) * sc.dt) / 0.25):  # each 0.25 s
+            print(f"funnel: t = {O.time:.2f} of at most {c['max_sim_time_s']:g} s, {in_funnel} of {len(ids)} "
+                  f"grains above the outlet, fastest {vmax:.2f} m/s, {state['lost']} lost", file=sys.stderr,
+                  flush=True)
         if O.time >= c["max_sim_time_s"]:
             O.pause()
 
@@ -224,6 +230,8 @@ def run(ns, doc):
     sc.engines(extra)
     O.run()
     O.wait()
+    print(f"funnel: stopped at t = {O.time:.2f} s ({state['settled'] or 'the time limit'}); measuring the heap",
+          file=sys.stderr, flush=True)
     if state.get("unstable"):
         raise RuntimeError(f"the simulation is unstable: a grain moved at {state['unstable']:.3g} m/s "
                            f"(more than {UNSTABLE_SPEED:g} m/s) at t = {O.time:.3f} s")

@@ -160,11 +160,16 @@ def run(ns, doc):
                 n_clumps += 1
     sc.engines()
     bond_ip2 = bonds.install(sc) if bonded else None
+    print(f"ridge: {n_clumps} aggregates raining into the mould, time step {sc.dt:.3g} s", file=sys.stderr,
+          flush=True)
     next(e for e in O.engines if type(e).__name__ == "NewtonIntegrator").damping = doc["bonds"]["numerical_damping"]
     t0 = O.time
     while True:
         contact.advance(O, 100)
         vmax = _fastest(O, "filling the mould")
+        if O.iter % 10000 < 100:
+            print(f"ridge: filling, t = {O.time - t0:.2f} s, fastest {vmax:.2f} m/s (done below 0.05)",
+                  file=sys.stderr, flush=True)
         if (O.time - t0 > 0.3 and vmax < 0.05) or O.time - t0 > c["max_sim_time_s"] / 2:
             break
     # carve the trapezoid: aggregates outside it (or above the ridge height) are taken away
@@ -197,6 +202,8 @@ def run(ns, doc):
     sc.wall_ids = [i for i in sc.wall_ids if O.bodies[i] is not None]
     contact.advance(O, 2)
     h_moulded = _heights(O, ns, [0.0], d_mean)[0]
+    print(f"ridge: {n_clumps} aggregates carved, {h_moulded:.3f} m high, {n_bonds} bonds; settling",
+          file=sys.stderr, flush=True)
     t0 = O.time
     while True:
         contact.advance(O, 100)
@@ -219,6 +226,8 @@ def run(ns, doc):
         O.bodies[i].state.vel = (v, 0, 0)
     travel = length + reach + 2 * d[-1]
     t0 = O.time
+    print(f"ridge: {sum(before) / len(before):.3f} m high before the scraper; cutting {travel:.2f} m in "
+          f"{int(travel / v / sc.dt)} steps", file=sys.stderr, flush=True)
     contact.advance(O, int(travel / v / sc.dt))
     for i in blade_ids:
         O.bodies[i].state.vel = (0, 0, 0)

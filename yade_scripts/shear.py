@@ -204,6 +204,9 @@ def run(ns, doc):
     fill_steps, fill_time = O.iter, O.time
     counts = {"steps": fill_steps, "sim_time_s": fill_time}
     filled_height = z_top
+    print(f"ring: {len(ids)} grains filled to {z_top * 1e3:.1f} mm, particle density {rho_p:.0f} kg/m3, "
+          f"{len(g['normal_stresses_kPa'])} loads to shear {g['shear_displacement_m'] * 1e3:g} mm each",
+          file=sys.stderr, flush=True)
     v = g["shear_velocity_m_s"]
     sample_every = max(1, int(g["shear_displacement_m"] / v / sc.dt / 200))
     results, series, warnings = [], {}, list(sc.warnings)
@@ -245,6 +248,7 @@ def run(ns, doc):
                 warnings.append(f"{sigma_kPa:g} kPa: consolidation did not settle in 0.5 s")
                 break
         check_sample(f"{sigma_kPa:g} kPa consolidation")
+        print(f"ring: {sigma_kPa:g} kPa: consolidated in {O.time - t0:.3f} s; shearing", file=sys.stderr, flush=True)
         z0 = O.bodies[pid].state.pos[2]
         for fid in upper_ids:
             O.bodies[fid].state.vel = (v, 0, 0)
@@ -283,6 +287,9 @@ def run(ns, doc):
             dzs.append(O.bodies[pid].state.pos[2] - z0)
             # stopped: the rule fired before the whole displacement was sheared
             stopped = done < n_steps and stop_index(xs, taus_plane, g["stop_after_peak_m"]) is not None
+            if len(xs) % 20 == 0:
+                print(f"ring: {sigma_kPa:g} kPa: sheared {xs[-1] * 1e3:.2f} of {g['shear_displacement_m'] * 1e3:g} "
+                      f"mm, tau {taus_plane[-1]:.1f} kPa", file=sys.stderr, flush=True)
         for fid in upper_ids:
             O.bodies[fid].state.vel = (0, 0, 0)
         counts["steps"] += O.iter - fill_steps
@@ -313,6 +320,8 @@ def run(ns, doc):
                         "mean_normal_stress_kPa": sig_mean, "plane_normal_stress_kPa": sig_plane, "dilation_at_end_m": dzs[-1],
                         "inertial_number": inertial, "max_overlap_ratio": ov,
                         "mean_overlap_ratio": ov_mean, "bonds_at_end": bonds.intact(O) if bonded else 0})
+        print(f"ring: {sigma_kPa:g} kPa: peak {peak:.1f} kPa at {xs[k_peak] * 1e3:.2f} mm"
+              f"{' (still rising)' if rising else ''}", file=sys.stderr, flush=True)
         series[f"load{int(sigma_kPa)}"] = {"displacement_m": xs, "shear_stress_kPa": taus_plane,
                                            "apparatus_shear_stress_kPa": taus,
                                            "normal_stress_kPa": sigs, "plane_normal_stress_kPa": sigs_plane,
