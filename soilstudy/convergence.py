@@ -1,10 +1,12 @@
-"""Is each virtual test converged in the choices made for speed? The modulus and the grain size.
+"""Is each virtual test converged in the choices made for speed? The modulus, the grain size, the rate.
 
 The particle shear modulus is scaled down from the soil's for a tractable time step, and the
 grains are coarse-grained. A test measures the soil only where its response no longer depends
 on either: this stage runs every test at the calibrated optimum again with the modulus
 ``modulus_factor`` times higher and, for the shear tests, with every grain ``grain_scale`` times
-its size, on the same seeds as the baseline (so that each seed is compared with itself), and
+its size and (where ``rate_factor`` is set) sheared ``rate_factor`` times as fast: the periodic
+cell at that fraction of its inertial number, the ring at that fraction of its shear velocity. All
+on the same seeds as the baseline (so that each seed is compared with itself), and
 calls a test converged in a choice when its response moves by less than the baseline's
 seed-to-seed standard deviation: the move is the mean of the per-seed differences, reported with
 its 95 % interval, since three seeds say little about an sd. A verdict needs two seeds on which
@@ -30,13 +32,16 @@ RESPONSES = {"repose": ("repose_angle_deg",),
              "shear": ("friction_angle_deg", "cohesion_kPa"),
              "simple-shear": ("friction_angle_deg", "cohesion_kPa", "critical_friction_angle_deg"),
              "ridge": ("height_after_m",)}
-KEYS = {"modulus_factor", "grain_scale", "seeds", "tests"}
+KEYS = {"modulus_factor", "grain_scale", "rate_factor", "seeds", "tests"}
+# the rate of each shear test: the cell's inertial number, the ring's shear velocity
+RATE = {"simple-shear": ("geometry.inertial_number", "I"), "shear": ("geometry.shear_velocity_m_s", "v")}
 
 
 @dataclass(frozen=True)
 class ConvergenceConfig:
     modulus_factor: float = 10.0
     grain_scale: float = 0.7
+    rate_factor: float | None = None  # None: no rate variant
     seeds: int = 3
     tests: tuple[str, ...] = ("repose", "shear")
 
@@ -54,6 +59,10 @@ def parse(raw: dict, where: str, tests_allowed: tuple[str, ...]) -> ConvergenceC
         v = getattr(cfg, k)
         if isinstance(v, bool) or not isinstance(v, int | float) or not v > lo:
             raise ConfigError(f"{where}: [convergence] {k} = {v!r} must be a number above {lo:g}")
+    r = cfg.rate_factor
+    if r is not None and (isinstance(r, bool) or not isinstance(r, int | float) or not 0 < r < 1):
+        raise ConfigError(f"{where}: [convergence] rate_factor = {r!r} must be a number between 0 and 1 "
+                          "(a slower test: the quasi-static limit is approached from above)")
     bad = [t for t in cfg.tests if t not in tests_allowed]
     if bad or not cfg.tests:
         raise ConfigError(f"{where}: [convergence] tests = {list(cfg.tests)!r}: each one of "
@@ -77,12 +86,17 @@ def responses(test: str, metrics: dict) -> dict[str, float]:
 
 
 def variants(test: str, base_doc: dict, cfg: ConvergenceConfig) -> list[tuple[str, dict]]:
-    """(label, document overrides) of ``test``: the baseline, the stiffer modulus, the smaller grains."""
+    """(label, document overrides) of ``test``: the baseline, the stiffer modulus, the smaller grains and
+    the slower shearing."""
     g = base_doc["material"]["shear_modulus_Pa"]
     out = [("baseline", {}), (f"{cfg.modulus_factor:g} G", {"material.shear_modulus_Pa": g * cfg.modulus_factor})]
     if test in SHEAR_TESTS:
         d = base_doc["material"]["psd_diameters_m"]
         out.append((f"{cfg.grain_scale:g} d", {"material.psd_diameters_m": [x * cfg.grain_scale for x in d]}))
+        if cfg.rate_factor is not None:
+            key, symbol = RATE[test]
+            sec, k = key.split(".")
+            out.append((f"{cfg.rate_factor:g} {symbol}", {key: base_doc[sec][k] * cfg.rate_factor}))
     return out
 
 
@@ -157,7 +171,7 @@ class Convergence:
 
     def to_dict(self) -> dict:
         return {"seeds": self.seeds, "modulus_factor": self.config.modulus_factor,
-                "grain_scale": self.config.grain_scale,
+                "grain_scale": self.config.grain_scale, "rate_factor": self.config.rate_factor,
                 "rows": self.table.replace({np.nan: None}).to_dict("records"),
                 "not_converged": self.not_converged}
 

@@ -276,10 +276,14 @@ def convergence_lines(conv) -> list[str]:
     if conv is None:
         return []
     c = conv.config
-    L = ["## 10. Converged in the modulus and the grain size?", "",
+    rate = c.rate_factor is not None
+    L = ["## 10. Converged in the modulus, the grain size and the rate?" if rate
+         else "## 10. Converged in the modulus and the grain size?", "",
          f"Each test at the optimum on seeds {', '.join(str(s) for s in conv.seeds)}: as the study ran it "
          f"(baseline), with the particle shear modulus {c.modulus_factor:g} times higher, and (the shear tests) "
-         f"with every grain {c.grain_scale:g} times its size. The change is the mean of the per-seed differences, "
+         f"with every grain {c.grain_scale:g} times its size"
+         + (f" and sheared {c.rate_factor:g} times as fast (I: the periodic cell's inertial number, v: the ring's "
+            "shear velocity)" if rate else "") + ". The change is the mean of the per-seed differences, "
          "with its 95 % interval; a response is converged in a choice when it moves by less than the "
          "baseline's seed sd.", "",
          "| test | variant | G (Pa) | d50 by mass (mm) | response | mean ± sd (n) | change (95 % CI) | seed sd | converged "

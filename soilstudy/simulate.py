@@ -83,7 +83,7 @@ FIDELITY = {
         "smoke": {"d": (0.004, 0.006), "safety": 0.25, "max_time": 3.0,
                   "geometry": {"funnel_top_diameter_m": 0.24, "funnel_outlet_diameter_m": 0.05,
                                "funnel_height_m": 0.10, "outlet_height_m": 0.04, "plate_diameter_m": 0.30,
-                               "n_particles": 1500}},
+                               "n_particles": 1000}},
         # the outlet stands above the top of the finished heap (6000 grains at 40 deg: 8 cm high;
         # with the outlet at 6 cm the heap reached it and 731 grains stayed in the funnel)
         "standard": {"d": (0.004, 0.006), "safety": 0.25, "max_time": 5.0,
@@ -97,11 +97,12 @@ FIDELITY = {
     },
     "shear": {
         "smoke": {"d": (0.0035, 0.005), "safety": 0.25, "max_time": 2.0,
-                  "geometry": {"box_diameter_m": 0.0618, "sample_height_m": 0.020,
-                               "normal_stresses_kPa": [100, 250, 400], "shear_displacement_m": 0.0025,
+                  "geometry": {"box_diameter_m": 0.032, "sample_height_m": 0.020,
+                               "normal_stresses_kPa": [100, 250, 400], "shear_displacement_m": 0.0012,
                                "shear_velocity_m_s": 0.06, "gap_m": 0.0005, "stop_after_peak_m": 0.0,
                                "n_particles": 0}},
-        # smoke: 2.5 mm, too short for most peaks (stop_after_peak_m = 0: the whole displacement)
+        # smoke: a ring 6.4 grains across sheared 1.2 mm, too short for most peaks (stop_after_peak_m
+        # = 0: the whole displacement): a first look at the pipeline, not at the soil
         # standard: the smoke grains, ten times stiffer (mean overlap 1-3 % instead of 3-5 %) and
         # sheared 6 mm at four loads, far enough to pass the peak (it came at 2.3-5.5 mm): a
         # cohesionless material then has a zero intercept (make bench, README "Cost and precision")
@@ -120,7 +121,7 @@ FIDELITY = {
     # stiffness of the ring's level, sheared at the inertial number 1e-3 of a quasi-static test
     "simple-shear": {
         "smoke": {"d": (0.0035, 0.005), "safety": 0.25, "max_time": 3.0,
-                  "geometry": {"n_particles": 300, "normal_stresses_kPa": [100, 250, 400], "shear_strain": 0.2,
+                  "geometry": {"n_particles": 100, "normal_stresses_kPa": [100, 250, 400], "shear_strain": 0.1,
                                "inertial_number": 1e-3, "critical_state_from": 0.6, "prep_stress_kPa": 20.0}},
         # standard: the ring's grains and modulus; 500 grains sheared to gamma = 0.25 cost about what
         # the ring's 930 do (make bench --sizes measures the scatter and cost of the cell's size). At the

@@ -59,6 +59,8 @@ def test_a_variant_without_two_paired_seeds_gets_no_verdict_and_says_so():
     ({"seeds": 1}, "at least 2"),
     ({"modulus_factor": 0.5}, "above 1"),
     ({"grain_scale": 0}, "above 0"),
+    ({"rate_factor": 1.0}, "between 0 and 1"),
+    ({"rate_factor": True}, "between 0 and 1"),
     ({"tests": ["funnel"]}, "each one of"),
     ({"colour": 1}, "unknown key"),
 ])
@@ -70,13 +72,13 @@ def test_bad_convergence_settings_are_refused(raw, msg):
 @pytest.mark.yade
 @pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
                     reason="Debian's yade package is not installed (make test installs it)")
-def test_the_variants_run_stiffer_and_finer_on_the_same_seeds(tmp_path):
+def test_the_variants_run_stiffer_finer_and_slower_on_the_same_seeds(tmp_path):
     text = TINY.read_text().replace("../../data/measured", str(ROOT / "data" / "measured"))
     text = text.replace("[overrides]\n", "[overrides]\nsimple-shear = { n_particles = 150, shear_strain = 0.1 }\n", 1)
     (tmp_path / "study.toml").write_text(text)
     cfg = study.load_config(tmp_path / "study.toml")
     runner = study.Runner(cfg, tmp_path / "s")
-    conv_cfg = convergence.parse({"seeds": 2, "tests": ["simple-shear"]}, "test", TESTS)
+    conv_cfg = convergence.parse({"seeds": 2, "tests": ["simple-shear"], "rate_factor": 0.5}, "test", TESTS)
     try:
         out = convergence.run(runner, study._contact(cfg, {"friction_soil": 0.5}), conv_cfg, [7, 8])
     finally:
@@ -84,22 +86,27 @@ def test_the_variants_run_stiffer_and_finer_on_the_same_seeds(tmp_path):
     runs = out.runs
     assert (runs["status"] == "ok").all(), runs[["test", "variant", "status"]]
     by = {(r.variant, r.seed): r for r in runs.itertuples()}
-    assert set(by) == {(v, s) for v in ("baseline", "10 G", "0.7 d") for s in (7, 8)}
+    assert set(by) == {(v, s) for v in ("baseline", "10 G", "0.7 d", "0.5 I") for s in (7, 8)}
 
     def metrics(row):
         return json.loads((runner.folder / row.run / "result.json").read_text())["metrics"]
 
     for seed in (7, 8):
-        base, stiff, fine = (metrics(by[(v, seed)]) for v in ("baseline", "10 G", "0.7 d"))
+        base, stiff, fine, slow = (metrics(by[(v, seed)]) for v in ("baseline", "10 G", "0.7 d", "0.5 I"))
         assert by[("10 G", seed)].G_Pa == pytest.approx(10 * by[("baseline", seed)].G_Pa)
         # the stiffer run really ran stiffer: its time step is sqrt(10) times shorter
         assert base["timestep_s"] / stiff["timestep_s"] == pytest.approx(math.sqrt(10), rel=0.02)
         # and the finer one on grains 0.7 times the size: the same number of grains in a cell 0.7 times as wide
         assert fine["particles"] == base["particles"]
         assert fine["cell_size_m"] == pytest.approx(0.7 * base["cell_size_m"], rel=0.05)
+        # and the slower one on the same specimen, at half the strain rate and inertial number of each load
+        assert slow["specimen_hash"] == base["specimen_hash"]
+        for b, sl in zip(base["loads"], slow["loads"], strict=True):
+            assert sl["shear_rate_1_s"] == pytest.approx(0.5 * b["shear_rate_1_s"], rel=1e-9)
+            assert sl["inertial_number"] == pytest.approx(0.5 * b["inertial_number"], rel=0.1)
     # the table's means are those of the runs' own peaks, fitted here by least squares
     t = out.table.set_index(["variant", "response"])
-    for v in ("baseline", "10 G", "0.7 d"):
+    for v in ("baseline", "10 G", "0.7 d", "0.5 I"):
         phis = []
         for s in (7, 8):
             m = metrics(by[(v, s)])
@@ -119,7 +126,7 @@ def test_the_variants_run_stiffer_and_finer_on_the_same_seeds(tmp_path):
     from soilstudy import report
 
     text = "\n".join(report.convergence_lines(out))
-    assert "## 10. Converged in the modulus and the grain size?" in text
+    assert "## 10. Converged in the modulus, the grain size and the rate?" in text
     assert text.count("| simple-shear | 10 G |") == 3  # friction angle, cohesion, critical-state angle
     assert json.dumps(out.to_dict(), allow_nan=False)  # summary.json takes it as it is
 

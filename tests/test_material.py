@@ -6,13 +6,12 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from conftest import ROOT
+from conftest import RECORD, ROOT
 
 from soilstudy import material, simulate
 from soilstudy.errors import DataError
 
-STANDARD = ROOT / "results" / "default"
-needs_study = pytest.mark.skipif(not (STANDARD / "summary.json").exists(), reason="no finished standard study")
+needs_study = pytest.mark.skipif(not (RECORD / "summary.json").exists(), reason="no finished standard study")
 needs_yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
                                 reason="Debian's yade package is not installed (make test installs it)")
 
@@ -66,7 +65,7 @@ print(json.dumps(out))
 def _confirmation_shear_run() -> dict:
     """The committed study's confirmation shear run on seed 35 (the card's shear test): the one finished,
     unbonded shear run on that seed."""
-    runs = [r for f in (STANDARD / "runs").glob("shear-*/result.json") if (r := json.loads(f.read_text()))["status"] == "ok"
+    runs = [r for f in (RECORD / "runs").glob("shear-*/result.json") if (r := json.loads(f.read_text()))["status"] == "ok"
             and r["params"]["seed"] == 35 and not any(r["params"]["bonds"].values())]
     assert len(runs) == 1
     return runs[0]
@@ -74,7 +73,7 @@ def _confirmation_shear_run() -> dict:
 
 @needs_study
 def test_the_card_carries_every_parameter_and_says_where_the_tests_are_not_one_material():
-    c = material.card(json.loads((STANDARD / "summary.json").read_text()), ROOT / "data" / "measured",
+    c = material.card(json.loads((RECORD / "summary.json").read_text()), ROOT / "data" / "measured",
                       constants=None)
     assert c["format"] == material.FORMAT
     ss = c["pairs"]["soil-soil"]
@@ -127,7 +126,7 @@ def _impacts(tmp_path, *args) -> dict:
 @needs_yade
 @pytest.mark.yade
 def test_a_scene_built_from_the_snippet_is_the_soil_the_study_simulated(tmp_path):
-    summary = json.loads((STANDARD / "summary.json").read_text())
+    summary = json.loads((RECORD / "summary.json").read_text())
     c = material.card(summary, ROOT / "data" / "measured")
     # the card's time step is the one the ring ran with: that of the confirmation's shear run on seed 35
     run = _confirmation_shear_run()
@@ -149,10 +148,10 @@ def test_a_scene_built_from_the_snippet_is_the_soil_the_study_simulated(tmp_path
 def test_the_command_line_prints_the_card_and_its_snippet_and_refuses_a_folder_without_one(tmp_path, capsys):
     from soilstudy import cli
 
-    assert cli.main(["material", str(STANDARD)]) == 0
+    assert cli.main(["material", str(RECORD)]) == 0
     out = capsys.readouterr().out
     assert "cohesion_kPa" in out and "-86.0 %" in out and "not one material: the dimensionless stiffness" in out
-    assert cli.main(["material", str(STANDARD), "--yade", "--test", "repose"]) == 0
+    assert cli.main(["material", str(RECORD), "--yade", "--test", "repose"]) == 0
     snippet = capsys.readouterr().out
     assert snippet.startswith("# soilstudy material card") and "young=2700000.0" in snippet  # G 1e6 Pa, nu 0.35
     assert cli.main(["material", str(tmp_path)]) == 2

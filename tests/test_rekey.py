@@ -11,11 +11,13 @@ from soilstudy import cli, rekey, simulate
 
 
 def _old_scripts(tmp_path, edit: dict[str, str]):
-    """A copy of yade_scripts/ with a comment line appended to each file named in ``edit``."""
+    """A copy of yade_scripts/ with a line appended to each file named in ``edit``: a comment, unless
+    the line is code (it starts with ``code:``)."""
     old = tmp_path / "old_scripts"
     shutil.copytree(simulate.SCRIPTS, old, ignore=shutil.ignore_patterns("__pycache__"))
     for name, line in edit.items():
-        (old / name).write_text((old / name).read_text() + f"\n# {line}\n")
+        text = line[len("code:"):] if line.startswith("code:") else f"# {line}"
+        (old / name).write_text((old / name).read_text() + f"\n{text}\n")
     return old
 
 
@@ -58,7 +60,7 @@ def test_the_version_follows_the_scripts_text_even_at_the_same_size_and_instant(
 
 
 def test_a_validation_change_keeps_the_runs_and_a_script_change_does_not(tmp_path):
-    old = _old_scripts(tmp_path, {"params.py": "validation only", "repose.py": "the repose script changed"})
+    old = _old_scripts(tmp_path, {"params.py": "validation only", "repose.py": "code:RETIRED = 1"})
     runs = tmp_path / "study" / "runs"
     shear = simulate.build_params("shear", "smoke", 3)
     repose = simulate.build_params("repose", "smoke", 3)
@@ -108,3 +110,51 @@ def test_every_test_document_validates_with_its_own_schema(test):
     doc["geometry"] = simulate.build_params(other, "smoke", 1)["geometry"]
     with pytest.raises(simulate.ParameterError, match="geometry: unknown key"):
         simulate.validate(doc)
+
+
+def _program_is_the_same(old: str, new: str) -> bool:
+    return rekey.program(old.encode()) == rekey.program(new.encode())
+
+
+BASE = """import sys
+def run(O, n):
+    for k in range(n):
+        O.step()
+    return O.time
+"""
+
+
+@pytest.mark.parametrize("new, same", [
+    # a comment, a progress line, and a progress line behind a pure condition: the same program
+    (BASE.replace("O.step()", "O.step()  # one step"), True),
+    (BASE.replace("    return", "    print(f'done at {O.time:.3f} s', file=sys.stderr, flush=True)\n    return"), True),
+    (BASE.replace("O.step()", "O.step()\n        if k % 100 == 0 and len(str(k)) < 9:\n"
+                  "            print(f'{k} of {n}', file=sys.stderr)"), True),
+    # a print on stdout, a condition that calls a method, a print that calls one, a changed number:
+    # each could change what the run does or writes, so the runs are left for the study to rerun
+    (BASE.replace("    return", "    print('done')\n    return"), False),
+    (BASE.replace("O.step()", "O.step()\n        if O.check():\n            print('x', file=sys.stderr)"), False),
+    (BASE.replace("    return", "    print(f'{O.pop()}', file=sys.stderr)\n    return"), False),
+    (BASE.replace("O.step()", "O.step()\n        if (m := k) % 100 == 0:\n            print(m, file=sys.stderr)"),
+     False),
+    (BASE.replace("range(n)", "range(n + 1)"), False),
+])
+def test_comments_and_progress_lines_keep_the_program_and_anything_else_does_not(new, same):
+    assert _program_is_the_same(BASE, new) is same
+
+
+def test_a_progress_line_added_to_a_script_keeps_its_runs(tmp_path):
+    # the old scripts lack a progress line the current repose script prints: its runs are carried over
+    old = tmp_path / "old_scripts"
+    shutil.copytree(simulate.SCRIPTS, old, ignore=shutil.ignore_patterns("__pycache__"))
+    text = (old / "repose.py").read_text()
+    line = next(s for s in text.splitlines() if s.strip().startswith('print(f"funnel: stopped at'))
+    cut = text.index(line)
+    end = text.index("\n", text.index("file=sys.stderr", cut)) + 1
+    (old / "repose.py").write_text(text[:cut] + text[end:])
+    runs = tmp_path / "study" / "runs"
+    doc = simulate.build_params("repose", "smoke", 3)
+    d = _stored(runs, doc, old)
+    assert d.name != f"repose-{simulate.params_hash(doc)}"
+    (o,) = rekey.rekey(runs, old)
+    assert o.new == f"repose-{simulate.params_hash(doc)}", o.reason

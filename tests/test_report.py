@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import ROOT
+from conftest import RECORD, ROOT
 
 from soilstudy import doe, extension, plots, report, rsm, screening, study
 from soilstudy.desirability import Optimum
@@ -271,6 +271,5 @@ def test_the_standard_study_report_leads_with_the_material_and_its_confirmation(
     assert len(c) == res.confirmation["cohesion_kPa"]["n"] == 3
 
 
-@finished
-def test_the_committed_report_is_the_one_the_code_writes():
-    _check_report(STANDARD)
+def test_the_last_finished_report_leads_with_the_answer():
+    _check_report(RECORD)
