@@ -19,6 +19,12 @@ is the highest grain top in each radial bin, and a straight line is fitted to th
 standard error, the left/right difference (x > 0 against x < 0, the two flanks of a
 photograph) and the largest difference between opposite sectors.
 
+A bonded soil (``bonds.bond_strength_Pa`` > 0, ``bonds.py``) is poured as the lab pours a
+cohesive one: the grains first fill the funnel behind a closed outlet, come to rest and are
+bonded where they touch (the charge as placed, as a shear specimen is bonded once filled); then
+the outlet opens and the same measurement follows, its times counted from the opening. A charge
+that does not flow leaves no heap, and the run fails with the number of grains left in the funnel.
+
 Usage: /usr/bin/python3 repose.py PARAMS.json RESULT.json
 """
 
@@ -28,6 +34,7 @@ import random
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import bonds  # noqa: E402
 import contact  # noqa: E402
 
 SECTORS = 8
@@ -100,6 +107,9 @@ def run(ns, doc):
     g, c = doc["geometry"], doc["control"]
     sc = contact.Scene(ns, doc)
     O = sc.O
+    bonded = bonds.active(doc)
+    if bonded:
+        bonds.bonded_soil(sc)
     R_top, R_out = g["funnel_top_diameter_m"] / 2, g["funnel_outlet_diameter_m"] / 2
     z_out = g["outlet_height_m"]
     z_top = z_out + g["funnel_height_m"]
@@ -117,19 +127,27 @@ def run(ns, doc):
     v_mean = math.pi / 6 * d_mean ** 3
     n = g["n_particles"]
     side = 0.75 * R_top
-    # a column above the funnel, 30 % solid: tall enough to hold n grains
-    h_col = n * v_mean / (0.30 * (2 * side) ** 2)
-    sp = pack.SpherePack()
-    sp.makeCloud((-side, -side, z_top + 0.01), (side, side, z_top + 0.01 + h_col), num=n,
-                 psdSizes=m["psd_diameters_m"], psdCumm=m["psd_cumulative"], distributeMass=True,
-                 seed=doc["seed"] + 1, porosity=0.7)
+    # a column above the funnel, 30 % solid: tall enough to hold n grains. A column too short for them
+    # makes YADE shrink every grain (appliedPsdScaling < 1; 1000 smoke grains got 0.956): the column
+    # is made taller until the grains keep their sizes
+    for tall in (1.0, 1.5, 2.0, 3.0):
+        h_col = tall * n * v_mean / (0.30 * (2 * side) ** 2)
+        sp = pack.SpherePack()
+        sp.makeCloud((-side, -side, z_top + 0.01), (side, side, z_top + 0.01 + h_col), num=n,
+                     psdSizes=m["psd_diameters_m"], psdCumm=m["psd_cumulative"], distributeMass=True,
+                     seed=doc["seed"] + 1, porosity=0.7)
+        if sp.appliedPsdScaling == 1.0:
+            break
+    else:
+        raise RuntimeError(f"YADE could place {n} grains only by shrinking them ({sp.appliedPsdScaling:.3f} of "
+                           f"their sizes) in a column {h_col:.2f} m high")
     grains = [(center, rad) for center, rad in sp]
     random.Random(doc["seed"]).shuffle(grains)
     ids = O.bodies.append([utils.sphere(center, rad, material=sc.soil) for center, rad in grains])
     if len(ids) < 0.95 * n:
         sc.warnings.append(f"only {len(ids)} of {n} particles could be generated")
     state = {"lost": 0, "settled": False, "t_stopped": None, "readings": [], "t_read": None, "vmax": None,
-             "in_funnel": len(ids)}
+             "in_funnel": len(ids), "t_open": 0.0}
     dt_check = 0.02
     d_max = m["psd_diameters_m"][-1]
     print(f"funnel: {len(ids)} grains over a {2 * R_out * 1e3:g} mm outlet, G {m['shear_modulus_Pa']:.3g} Pa, "
@@ -213,21 +231,43 @@ def run(ns, doc):
                 O.pause()
         # at rest: every grain slow, the funnel empty or stopped by the heap reaching its outlet
         # (the end of the fixed-funnel method)
-        if vmax < c["settle_speed_m_s"] and O.time > 0.2:
+        if vmax < c["settle_speed_m_s"] and O.time - state["t_open"] > 0.2:
             state["settled"] = "at rest"
             O.pause()
         if int(O.time / 0.25) != int((O.time - max(1, int(dt_check / sc.dt)) * sc.dt) / 0.25):  # each 0.25 s
             print(f"funnel: t = {O.time:.2f} of at most {c['max_sim_time_s']:g} s, {in_funnel} of {len(ids)} "
                   f"grains above the outlet, fastest {vmax:.2f} m/s, {state['lost']} lost", file=sys.stderr,
                   flush=True)
-        if O.time >= c["max_sim_time_s"]:
+        if O.time - state["t_open"] >= c["max_sim_time_s"]:
             O.pause()
 
     import builtins
 
     builtins.repose_check = check
-    extra = [ns["PyRunner"](command="repose_check()", iterPeriod=max(1, int(dt_check / sc.dt)))]
+    extra = [ns["PyRunner"](command="repose_check()", iterPeriod=max(1, int(dt_check / sc.dt)), dead=bonded)]
     sc.engines(extra)
+    n_bonds = 0
+    if bonded:
+        bond_ip2 = bonds.install(sc)
+        next(e for e in O.engines if type(e).__name__ == "NewtonIntegrator").damping = \
+            doc["bonds"]["numerical_damping"]
+        gate = O.bodies.append(utils.box((0, 0, z_out - 0.005), (2 * R_out, 2 * R_out, 0.005), fixed=True,
+                                         material=sc.steel))
+        sc.add_wall_bodies(gate)
+        t0 = O.time
+        while True:  # the funnel's charge comes to rest behind the closed outlet
+            contact.advance(O, 200)
+            vmax = max(O.bodies[i].state.vel.norm() for i in ids)
+            if (O.time - t0 > 0.3 and vmax < 10 * c["settle_speed_m_s"]) or O.time - t0 > c["max_sim_time_s"]:
+                break
+        bonds.settle(O, set(ids))
+        n_bonds = bonds.bond_now(O, bond_ip2)
+        print(f"funnel: the charge at rest after {O.time - t0:.2f} s, {n_bonds} bonds; opening the outlet",
+              file=sys.stderr, flush=True)
+        O.bodies.erase(gate)
+        sc.wall_ids = [i for i in sc.wall_ids if O.bodies[i] is not None]
+        state["t_open"] = O.time
+        extra[0].iterPeriod, extra[0].dead = max(1, int(dt_check / sc.dt)), False  # at the bonds' shorter step
     O.run()
     O.wait()
     print(f"funnel: stopped at t = {O.time:.2f} s ({state['settled'] or 'the time limit'}); measuring the heap",
@@ -244,7 +284,7 @@ def run(ns, doc):
     good = [a for a in angles if a is not None]
     if len(good) < SECTORS // 2:
         raise RuntimeError(f"the heap has no measurable flank in {SECTORS - len(good)} of {SECTORS} sectors "
-                           f"(height {height * 1000:.1f} mm)")
+                           f"(height {height * 1000:.1f} mm, {in_funnel} of {len(ids)} grains left in the funnel)")
     mean = sum(good) / len(good)
     sd = math.sqrt(sum((a - mean) ** 2 for a in good) / (len(good) - 1)) if len(good) > 1 else float("nan")
     halves = []
@@ -280,9 +320,10 @@ def run(ns, doc):
         "heap_height_m": height, "heap_height_diameters": height / d_mean,
         "particles": len(on_plate), "particles_lost": state["lost"], "particles_in_funnel": in_funnel,
         "particles_apart": apart,
-        **({"discharge_time_s": state["t_stopped"]} if state["t_stopped"] is not None else {}),
+        **({"discharge_time_s": state["t_stopped"] - state["t_open"]} if state["t_stopped"] is not None else {}),
         "stopped_by": state["settled"] or "max_sim_time_s", "max_speed_at_end_m_s": state["vmax"],
         "max_overlap_ratio": ov, "mean_overlap_ratio": ov_mean, "timestep_s": sc.dt,
+        **({"bonds_made": n_bonds, "bonds_at_end": bonds.intact(O), "opened_at_s": state["t_open"]} if bonded else {}),
     }
     if metrics["opposite_sector_max_diff_deg"] is None:
         metrics.pop("opposite_sector_max_diff_deg")

@@ -9,6 +9,10 @@ SECTIONS = {
         "plate_diameter_m": ("float", 0.02, 20.0),
         "n_particles": ("int", 10, 10_000_000),
     },
+    "bonds": {  # bonds.py; a strength of 0 is the Hertz-Mindlin soil
+        "bond_strength_Pa": ("float", 0.0, 1e9),
+        "numerical_damping": ("float", 0.0, 0.9),
+    },
 }
 
 
