@@ -257,6 +257,16 @@ def shares(table: pd.DataFrame) -> list[dict]:
     return out + [_paired(table, "bonded", float(s), by_seed["linear"]) for s in strengths]
 
 
+def same_specimens(table: pd.DataFrame) -> bool:
+    """Whether every seed's runs, all models and strengths, started from one prepared packing: each has a
+    specimen hash (the periodic cell records one; the ring prepares each run's specimen anew and does
+    not) and a seed's runs share it."""
+    hashes = table["specimen_hash"] if "specimen_hash" in table else pd.Series(dtype=object)
+    if hashes.isna().any() or hashes.empty:
+        return False
+    return bool((table.groupby("seed")["specimen_hash"].nunique() == 1).all())
+
+
 def shear_points(ext: ExtensionConfig, contact: dict, seeds: list[int]) -> list:
     """The extension's shear runs at ``contact``: each model and strength on every seed."""
     damping = {"numerical_damping": ext.numerical_damping}
@@ -289,13 +299,16 @@ def calibrate_on_shear(ext: ExtensionConfig, runner, points: list, contact: dict
     rows = [{"model": kind[pr.point.label], "bond_strength_Pa": pr.point.extra["bond_strength_Pa"],
              "seed": pr.point.seed, "cohesion_kPa": pr.responses["cohesion_kPa"],
              "friction_angle_deg": pr.responses["friction_angle_deg"],
-             "bonds_made": pr.runs[test].metrics.get("bonds_made"), "missing": "; ".join(pr.missing)}
+             "bonds_made": pr.runs[test].metrics.get("bonds_made"),
+             "particles": pr.runs[test].metrics.get("particles"),
+             "specimen_hash": pr.runs[test].metrics.get("specimen_hash"), "missing": "; ".join(pr.missing)}
             for pr in done]
     table = pd.DataFrame(rows)
     seeds = list(dict.fromkeys(p.seed for p in points))
     rec = {"bond_strengths_Pa": ext.bond_strengths_Pa, "seeds": seeds, "numerical_damping": ext.numerical_damping,
            "anchored_base": ext.anchored_base, "anchored_ends": ext.anchored_ends, "target_cohesion_kPa": target.value,
-           "target_cohesion_se_kPa": target.se, "linear_baseline_Pa": LINEAR_BASELINE_Pa, "shares": shares(table)}
+           "target_cohesion_se_kPa": target.se, "linear_baseline_Pa": LINEAR_BASELINE_Pa, "shares": shares(table),
+           "same_specimens": same_specimens(table)}
     on_line = line_points(table)
     try:
         cal = calibrate(on_line["strength_Pa"], on_line["cohesion_kPa"], target.value, target.se)

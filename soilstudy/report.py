@@ -906,6 +906,16 @@ def _path_and_surface(res, out, fig, tg) -> list[str]:
     return L
 
 
+def _specimens_text(ex: dict) -> str:
+    """On the same specimens only where the runs show it (each seed's runs share one specimen hash)."""
+    seeds = ", ".join(str(s) for s in ex["seeds"])
+    if ex.get("same_specimens"):
+        return (f"on the same specimens (seeds {seeds}: every run of a seed starts from one prepared packing, "
+                "its specimen hash in `extension_shear.csv`)")
+    return (f"on the same seeds ({seeds}), not on the same specimens: the shear test prepares each run's "
+            "specimen anew, so the grain counts of a seed's runs may differ (`extension_shear.csv`)")
+
+
 def _extension_block(res, out: Path, fig: Path) -> list[str]:
     """Section 7: the bonded soil's calibration on the cohesion and its ridge beside the Hertz-Mindlin one."""
     ex = res.extension
@@ -914,12 +924,12 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
          "The extension bonds the grains in contact with brittle bonds of strength sigma_b (`yade_scripts/bonds.py`, "
          f"numerical damping {ex['numerical_damping']:g}); its soil-soil contacts are YADE's cohesive-frictional "
          "ones, which are linear. To tell the contact law's share of the cohesion from the bonds', the shear test at "
-         f"the optimum is run on the same specimens (seeds {', '.join(str(s) for s in ex['seeds'])}) three ways: "
+         f"the optimum is run {_specimens_text(ex)} three ways: "
          "Hertz-Mindlin with the same damping, the linear law with bonds that hold nothing "
          f"(sigma_b = {ex['linear_baseline_Pa']:g} Pa, every bond broken by the first shear) and bonded at each "
          "strength. The least-squares line through the linear runs (at sigma_b = 0) and the bonded ones is solved "
          f"for the lab's {ex['target_cohesion_kPa']:.2f} kPa.", "",
-         md_table(res.tables["extension_shear"].round(4)), ""]
+         md_table(res.tables["extension_shear"].drop(columns=["specimen_hash"], errors="ignore").round(4)), ""]
     if ex.get("shares"):
         name = {"hertz_mindlin": "Hertz-Mindlin", "linear": "linear law, no bonds", "bonded": "bonded"}
         ref = {"hertz_mindlin": "", "linear": "the contact law (linear − Hertz-Mindlin)", "bonded": "the bonds (bonded − linear)"}

@@ -369,3 +369,22 @@ def test_the_broken_lines_interval_covers_the_planted_strength_95_times_in_100()
         tried += 1
         covered += (ci[0] is None or ci[0] <= 1.5e6) and (ci[1] is None or 1.5e6 <= ci[1])
     assert tried > 390 and 0.91 <= covered / tried <= 0.985
+
+
+def test_the_report_says_same_specimens_only_where_each_seeds_runs_share_one():
+    import pandas as pd
+
+    from soilstudy import report
+
+    def table(hashes):
+        return pd.DataFrame([{"model": "bonded", "bond_strength_Pa": s, "seed": seed, "specimen_hash": h}
+                             for (seed, s), h in zip([(1, 1e5), (1, 1e6), (2, 1e5), (2, 1e6)], hashes, strict=True)])
+
+    cell = table(["a", "a", "b", "b"])  # the periodic cell: one packing per seed, bonded at each strength
+    assert extension.same_specimens(cell)
+    assert not extension.same_specimens(table(["a", "c", "b", "b"]))  # seed 1 was prepared twice
+    assert not extension.same_specimens(table([None] * 4))  # the ring records no specimen hash
+    assert not extension.same_specimens(cell.drop(columns="specimen_hash"))
+    same = report._specimens_text({"seeds": [1, 2], "same_specimens": True})
+    other = report._specimens_text({"seeds": [1, 2], "same_specimens": False})
+    assert same.startswith("on the same specimens") and "not on the same specimens" in other
