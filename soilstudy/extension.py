@@ -21,6 +21,7 @@ the same seed as the Hertz-Mindlin ridge, and the two remaining heights are set 
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -33,6 +34,8 @@ from soilstudy.lack_of_fit import lack_of_fit
 from soilstudy.points import Point
 
 KEYS = {"bond_strengths_Pa", "seeds", "numerical_damping", "anchored_base", "anchored_ends"}
+OPTIONAL_KEYS = {"repose_seeds"}  # the bonded soil poured through the funnel, on this many seeds (default 3)
+REPOSE_STAGE = "extension (bonded repose)"
 # A bond strength that holds nothing (1e-12 N on a 1 mm radius): the bonded model's linear contact
 # law with every bond broken by the first shear. A strength of 0 would mean Hertz-Mindlin.
 LINEAR_BASELINE_Pa = 1e-6
@@ -46,6 +49,7 @@ class ExtensionConfig:
     numerical_damping: float
     anchored_base: bool
     anchored_ends: bool
+    repose_seeds: int = 3
 
 
 def parse(table: dict, where: str) -> ExtensionConfig:
@@ -53,7 +57,7 @@ def parse(table: dict, where: str) -> ExtensionConfig:
     if not isinstance(table, dict):
         raise ConfigError(f"{where}: [extension] must be a table of {', '.join(sorted(KEYS))} "
                           f"(got {type(table).__name__} {table!r})")
-    unknown, missing = set(table) - KEYS, KEYS - set(table)
+    unknown, missing = set(table) - KEYS - OPTIONAL_KEYS, KEYS - set(table)
     if unknown or missing:
         raise ConfigError(f"{where} [extension]: " + "; ".join(
             ([f"unknown key(s) {', '.join(sorted(unknown))}"] if unknown else [])
@@ -72,8 +76,12 @@ def parse(table: dict, where: str) -> ExtensionConfig:
     for k in ("anchored_base", "anchored_ends"):
         if not isinstance(table[k], bool):
             raise ConfigError(f"{where} [extension] {k} must be true or false (got {table[k]!r})")
+    r = table.get("repose_seeds", 3)
+    if not isinstance(r, int) or isinstance(r, bool) or r < 0:
+        raise ConfigError(f"{where} [extension] repose_seeds must be a whole number of at least 0 (0: no bonded "
+                          f"funnel; got {r!r})")
     return ExtensionConfig([float(v) for v in s], int(table["seeds"]), float(d), table["anchored_base"],
-                           table["anchored_ends"])
+                           table["anchored_ends"], r)
 
 
 @dataclass
@@ -372,4 +380,30 @@ def ridge_record(rr, ridge_measured_m: float, keys=RIDGE_HEIGHTS + RIDGE_HOLDS) 
         m = rr.metrics
         out.update({k: m.get(k, RIDGE_DEFAULTS[k]) if k in RIDGE_DEFAULTS else m[k] for k in keys})
         out["relative_error_pct"] = 100 * abs(m["height_after_m"] - ridge_measured_m) / ridge_measured_m
+    return out
+
+
+def run_repose(rec: dict, runner, contact: dict, seeds: list[int], target) -> dict | None:
+    """The bonded soil at its calibrated strength poured through the funnel on ``seeds``: is its angle of
+    repose the lab's? Each run's angle, or why it has none (a bonded charge may hold in the funnel);
+    stored under ``rec["repose"]``. None when no strength was calibrated."""
+    strength = (rec.get("calibration") or {}).get("chosen_strength_Pa")
+    if "calibration_failed" in rec or not strength or not seeds:
+        return None
+    extra = {"bond_strength_Pa": strength, "numerical_damping": rec["numerical_damping"]}
+    docs = [runner.doc("repose", contact, s, extra) for s in seeds]
+    runs = []
+    for seed, r in zip(seeds, runner.results(REPOSE_STAGE, docs), strict=True):
+        runner.note_warnings(REPOSE_STAGE, "bonded repose", "repose", r)
+        runs.append({"seed": seed, "status": r.status,
+                     "repose_angle_deg": r.metrics.get("repose_angle_deg") if r.ok else None,
+                     "reason": "" if r.ok else r.reason,
+                     "run": os.path.relpath(r.run_dir, runner.folder) if r.run_dir else ""})
+    angles = [x["repose_angle_deg"] for x in runs if x["repose_angle_deg"] is not None]
+    mean = float(np.mean(angles)) if angles else None
+    out = {"bond_strength_Pa": strength, "seeds": list(seeds), "runs": runs, "measured": len(angles),
+           "repose_angle_deg_mean": mean, "repose_angle_deg_sd": float(np.std(angles, ddof=1)) if len(angles) > 1 else None,
+           "target_deg": target.value,
+           "error_pct": 100 * (mean - target.value) / target.value if mean is not None else None}
+    rec["repose"] = out
     return out

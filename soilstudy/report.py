@@ -916,6 +916,25 @@ def _specimens_text(ex: dict) -> str:
             "specimen anew, so the grain counts of a seed's runs may differ (`extension_shear.csv`)")
 
 
+def bonded_repose_lines(rep: dict | None) -> list[str]:
+    """The bonded soil poured through the funnel at its calibrated strength, against the lab's angle."""
+    if not rep:
+        return []
+    L = [f"The bonded soil in the funnel at sigma_b = {rep['bond_strength_Pa']:.4g} Pa (its charge bonded at rest "
+         f"behind the closed outlet, then released), seeds {', '.join(str(s) for s in rep['seeds'])}: "]
+    if rep["measured"]:
+        sd = f" ± {rep['repose_angle_deg_sd']:.2f}" if rep["repose_angle_deg_sd"] is not None else ""
+        L[0] += (f"angle of repose {rep['repose_angle_deg_mean']:.2f}{sd}° on {rep['measured']} of {len(rep['runs'])} "
+                 f"runs, against the lab's {rep['target_deg']:.2f}° ({rep['error_pct']:+.1f} %).")
+    else:
+        L[0] += (f"**no angle of repose** on any of its {len(rep['runs'])} runs, against the lab's "
+                 f"{rep['target_deg']:.2f}°: the calibration on the cohesion gives a soil that this test cannot pour.")
+    L += ["", "| seed | angle (deg) | why none |", "|---|---|---|"]
+    L += [f"| {r['seed']} | {'' if r['repose_angle_deg'] is None else format(r['repose_angle_deg'], '.2f')} | "
+          f"{r['reason'].replace('|', '/')} |" for r in rep["runs"]]
+    return L + [""]
+
+
 def _extension_block(res, out: Path, fig: Path) -> list[str]:
     """Section 7: the bonded soil's calibration on the cohesion and its ridge beside the Hertz-Mindlin one."""
     ex = res.extension
@@ -981,6 +1000,7 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
           + ("inside the strengths simulated." if c["interpolated"] else
              "**outside the strengths simulated** (extrapolated: widen bond_strengths_Pa).") + interval + check
           + test + used, ""]
+    L += bonded_repose_lines(ex.get("repose"))
     rb = ex.get("ridge")
     if not rb:
         return L

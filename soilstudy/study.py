@@ -671,6 +671,12 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
         res.tables["convergence_runs"] = res.convergence.runs
         res.tables["convergence"] = res.convergence.table
         res.notes += [f"convergence: {n}" for n in res.convergence.not_converged]  # not converged, or no verdict
+    # 9. the bonded soil poured through the funnel at its calibrated strength: does it meet the lab's angle
+    # of repose, which its calibration on the cohesion did not see? (seeds drawn last, as above)
+    if bdoc is not None and cfg.extension.repose_seeds:  # a strength was calibrated
+        stage(extension.REPOSE_STAGE)
+        extension.run_repose(res.extension, runner, opt_contact,
+                             [next_seed() for _ in range(cfg.extension.repose_seeds)], cfg.targets["repose_angle_deg"])
     for rec in (res.ridge, res.extension.get("ridge", {}), res.extension.get(extension.REFERENCE_RIDGE, {})):
         if rec.get("run_dir"):  # the folder can move
             rec["run_dir"] = os.path.relpath(rec["run_dir"], folder)

@@ -57,6 +57,7 @@ def _variant(tmp_path, edit, name="cfg.toml"):
     (lambda t: t.replace("anchored_base = true\n", ""), r"\[extension\]: missing key\(s\) anchored_base"),
     (lambda t: "extension = 3\n" + t[:t.index("[extension]")], r"\[extension\] must be a table"),
     (lambda t: t.replace("bond_strengths_Pa = [1e6]", "bond_strengths_Pa = [1e-6, 3e4]"), "above 0.001 Pa"),
+    (lambda t: t.replace("repose_seeds = 1", "repose_seeds = -1"), "repose_seeds must be a whole number"),
 ])
 def test_bad_config_fails_before_any_run(tmp_path, edit, msg):
     p = _variant(tmp_path, edit)
@@ -175,6 +176,15 @@ def test_whole_chain_at_smoke(chain):
     assert "calibration" in ex or "calibration_failed" in ex
     if "ridge" in ex:
         assert ex["ridge"]["seed"] == s["ridge"]["seed"]
+        # a calibrated strength is poured through the funnel, on a seed of its own: an angle, or why none
+        rep = ex["repose"]
+        assert rep["bond_strength_Pa"] == ex["calibration"]["chosen_strength_Pa"] and len(rep["runs"]) == 1
+        (run,) = rep["runs"]
+        assert run["seed"] not in {s["ridge"]["seed"], *ex["seeds"]}
+        doc = json.loads((folder / run["run"] / "params.json").read_text())
+        assert doc["bonds"]["bond_strength_Pa"] == rep["bond_strength_Pa"] and doc["test"] == "repose"
+        assert (run["repose_angle_deg"] is None) == (run["status"] != "ok") and (run["reason"] == "") == (run["status"] == "ok")
+        assert "The bonded soil in the funnel at sigma_b" in (folder / "report.md").read_text()
     text = (folder / "report.md").read_text()
     for heading in ("Plackett-Burman", "Path", "Response surfaces", "Optimum", "Confirmation", "ridge",
                     "Extension: a bonded soil"):
