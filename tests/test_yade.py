@@ -54,7 +54,9 @@ def test_same_seed_same_result_other_seed_other_packing(tmp_path):
 
 
 def test_repose_rises_with_sliding_and_rolling_friction():
-    soft = {"shear_modulus_Pa": 1e6}  # the standard level's modulus: a step 2.2 times the smoke's
+    # the standard level's modulus (a step 1.6 times the smoke's) and the former smoke level's 1500 grains: at
+    # 1000 the low-friction heap was 13 mm high and had no flank in 5 of its 8 sectors
+    soft = {"shear_modulus_Pa": 1e6, "n_particles": 1500}
     low_mu, high_mu, low_mur, high_mur = _parallel([
         dict(test="repose", contact={"friction_soil": 0.1, "rolling_soil": 0.05}, overrides=soft),
         dict(test="repose", contact={"friction_soil": 0.9, "rolling_soil": 0.05}, overrides=soft),
