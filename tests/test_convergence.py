@@ -112,7 +112,8 @@ def test_the_variants_run_stiffer_finer_and_slower_on_the_same_seeds(tmp_path):
             m = metrics(by[(v, s)])
             slope = np.polyfit(m["normal_stress_kPa"], m["peak_shear_stress_kPa"], 1)[0]
             phis.append(math.degrees(math.atan(slope)))
-        assert t.loc[(v, "friction_angle_deg"), "mean"] == pytest.approx(np.mean(phis), rel=1e-9)
+        # (to the 10 digits mohr_coulomb.fit keeps)
+        assert t.loc[(v, "friction_angle_deg"), "mean"] == pytest.approx(np.mean(phis), abs=1e-7)
     # and its change is each seed's own difference, averaged: worked out here from the runs
     base = [math.degrees(math.atan(np.polyfit(metrics(by[("baseline", s)])["normal_stress_kPa"],
                                               metrics(by[("baseline", s)])["peak_shear_stress_kPa"], 1)[0]))
@@ -121,8 +122,8 @@ def test_the_variants_run_stiffer_finer_and_slower_on_the_same_seeds(tmp_path):
                                                metrics(by[("10 G", s)])["peak_shear_stress_kPa"], 1)[0]))
              for s in (7, 8)]
     row = t.loc[("10 G", "friction_angle_deg")]
-    assert row["change"] == pytest.approx(np.mean(np.subtract(stiff, base)), rel=1e-9)
-    assert row["seed_sd"] == pytest.approx(np.std(base, ddof=1), rel=1e-9)
+    assert row["change"] == pytest.approx(np.mean(np.subtract(stiff, base)), abs=1e-7)
+    assert row["seed_sd"] == pytest.approx(np.std(base, ddof=1), abs=1e-7)
     from soilstudy import report
 
     text = "\n".join(report.convergence_lines(out))
