@@ -9,7 +9,10 @@ and the modules it imports, other than the validation files) is the same program
 and now would give the same result. The same program: equal syntax trees once comments and
 progress lines are left out (``program``); a progress line is a ``print(..., file=sys.stderr)``
 statement, or an ``if`` that only prints them and whose condition calls nothing but PURE's
-functions. Such runs are renamed to their new key; any other run is left where it is, with the reason,
+functions, of expressions that neither assign, unpack nor yield; not the first statement of a
+body, nor inside a try; in a module that rebinds none of the names it relies on. What the rule
+cannot see is whether a line can fail (an index into an empty list, a format of None): the
+scripts' progress lines read only values their own code computes and reads too. Such runs are renamed to their new key; any other run is left where it is, with the reason,
 and the study reruns it.
 """
 
@@ -45,10 +48,16 @@ def _joins_text(func: ast.expr) -> bool:
             and isinstance(func.value, ast.Constant) and isinstance(func.value.value, str))
 
 
+# what a progress line's expressions may not hold: an assignment, an unpacking or a generator that
+# uses up an iterator, a yield that would turn a function into a generator, a lambda
+IMPURE = (ast.NamedExpr, ast.Starred, ast.Yield, ast.YieldFrom, ast.Await, ast.Lambda, ast.GeneratorExp,
+          ast.ListComp, ast.SetComp, ast.DictComp)
+
+
 def _pure(expr: ast.expr) -> bool:
-    """No call in ``expr`` but to a function of PURE or a text's join, no assignment expression."""
+    """No call in ``expr`` but to a function of PURE or a text's join, nothing of IMPURE."""
     for n in ast.walk(expr):
-        if isinstance(n, ast.NamedExpr):
+        if isinstance(n, IMPURE):
             return False
         if isinstance(n, ast.Call) and not (isinstance(n.func, ast.Name) and n.func.id in PURE
                                             or _joins_text(n.func)):
@@ -57,14 +66,20 @@ def _pure(expr: ast.expr) -> bool:
 
 
 class _Progress(ast.NodeTransformer):
-    """Drops the progress lines: prints on stderr, and ifs with a pure condition that only print."""
+    """Drops the progress lines: prints on stderr, and ifs with a pure condition that only print. Not the
+    first statement of a module, class or function (it would hide a docstring or a __future__ import),
+    nor any statement of a try's body (a line that raised would take the except branch)."""
 
     def generic_visit(self, node):
         super().generic_visit(node)
+        keep_first = isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef)
         for field in ("body", "orelse", "finalbody"):
             stmts = getattr(node, field, None)
+            if isinstance(node, ast.Try | ast.TryStar) and field == "body":
+                continue
             if isinstance(stmts, list) and stmts and isinstance(stmts[0], ast.stmt):
-                kept = [s for s in stmts if not self._progress(s)]
+                kept = [s for k, s in enumerate(stmts)
+                        if (keep_first and field == "body" and k == 0) or not self._progress(s)]
                 setattr(node, field, kept or ([] if field != "body" else [ast.Pass()]))
         return node
 
@@ -76,12 +91,33 @@ class _Progress(ast.NodeTransformer):
                 and all(isinstance(b, ast.Pass) for b in s.body))
 
 
+def _rebinds(tree: ast.Module) -> bool:
+    """Whether the module binds a name a progress line relies on: print, sys or one of PURE."""
+    names = {"print", "sys", *PURE}
+    for n in ast.walk(tree):
+        if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store | ast.Del) and n.id in names:
+            return True
+        if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef) and n.name in names:
+            return True
+        if isinstance(n, ast.arg) and n.arg in names:
+            return True
+        if isinstance(n, ast.alias) and (n.asname or n.name.split(".")[0]) in names and n.name != "sys":
+            return True
+        if isinstance(n, ast.Global | ast.Nonlocal) and names & set(n.names):
+            return True
+    return False
+
+
 def program(source: bytes) -> str:
-    """The program a script's ``source`` runs: its syntax tree without comments and progress lines."""
+    """The program a script's ``source`` runs: its syntax tree without comments and progress lines. A
+    source that does not compile, or that rebinds a name progress lines rely on, is its own text."""
     try:
+        compile(source, "<script>", "exec", dont_inherit=True)
         tree = ast.parse(source)
-    except SyntaxError:
-        return source.decode(errors="replace")  # not Python: compared as text
+    except (SyntaxError, ValueError):
+        return source.decode(errors="replace")  # not a program: compared as text
+    if _rebinds(tree):
+        return source.decode(errors="replace")
     return ast.dump(_Progress().visit(tree), include_attributes=False)
 
 

@@ -138,9 +138,35 @@ def run(O, n):
     (BASE.replace("O.step()", "O.step()\n        if (m := k) % 100 == 0:\n            print(m, file=sys.stderr)"),
      False),
     (BASE.replace("range(n)", "range(n + 1)"), False),
+    # lines that would change what runs: a yield (a generator), an unpacking or a generator that uses up
+    # an iterator
+    (BASE.replace("    return", "    print((yield), file=sys.stderr)\n    return"), False),
+    (BASE.replace("    return", "    print(*O.items, file=sys.stderr)\n    return"), False),
+    (BASE.replace("    return", "    print(sum(x for x in O.items), file=sys.stderr)\n    return"), False),
 ])
 def test_comments_and_progress_lines_keep_the_program_and_anything_else_does_not(new, same):
     assert _program_is_the_same(BASE, new) is same
+
+
+PRINT = "print('line', file=sys.stderr)"
+
+
+@pytest.mark.parametrize("old, new", [
+    # before a docstring, the line would make it none
+    ('def f():\n    "doc"\n    return 1\nimport sys\n', f'def f():\n    {PRINT}\n    "doc"\n    return 1\nimport sys\n'),
+    # inside a try, a line that raised would take the except branch
+    ("import sys\ntry:\n    x = 1\nexcept ValueError:\n    x = 2\n",
+     f"import sys\ntry:\n    {PRINT}\n    x = 1\nexcept ValueError:\n    x = 2\n"),
+    # a module whose print or sys is not the builtin's
+    ("import sys\ndef print(*a, **k):\n    open('out.txt', 'w')\nx = 1\n",
+     f"import sys\ndef print(*a, **k):\n    open('out.txt', 'w')\n{PRINT}\nx = 1\n"),
+    ("import io as sys\nx = 1\n", f"import io as sys\n{PRINT}\nx = 1\n"),
+    # a line before `global` does not compile
+    ("import sys\ndef f():\n    x = 0\n    global G\n    G = 1\n",
+     "import sys\ndef f():\n    x = 0\n    print(G, file=sys.stderr)\n    global G\n    G = 1\n"),
+])
+def test_a_print_where_it_could_change_the_run_is_not_a_progress_line(old, new):
+    assert not _program_is_the_same(old, new)
 
 
 def test_a_progress_line_added_to_a_script_keeps_its_runs(tmp_path):
