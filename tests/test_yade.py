@@ -252,11 +252,11 @@ def _sockets_of(pid: int) -> set[str]:
     return inodes
 
 
-def _watch(cmd, seconds) -> tuple[set, int]:
+def _watch(cmd, seconds, until_seen=False) -> tuple[set, int]:
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     seen = set()
     t0 = time.time()
-    while time.time() - t0 < seconds and proc.poll() is None:
+    while time.time() - t0 < seconds and proc.poll() is None and not (until_seen and seen):
         seen |= _sockets_of(proc.pid) & _listening_inodes()
         time.sleep(0.2)
     proc.kill()
@@ -273,7 +273,8 @@ def test_simulation_opens_no_listening_socket(tmp_path):
     # control: the detector does see the sockets that the yade launcher opens
     script = tmp_path / "sleep.py"
     script.write_text("import time\ntime.sleep(30)\n")
-    seen, _ = _watch(["yade", "-n", "-x", str(script)], 8)
+    # (up to 30 s: on a loaded machine the launcher took more than 8 s to open them)
+    seen, _ = _watch(["yade", "-n", "-x", str(script)], 30, until_seen=True)
     assert seen, "the socket detector saw nothing from `yade -n -x`, which opens ports 9000 and 21000"
 
 
