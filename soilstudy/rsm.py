@@ -59,11 +59,15 @@ def _label(term: tuple, letters: Sequence[str], sep: str = "") -> str:
     return sep.join(letters[i] for i in term)
 
 
+def _model_array(x: np.ndarray, terms: Sequence[tuple], n_block: int = 0) -> np.ndarray:
+    """The model's columns: the intercept, ``n_block`` zero block columns (predictions are averaged over
+    blocks, sum coding), then a column per term."""
+    return np.column_stack([np.ones(len(x)), *([np.zeros(len(x))] * n_block),
+                            *(np.prod(x[:, list(t)], axis=1) for t in terms)])
+
+
 def _model_matrix(x: np.ndarray, terms: list[tuple], labels: list[str]) -> pd.DataFrame:
-    cols = {"Intercept": np.ones(len(x))}
-    for t, lab in zip(terms, labels, strict=True):
-        cols[lab] = np.prod(x[:, list(t)], axis=1)
-    return pd.DataFrame(cols)
+    return pd.DataFrame(_model_array(x, terms), columns=["Intercept", *labels])
 
 
 @dataclass(frozen=True)
@@ -104,13 +108,15 @@ class RSMFit:
 
     def design_matrix(self, coded: np.ndarray) -> pd.DataFrame:
         coded = np.atleast_2d(np.asarray(coded, dtype=float))
-        X = _model_matrix(coded, list(self.terms), list(self.labels))
-        for j in range(self.n_block_params):  # predictions are averaged over blocks (sum coding)
-            X.insert(1 + j, f"Block{j + 1}", 0.0)
-        return X
+        blocks = [f"Block{j + 1}" for j in range(self.n_block_params)]
+        return pd.DataFrame(_model_array(coded, self.terms, self.n_block_params),
+                            columns=["Intercept", *blocks, *self.labels])
 
     def predict_coded(self, coded) -> np.ndarray:
-        return np.asarray(self.coded_result.predict(self.design_matrix(coded)))
+        # the product statsmodels' predict forms (exog @ params), without a DataFrame per call: the
+        # desirability search calls this some 30 000 times, and the frames took 60 % of `soilstudy paper`
+        X = _model_array(np.atleast_2d(np.asarray(coded, dtype=float)), self.terms, self.n_block_params)
+        return np.dot(X, np.asarray(self.coded_result.params, dtype=float))
 
     def predict(self, natural: pd.DataFrame | Mapping) -> np.ndarray:
         """Predicted response at natural-unit settings (columns or keys by factor name)."""
