@@ -194,7 +194,8 @@ def contours(fit: RSMFit, path: str | Path, pairs: Sequence[tuple[int, int]] | N
         ax.set_xlabel(factor_label(fi))
         ax.set_ylabel(factor_label(fj))
         ax.set_title(_held_title(fit, held, base, optimum, optimum_label), fontsize=8)
-        ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
+        if ax.get_legend_handles_labels()[0]:  # nothing to name without a target, runs or optimum
+            ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
     where = "" if target is None else (f" (dashed: the lab's {target:.4g})" if drawn else
                                        f" (the lab's {target:.4g} is outside the values drawn)")
     fig.suptitle(f"{response_label(fit.response)}: the fitted second-order model{where}", fontsize=10)
