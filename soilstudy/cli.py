@@ -17,6 +17,7 @@ import json
 import os
 import signal
 import sys
+import threading
 from pathlib import Path
 
 from soilstudy import __version__
@@ -466,7 +467,7 @@ def cmd_rekey(args) -> int:
 
 
 def cmd_study(args) -> int:
-    from soilstudy import study
+    from soilstudy import simulate, study
 
     cfg = study.load_config(args.config, fidelity=args.fidelity, name=args.name)
     if args.stop_after:
@@ -480,12 +481,22 @@ def cmd_study(args) -> int:
               f"results in results/{cfg.name})")
         return 0
 
-    def stop(signum, frame):  # kill PID or a closed terminal ends the study as Ctrl-C does
+    def stop(signum, frame):  # Ctrl-C, kill PID or a closed terminal end the study alike
+        simulate.interrupt()
         raise KeyboardInterrupt
 
-    for sig in (signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, stop)
-    res = study.run_study(cfg, args.out, scheduler=args.scheduler)
+    # installed, not inherited: a parent that ignores or blocks SIGINT (a test runner, nohup) would
+    # otherwise leave the study deaf to it
+    signals = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    main = threading.current_thread() is threading.main_thread()  # only there can handlers be set
+    before = {sig: signal.signal(sig, stop) for sig in signals} if main else {}
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, signals)
+    simulate.clear_interrupt()
+    try:
+        res = study.run_study(cfg, args.out, scheduler=args.scheduler)
+    finally:  # the handlers of a caller that runs the command in its own process are given back
+        for sig, h in before.items():
+            signal.signal(sig, h)
     if args.json:
         print((Path(res.folder) / "summary.json").read_text())
     else:

@@ -344,6 +344,24 @@ _PDEATH = [_SETPRIV, "--pdeathsig", "KILL", "--"] if _SETPRIV else []
 # set while a study stops: no new YADE process starts (checked under _LIVE_LOCK, so a run is
 # either refused or registered in _LIVE before kill_running looks)
 _STOPPING = threading.Event()
+# set by a study's signal handler (Ctrl-C, kill, a closed terminal): the study's waits look at it
+# twice a second, so that the stop holds even where the KeyboardInterrupt the handler raises is lost
+# (Python drops an exception raised while a finaliser runs, printing "Exception ignored")
+_INTERRUPTED = threading.Event()
+
+
+def interrupt() -> None:
+    _INTERRUPTED.set()
+
+
+def clear_interrupt() -> None:
+    _INTERRUPTED.clear()
+
+
+def check_interrupt() -> None:
+    """Raise KeyboardInterrupt if a signal has asked the study to stop."""
+    if _INTERRUPTED.is_set():
+        raise KeyboardInterrupt
 
 
 def stop_runs() -> int:

@@ -21,7 +21,7 @@ import sys
 import time
 import tomllib
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -398,7 +398,24 @@ class Runner:
             self._pool = ThreadPoolExecutor(self.cfg.workers)
         return self._pool.submit(simulate.run, doc["test"], doc, timeout=self.cfg.timeout_s, run_dir=run_dir)
 
+    def _completed(self, futures: list):
+        """The futures as they finish; a signal's stop is looked at twice a second."""
+        simulate.check_interrupt()
+        if self.client is not None:
+            from distributed import as_completed
+
+            for f in as_completed(futures):
+                simulate.check_interrupt()
+                yield f
+            return
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+            simulate.check_interrupt()
+            yield from done
+
     def _execute_all(self, docs: list[dict]) -> list[simulate.SimResult]:
+        simulate.check_interrupt()
         out: list = [None] * len(docs)
         waiting: dict = {}  # future -> (its folder, the indices of docs it answers)
         for k, doc in enumerate(docs):
@@ -412,12 +429,8 @@ class Runner:
             if key not in self._inflight:
                 self._inflight[key] = self._submit(doc)
             waiting.setdefault(self._inflight[key], (key, []))[1].append(k)
-        if self.client is not None:
-            from distributed import as_completed as completed
-        else:
-            completed = as_completed
         try:
-            for f in completed(list(waiting)):
+            for f in self._completed(list(waiting)):
                 key, ks = waiting[f]
                 res = f.result()
                 del self._inflight[key]
