@@ -1,7 +1,6 @@
 """Bonded soil (yade_scripts/bonds.py): the extension that gives the model a cohesion with a reach."""
 
 import shutil
-import tomllib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -12,9 +11,9 @@ from soilstudy import extension, mohr_coulomb, simulate
 yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
                           reason="Debian's yade package is not installed (make test installs it)")
 BONDED = {"bond_strength_Pa": 1e5, "numerical_damping": 0.2}
-# the tests' small shear cell: its width and displacement from the tiny study's overrides
-SMALL_CELL = {k: v for k, v in tomllib.loads((Path(__file__).parent / "data" / "tiny_study.toml").read_text())
-              ["overrides"]["shear"].items() if k in ("box_diameter_m", "shear_displacement_m")}
+# the tests' small split ring: the narrowest the shear script accepts (6 of the largest grains across,
+# about 240 grains), sheared 1.2 mm
+SMALL_CELL = {"box_diameter_m": 0.032, "shear_displacement_m": 0.0012}
 
 
 def _pair(test, overrides, tmp_path, first=None):

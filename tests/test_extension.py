@@ -283,6 +283,9 @@ def test_the_line_puts_the_linear_law_at_zero_and_leaves_hertz_mindlin_off_it():
 def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
     text = (HERE / "data" / "tiny_study.toml").read_text().replace(
         'measured_dir = "../../data/measured"', f'measured_dir = "{(HERE.parent / "data" / "measured").as_posix()}"')
+    # three times the smoke cell's 100 grains: on one seed of 100 the bonds' share of the cohesion was
+    # lost in the scatter (-5.3 kPa; the smoke study's five seeds: sd 14 kPa at 1 MPa)
+    text = text.replace("[overrides]\n", "[overrides]\nsimple-shear = { n_particles = 300 }\n", 1)
     (tmp_path / "cfg.toml").write_text(text)
     cfg = study.load_config(tmp_path / "cfg.toml")
     runner = study.Runner(cfg, tmp_path / "study")
@@ -300,8 +303,10 @@ def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
     assert hm["bonds_made"] == 0 and lin["bonds_made"] > 0
     grains = {json.loads((d / "params.json").read_text())["bonds"]["bond_strength_Pa"]:
               json.loads((d / "result.json").read_text())["metrics"]["particles"]
-              for d in (tmp_path / "study" / "runs").glob("shear-*")}
-    assert bonded["bonds_made"] > grains[s_b]  # the specimen bonded at rest: more bonds than grains
+              for d in (tmp_path / "study" / "runs").glob(f"{cfg.shear_test}-*")}
+    # bonded at rest, about a bond per grain: the smoke cell's 100 grains at 20 kPa make 0.86 a grain,
+    # the standard cell's 1000 1.9 (results/bench-simple-shear-bonded)
+    assert bonded["bonds_made"] > 0.5 * grains[s_b]
     sh = {s["model"]: s for s in rec["shares"]}
     assert sh["bonded"]["minus_reference_mean_kPa"] == pytest.approx(bonded["cohesion_kPa"] - lin["cohesion_kPa"])
     assert sh["bonded"]["minus_reference_mean_kPa"] > BONDS_SHARE_MIN_KPA  # the bonds add a cohesion of their own

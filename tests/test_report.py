@@ -265,7 +265,7 @@ def test_the_standard_study_report_leads_with_the_material_and_its_confirmation(
     res, folder = rerun
     _check_report(folder)
     # the envelopes are those of every confirmation seed (the figure used to show one)
-    shear = report.optimum_runs(res, folder)["shear"]
+    shear = report.optimum_runs(res, folder)[res.cfg.shear_test]
     assert sorted(shear) == sorted(res.tables["confirmation"]["seed"])
     c = [rj["params"]["seed"] for rj in shear.values()]
     assert len(c) == res.confirmation["cohesion_kPa"]["n"] == 3

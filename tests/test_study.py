@@ -291,11 +291,11 @@ def test_rerun_reuses_every_finished_point(chain):
 
 
 def _screening_only(text):
-    """Stop after the screening, with smaller runs (600 grains, 1 s; 1 mm of shear): these tests
-    are about what the pipeline does with runs, not about the runs' numbers."""
+    """Stop after the screening, with smaller runs (600 grains, 1 s; a shear strain of 0.05): these
+    tests are about what the pipeline does with runs, not about the runs' numbers."""
     return (text.replace("seed = 11\n", 'seed = 11\nstop_after = "screening"\n')
             .replace("n_particles = 750, max_sim_time_s = 1.6", "n_particles = 600, max_sim_time_s = 1.0")
-            .replace("shear_displacement_m = 0.0012", "shear_displacement_m = 0.001"))
+            .replace("[overrides]\n", "[overrides]\nsimple-shear = { shear_strain = 0.05 }\n"))
 
 
 def _yade_left(folder, wait_s=10.0):
@@ -376,7 +376,7 @@ def test_dask_gives_the_same_results_as_local(tmp_path, chain):
     points = len(chain.res.tables["plackett_burman"])  # the screening's seeds follow the study's seed
     first = [p for p in sorted((copy / "runs").glob("*/result.json"))
              if cfg.seed < json.loads(p.read_text())["params"]["seed"] <= cfg.seed + points]
-    removed = [p for t in ("repose", "shear") for p in [q for q in first if q.parent.name.startswith(t)][:2]]
+    removed = [p for t in ("repose", "simple-shear") for p in [q for q in first if q.parent.name.startswith(t)][:2]]
     local_results = {p.parent.name: json.loads(p.read_text()) for p in removed}
     for p in removed:
         shutil.rmtree(p.parent)
@@ -396,12 +396,20 @@ def test_dask_gives_the_same_results_as_local(tmp_path, chain):
     assert chain.res.tables["plackett_burman"][cols].equals(dask.tables["plackett_burman"][cols])
 
 
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # as nohup, or a shell's background job, starts a command
+
+
 @yade
-def test_ctrl_c_ends_the_study_and_its_simulations(tmp_path):
+@pytest.mark.parametrize("parent", ["default", "ignores SIGINT"])
+def test_ctrl_c_ends_the_study_and_its_simulations(tmp_path, parent):
     cfg = _screening_cfg(tmp_path, "ctrlc.toml")
     folder = tmp_path / "s"
+    # a study started by a parent that ignores SIGINT inherits that, and (before it set its own
+    # handler) ran on to its end after Ctrl-C
     proc = subprocess.Popen([sys.executable, "-m", "soilstudy", "study", "--config", str(cfg), "--out", str(folder)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=_ignore_sigint if parent != "default" else None)
     t0 = time.time()
     while not list(folder.glob("runs/*/yade.log")) and time.time() - t0 < 120:
         time.sleep(0.2)

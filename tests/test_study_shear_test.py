@@ -13,7 +13,8 @@ TINY = ROOT / "tests" / "data" / "tiny_study.toml"
 
 
 def _config(tmp_path: Path, line: str, overrides: str = "") -> Path:
-    text = TINY.read_text().replace("[study]\n", f"[study]\n{line}\n", 1)
+    text = "\n".join(x for x in TINY.read_text().splitlines() if not x.startswith("shear_test"))  # the line's own
+    text = text.replace("[study]\n", f"[study]\n{line}\n", 1)
     text = text.replace("../../data/measured", str(ROOT / "data" / "measured"))
     if overrides:
         text = text.replace("[overrides]\n", f"[overrides]\n{overrides}\n", 1)
@@ -23,7 +24,8 @@ def _config(tmp_path: Path, line: str, overrides: str = "") -> Path:
 
 
 def test_the_ring_is_the_default_and_an_unknown_shear_test_is_refused(tmp_path):
-    assert study.load_config(TINY).shear_test == "shear"
+    assert study.load_config(TINY).shear_test == "simple-shear"
+    assert study.load_config(_config(tmp_path, "")).shear_test == "shear"  # without the line
     with pytest.raises(ConfigError, match="shear_test = 'ring' is not one of shear, simple-shear"):
         study.load_config(_config(tmp_path, 'shear_test = "ring"'))
 
