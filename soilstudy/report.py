@@ -228,6 +228,10 @@ def study_report(res) -> Path:
          f"Config `{cfg.path.name}`, measured data `{_shown(cfg.measured_dir)}`. The answer first; then each stage's "
          "design, responses, ANOVA and figures (sections 1 to 7), the split ring against the periodic cell where it ran (8) and what the targets identify (9); then the warnings of every run used; the "
          "accounting of the runs and their time last.", ""]
+    if cfg.at_fidelity:
+        L += [f"At {cfg.fidelity} fidelity the config's `[{cfg.fidelity}]` table changed: "
+              + "; ".join(f"[{sec}] " + ("left out" if v is False else ", ".join(f"{k} = {x}" for k, x in v.items()))
+                          for sec, v in cfg.at_fidelity.items()) + ".", ""]
     L += answer_section(res, out, fig)
     if res.missing or res.notes:
         L += ["## Missing points and notes", ""] + [f"- missing: {m}" for m in res.missing] + \
@@ -1097,7 +1101,7 @@ def _write_study(res, out: Path, L: list[str]) -> Path:
     (out / "report.md").write_text(text, encoding="utf-8")
     (out / "report.html").write_text(_html(text, cfg.name, out), encoding="utf-8")
     summary = {
-        "study": cfg.name, "fidelity": cfg.fidelity,
+        "study": cfg.name, "fidelity": cfg.fidelity, "at_fidelity": cfg.at_fidelity,
         "targets": {k: v.value for k, v in cfg.targets.items()},
         # the answer: the calibrated material, with the bond strength used
         "material": material(res, out),

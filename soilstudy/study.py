@@ -108,6 +108,7 @@ class StudyConfig:
     shear_test: str = "shear"
     shear_bias: shear_bias.BiasConfig | None = None
     convergence: convergence.ConvergenceConfig | None = None
+    at_fidelity: dict = field(default_factory=dict)  # the sections the fidelity's own table changed
     # how close a calibration's simulated mean response must come to each target (soilstudy.posterior)
     tolerance: dict = field(default_factory=lambda: dict(TOLERANCE))
     method: str = "doe"  # the calibration's route: "doe" (screening, path, surface) or "sequential"
@@ -139,11 +140,43 @@ def read_toml(path: Path) -> dict:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
 
 
+def at_fidelity(raw: dict, fidelity: str | None, path: Path) -> tuple[dict, dict]:
+    """The config as it stands at the study's fidelity, and the table that changed it.
+
+    A top-level table named after a fidelity (``[smoke]``, ``[standard]``, ``[fine]``) holds sections
+    that replace the config's at that fidelity: a table's keys replace the section's keys, ``false``
+    leaves an optional section out. The others are dropped."""
+    raw = dict(raw)
+    tables = {f: raw.pop(f) for f in simulate.PARAMS.FIDELITIES if f in raw}
+    st = raw.get("study", {})
+    fid = fidelity or (st.get("fidelity") if isinstance(st, dict) else None)
+    edits = tables.get(fid, {})
+    if not isinstance(edits, dict):
+        raise ConfigError(f"{path}: [{fid}] must be a table of sections")
+    for sec, value in edits.items():
+        where = f"{path}: [{fid}] {sec}"
+        if sec not in SECTIONS or sec in ("factors", "study"):
+            allowed = ", ".join(s for s in SECTIONS if s not in ("factors", "study"))
+            raise ConfigError(f"{where}: not a section a fidelity can change; use one of {allowed}")
+        if value is False:
+            if sec not in OPTIONAL:
+                raise ConfigError(f"{where} = false: only an optional section ({', '.join(sorted(OPTIONAL))}) "
+                                  "can be left out")
+            raw.pop(sec, None)
+        elif isinstance(value, dict):
+            if sec not in raw and sec not in OPTIONAL:
+                raise ConfigError(f"{where}: the section it changes is missing")
+            raw[sec] = {**raw.get(sec, {}), **value}
+        else:
+            raise ConfigError(f"{where} = {value!r}: give a table of its keys, or false to leave it out")
+    return raw, edits
+
+
 def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = None,
                 name: str | None = None) -> StudyConfig:
     """Read and check a study config. Fails on the first problem, before any simulation."""
     path = Path(path)
-    raw = read_toml(path)
+    raw, edits = at_fidelity(read_toml(path), fidelity, path)
     unknown = set(raw) - set(SECTIONS)
     if unknown:
         raise ConfigError(f"{path}: unknown section(s) {', '.join(sorted(unknown))}; "
@@ -224,6 +257,10 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
         raise ConfigError(f"{path}: [surface] region must be 'cube' or 'sphere'")
     if not 0 < cfg.path_step <= 2:
         raise ConfigError(f"{path}: [path] step must lie in (0, 2] coded units")
+    cfg.at_fidelity = edits
+    cfg.shear_test = st.get("shear_test", "shear")
+    if cfg.shear_test not in SHEAR_TESTS:
+        raise ConfigError(f"{path}: [study] shear_test = {cfg.shear_test!r} is not one of {', '.join(SHEAR_TESTS)}")
     if "extension" in raw:
         cfg.extension = extension.parse(raw["extension"], str(path))
     if "shear_bias" in raw:
@@ -254,9 +291,6 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
         raise ConfigError(f"{path}: [calibration] needs at least 2 replicates (they measure the seed scatter) "
                           "and a batch of at least 1")
     cfg.sequential = seq
-    cfg.shear_test = st.get("shear_test", "shear")
-    if cfg.shear_test not in SHEAR_TESTS:
-        raise ConfigError(f"{path}: [study] shear_test = {cfg.shear_test!r} is not one of {', '.join(SHEAR_TESTS)}")
     cfg.stop_after = st.get("stop_after", "extension")
     if cfg.stop_after not in STAGES:
         raise ConfigError(f"{path}: [study] stop_after must be one of {', '.join(STAGES)}")
