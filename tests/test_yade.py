@@ -54,9 +54,10 @@ def test_same_seed_same_result_other_seed_other_packing(tmp_path):
 
 
 def test_repose_rises_with_sliding_and_rolling_friction():
-    # the standard level's modulus (a step 1.6 times the smoke's) and the former smoke level's 1500 grains: at
-    # 1000 the low-friction heap was 13 mm high and had no flank in 5 of its 8 sectors
-    soft = {"shear_modulus_Pa": 1e6, "n_particles": 1500}
+    # the former smoke level's 1500 grains (at 1000 the low-friction heap was 13 mm high and had no flank in 5
+    # of its 8 sectors), at the stiffness rule's modulus for them (3.99e5 Pa). Seed 1: 3.2, 22.1, 14.9 and
+    # 37.2 deg (se 0.6, 1.1, 0.8, 2.4) in 43 000 steps; at 1e6 Pa 5.9, 23.0, 17.9, 39.3 deg in 73 000 steps
+    soft = {"n_particles": 1500}
     low_mu, high_mu, low_mur, high_mur = _parallel([
         dict(test="repose", contact={"friction_soil": 0.1, "rolling_soil": 0.05}, overrides=soft),
         dict(test="repose", contact={"friction_soil": 0.9, "rolling_soil": 0.05}, overrides=soft),
