@@ -11,7 +11,8 @@ is fitted beside it so that a curved soil can be described when the test finds i
 Numbers that are legal but suspicious do not stop the fit; they come back as
 ``warnings`` (shown by ``summary()``): a friction angle below 0 or above 60 degrees,
 stresses whose size or ratio points to a wrong unit (Pa or MPa under a kPa header), a
-test with an externally studentised residual above 3 (an outlier), a cohesion whose
+test with an externally studentised residual above 3 whose Bonferroni p-value over the
+tests is below 0.05 (an outlier, as R's ``car::outlierTest`` names one), a cohesion whose
 whole confidence interval lies below zero. Stresses beyond any soil's strength
 (above 1 GPa) are refused.
 """
@@ -117,7 +118,9 @@ def _power_law(sigma: np.ndarray, tau: np.ndarray) -> tuple[float, float, float]
 MAX_STRESS_KPA = 1e6  # 1 GPa: above the strength of any soil and of most rock; a larger value is a typo or a unit
 PLAUSIBLE_PHI_DEG = (0.0, 60.0)  # friction angles of soils; outside, the fit is reported with a warning
 DIRECT_SHEAR_KPA = (1.0, 5000.0)  # normal stresses of direct-shear tests (usually 10-1000 kPa)
-OUTLIER_T = 3.0  # externally studentised residual above which a test is named as an outlier
+OUTLIER_T = 3.0  # externally studentised residual above which a test is named as an outlier ...
+OUTLIER_P = 0.05  # ... if its Bonferroni p-value over the tests is also below this: with 4 tests the fit without
+# one has a single degree of freedom, and |t| > 3 happens on one clean envelope in five
 
 
 def check_alpha(alpha: float) -> float:
@@ -208,11 +211,18 @@ def fit(normal_stress_kPa, shear_stress_kPa, alpha: float = 0.05,
         warnings.append(f"the friction angle is {phi:.2f} deg, above the {hi_phi:g} deg of any soil; check the "
                         "readings and the units of both columns")
     if len(sigma) >= 4 and not exact:
-        t_ext = res.get_influence().resid_studentized_external
-        for i in np.flatnonzero(np.abs(t_ext) > OUTLIER_T):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            infl = res.get_influence()
+            t_ext, s2_without = infl.resid_studentized_external, infl.sigma2_not_obsi
+            p_bonf = np.asarray(res.outlier_test(method="bonf"))[:, 2]  # t on n - 3 df, times n
+        # a test whose removal leaves the others on a line to rounding (readings to the kPa) has no scatter
+        # to be judged against: its residual is +/-inf, or a rounding error over another
+        judged = s2_without > 1e-12 * sst / (len(sigma) - 1)
+        for i in np.flatnonzero(judged & (np.abs(t_ext) > OUTLIER_T) & (p_bonf < OUTLIER_P)):
             warnings.append(f"the test at {_name(point_names, i, sigma, tau)} has an externally studentised "
-                            f"residual of {t_ext[i]:+.1f} (beyond +/-{OUTLIER_T:g}): an outlier that pulls the "
-                            f"envelope; check it, and fit without it to compare")
+                            f"residual of {t_ext[i]:+.1f} (beyond +/-{OUTLIER_T:g}; Bonferroni p {p_bonf[i]:.2g} "
+                            f"over the {len(sigma)} tests): an outlier that pulls the envelope; check it, and fit "
+                            "without it to compare")
     if ci[0, 1] < 0 and c < -1e-9 * float(np.abs(tau).max()):
         warnings.append(f"the cohesion is {c:.2f} kPa, below zero with all its 95 % interval "
                         f"({ci[0, 0]:.2f} to {ci[0, 1]:.2f}): a soil has none below zero; look for an outlier, "

@@ -113,6 +113,45 @@ def test_a_cohesion_below_zero_with_all_its_interval_is_named():
     assert any("cohesion" in w and "below zero" in w for w in f.warnings)
 
 
+def _studentised_by_hand(sigma, tau, i):
+    """Test i's residual over the sd of the fit without it, and that fit's residual degrees of freedom."""
+    sigma, tau = np.asarray(sigma, float), np.asarray(tau, float)
+    X = np.column_stack([np.ones_like(sigma), sigma])
+    h = X[i] @ np.linalg.inv(X.T @ X) @ X[i]
+    e = tau[i] - X[i] @ np.linalg.lstsq(X, tau, rcond=None)[0]
+    keep = np.arange(sigma.size) != i
+    e_without = tau[keep] - X[keep] @ np.linalg.lstsq(X[keep], tau[keep], rcond=None)[0]
+    df = keep.sum() - 2
+    return e / (np.sqrt((e_without ** 2).sum() / df) * np.sqrt(1 - h)), df
+
+
+def test_four_tests_read_to_the_kpa_have_no_outlier_on_a_line_of_three():
+    # without its first test the first envelope's other three lie on a line, and so do the second's without
+    # its second test, to rounding: the fit without the test has no scatter, and the test's studentised
+    # residual was -inf and -2.6e12, each named an outlier
+    for tau in ([86.0, 140, 193, 246], [80.0, 133.1, 187, 240.5]):
+        f = mohr_coulomb.fit([100, 200, 300, 400], tau)
+        assert not [w for w in f.warnings if "outlier" in w], (tau, f.warnings)
+
+
+def test_with_four_tests_a_residual_of_six_is_not_yet_an_outlier_with_twelve_it_is():
+    from scipy import stats
+
+    s4, tau4 = [100.0, 200, 300, 400], [80.0, 133.1, 187.0, 244.0]
+    t, df = _studentised_by_hand(s4, tau4, 3)
+    assert df == 1 and 6.0 < t < 6.2
+    assert 4 * 2 * stats.t.sf(t, df) > 0.4  # Bonferroni over the 4 tests: a residual this size is common
+    assert not [w for w in mohr_coulomb.fit(s4, tau4).warnings if "outlier" in w]
+    # three tests at each stress, the same scatter, one test 4 kPa high: on 9 df that is an outlier
+    s12 = np.repeat(s4, 3)
+    tau12 = 30 + 0.5 * s12 + np.tile([-0.3, 0.1, 0.2], 4)
+    tau12[11] += 4.0
+    t12, df12 = _studentised_by_hand(s12, tau12, 11)
+    assert df12 == 9 and 12 * 2 * stats.t.sf(t12, df12) < 0.05 and t12 > 3
+    (w,) = [w for w in mohr_coulomb.fit(s12, tau12).warnings if "outlier" in w]
+    assert f"{t12:+.1f}" in w and "over the 12 tests" in w
+
+
 def test_the_outlier_is_named_by_its_point_name():
     s = np.repeat([100.0, 200, 300, 400], 3)
     tau = 30 + 0.5 * s + np.tile([-1.0, 0.5, 0.5], 4)
