@@ -23,7 +23,7 @@ import pandas as pd
 from scipy import stats
 
 from soilstudy import material, mohr_coulomb, shear_bias
-from soilstudy.errors import ConfigError
+from soilstudy.errors import ConfigError, did_you_mean
 from soilstudy.points import Point
 
 SHEAR_TESTS = ("shear", "simple-shear")
@@ -49,8 +49,8 @@ class ConvergenceConfig:
 def parse(raw: dict, where: str, tests_allowed: tuple[str, ...]) -> ConvergenceConfig:
     unknown = set(raw) - KEYS
     if unknown:
-        raise ConfigError(f"{where}: [convergence] has unknown key(s) {', '.join(sorted(unknown))}; "
-                          f"allowed: {', '.join(sorted(KEYS))}")
+        raise ConfigError(f"{where}: [convergence] has unknown key(s) {', '.join(sorted(unknown))}"
+                          f"{did_you_mean(unknown, KEYS)}; allowed: {', '.join(sorted(KEYS))}")
     cfg = ConvergenceConfig(**{**raw, "tests": tuple(raw.get("tests", ConvergenceConfig.tests))})
     if not isinstance(cfg.seeds, int) or isinstance(cfg.seeds, bool) or cfg.seeds < 2:
         raise ConfigError(f"{where}: [convergence] seeds = {cfg.seeds!r} must be a whole number, at least 2 "

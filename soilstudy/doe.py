@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 import pydoe
 
-from soilstudy.errors import ConfigError
+from soilstudy.errors import ConfigError, did_you_mean
 
 _FACTOR_KEYS = {"symbol", "low", "high", "unit", "description"}
 
@@ -114,8 +114,8 @@ def factor_space_from_mapping(table: Mapping, where: str = "config") -> FactorSp
             raise ConfigError(f"{where}: factors.{name} must be a table with symbol, low and high")
         unknown = set(spec) - _FACTOR_KEYS
         if unknown:
-            raise ConfigError(f"{where}: factors.{name}: unknown key(s) {', '.join(sorted(unknown))}; "
-                              f"allowed are {', '.join(sorted(_FACTOR_KEYS))}")
+            raise ConfigError(f"{where}: factors.{name}: unknown key(s) {', '.join(sorted(unknown))}"
+                              f"{did_you_mean(unknown, _FACTOR_KEYS)}; allowed are {', '.join(sorted(_FACTOR_KEYS))}")
         for key in ("symbol", "low", "high"):
             if key not in spec:
                 raise ConfigError(f"{where}: factors.{name}: '{key}' is missing")

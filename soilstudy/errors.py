@@ -23,3 +23,18 @@ class ParameterError(SoilstudyError):
 
 class AnalysisError(SoilstudyError):
     """The data cannot support the requested analysis (too few levels, no residual df, ...)."""
+
+
+def did_you_mean(unknown, choices) -> str:
+    """``" (did you mean 'x'?)"`` for the closest of ``choices`` to the unknown name (or to each of a set of
+    them), by difflib's ratio (at least 0.7); an empty string where none is close."""
+    import difflib
+
+    words = [unknown] if isinstance(unknown, str) else sorted(unknown)
+    choices = [str(c) for c in choices]
+    pairs = [(w, m[0]) for w in words if (m := difflib.get_close_matches(str(w), choices, n=1, cutoff=0.7))]
+    if not pairs:
+        return ""
+    if len(words) == 1:
+        return f" (did you mean {pairs[0][1]!r}?)"
+    return " (did you mean " + ", ".join(f"{m!r} for {w!r}" for w, m in pairs) + "?)"

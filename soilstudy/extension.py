@@ -29,7 +29,7 @@ import pandas as pd
 import statsmodels.api as sm
 from scipy import stats
 
-from soilstudy.errors import ConfigError
+from soilstudy.errors import ConfigError, did_you_mean
 from soilstudy.lack_of_fit import lack_of_fit
 from soilstudy.points import Point
 
@@ -60,7 +60,8 @@ def parse(table: dict, where: str) -> ExtensionConfig:
     unknown, missing = set(table) - KEYS - OPTIONAL_KEYS, KEYS - set(table)
     if unknown or missing:
         raise ConfigError(f"{where} [extension]: " + "; ".join(
-            ([f"unknown key(s) {', '.join(sorted(unknown))}"] if unknown else [])
+            ([f"unknown key(s) {', '.join(sorted(unknown))}{did_you_mean(unknown, KEYS | OPTIONAL_KEYS)}"]
+             if unknown else [])
             + ([f"missing key(s) {', '.join(sorted(missing))}"] if missing else [])))
     s = table["bond_strengths_Pa"]
     if not isinstance(s, list) or len(s) < 1 or not all(isinstance(v, int | float) and not isinstance(v, bool)

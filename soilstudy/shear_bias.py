@@ -22,7 +22,7 @@ import pandas as pd
 from scipy import stats
 
 from soilstudy import mohr_coulomb
-from soilstudy.errors import ConfigError, SoilstudyError
+from soilstudy.errors import ConfigError, SoilstudyError, did_you_mean
 from soilstudy.points import Point
 
 TESTS = ("shear", "simple-shear")
@@ -38,7 +38,8 @@ class BiasConfig:
 def parse(raw: dict, where: str) -> BiasConfig:
     unknown = set(raw) - {"points", "seeds"}
     if unknown:
-        raise ConfigError(f"{where}: [shear_bias] has unknown key(s) {', '.join(sorted(unknown))}; allowed: points, seeds")
+        raise ConfigError(f"{where}: [shear_bias] has unknown key(s) {', '.join(sorted(unknown))}"
+                          f"{did_you_mean(unknown, ('points', 'seeds'))}; allowed: points, seeds")
     cfg = BiasConfig(**raw)
     for k in ("points", "seeds"):
         v = getattr(cfg, k)

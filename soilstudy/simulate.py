@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from soilstudy import stiffness
-from soilstudy.errors import ParameterError
+from soilstudy.errors import ParameterError, did_you_mean
 from soilstudy.measured import DEFAULT_DIR as MEASURED_DIR
 from soilstudy.measured import load_soil
 
@@ -199,13 +199,15 @@ def apply_overrides(doc: dict, overrides: dict) -> dict:
         elif key in short:
             sec, k = short[key]
         else:
-            raise ParameterError(f"unknown parameter {key!r}; use section.key for one of: "
-                                 + ", ".join(sorted(set(short) | set(ALIASES))))
+            names = sorted(set(short) | set(ALIASES))
+            raise ParameterError(f"unknown parameter {key!r}{did_you_mean(key, names)}; use section.key for one of: "
+                                 + ", ".join(names))
         if sec in ("test", "fidelity", "seed"):
             doc[sec] = value
             continue
         if sec not in doc or not isinstance(doc[sec], dict) or k not in doc[sec]:
-            raise ParameterError(f"unknown parameter {sec}.{k}")
+            known = doc[sec] if isinstance(doc.get(sec), dict) else doc
+            raise ParameterError(f"unknown parameter {sec}.{k}{did_you_mean(k if sec in doc else sec, known)}")
         doc[sec][k] = value
         if (sec, k) == ("contact", "surface_energy_J_m2") and not {"adhesion", "contact.adhesion"} & set(overrides):
             doc[sec]["adhesion"] = float(value) > 0  # a surface energy means adhesion, unless told otherwise

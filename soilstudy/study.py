@@ -43,7 +43,7 @@ from soilstudy import (
     simulate,
 )
 from soilstudy.doe_route import LIMITS, RESPONSES, carry_forward, surface_space  # noqa: F401 (the study's names)
-from soilstudy.errors import ConfigError, SoilstudyError
+from soilstudy.errors import ConfigError, SoilstudyError, did_you_mean
 from soilstudy.jsonio import jsonable
 from soilstudy.points import Point, PointResult, Seeds
 
@@ -179,7 +179,7 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
     raw, edits = at_fidelity(read_toml(path), fidelity, path)
     unknown = set(raw) - set(SECTIONS)
     if unknown:
-        raise ConfigError(f"{path}: unknown section(s) {', '.join(sorted(unknown))}; "
+        raise ConfigError(f"{path}: unknown section(s) {', '.join(sorted(unknown))}{did_you_mean(unknown, SECTIONS)}; "
                           f"allowed: {', '.join(SECTIONS)}")
     for sec, keys in SECTIONS.items():
         if sec not in raw and sec in OPTIONAL:
@@ -189,8 +189,8 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
         if keys is not None:
             extra = set(raw[sec]) - keys
             if extra:
-                raise ConfigError(f"{path}: [{sec}] has unknown key(s) {', '.join(sorted(extra))}; "
-                                  f"allowed: {', '.join(sorted(keys))}")
+                raise ConfigError(f"{path}: [{sec}] has unknown key(s) {', '.join(sorted(extra))}"
+                                  f"{did_you_mean(extra, keys)}; allowed: {', '.join(sorted(keys))}")
     space = doe.factor_space_from_mapping(raw["factors"], str(path))
     for f in space.factors:
         if f.name not in CONTACT_KEY:

@@ -314,3 +314,18 @@ def test_a_reader_that_goes_away_ends_the_output_without_a_traceback():
     err = p.stderr.read()
     assert p.wait(timeout=120) == 141
     assert err == ""
+
+
+def test_a_misspelt_name_gets_the_nearest_one_suggested(capsys, tmp_path):
+    err = one_error(capsys, "simulate", "repose", "--set", "frcition=0.3")
+    assert err.startswith("soilstudy: ") and "unknown parameter 'frcition' (did you mean 'friction'?)" in err
+    assert "did you mean" not in one_error(capsys, "simulate", "repose", "--set", "zzz=1")  # nothing is close
+    text = (ROOT / "study.toml").read_text().replace(
+        'measured_dir = "data/measured"', f'measured_dir = "{(ROOT / "data" / "measured").as_posix()}"')
+    for old, new, hint in (("centre_points", "center_points", "(did you mean 'centre_points'?)"),
+                           ("[convergence]", "[convergnce]", "(did you mean 'convergence'?)"),
+                           ("[extension]\n", "[extension]\nseed = 3\n", "(did you mean 'seeds'?)")):
+        assert old in text, old  # the case must change the config
+        p = tmp_path / "study.toml"
+        p.write_text(text.replace(old, new, 1))
+        assert hint in one_error(capsys, "study", "--config", p, "--check"), new
