@@ -760,10 +760,24 @@ def _failure_and_gain_lines(res) -> list[str]:
                   "measured."]
         elif rb:
             L += ["", f"The bonded ridge did not run to the end: {rb.get('reason', '')}."]
-        L += ["", "Not simulated with the bonds: the angle of repose, and the shear test at sigma_b itself (it lies "
-              "between the strengths simulated). The bonded soil's confirmation on the angles is the next run to make."]
-        L += [""]
+        L += ["", _bonded_angle_text(ex.get("repose")), ""]
     return L
+
+
+def _bonded_angle_text(rep: dict | None) -> str:
+    """The lead's sentence on the bonded soil's angle of repose: measured, none, or not simulated."""
+    untried = "the shear test at sigma_b itself (it lies between the strengths simulated)"
+    if not rep or not rep.get("runs"):
+        return (f"Not simulated with the bonds: the angle of repose, and {untried}. The bonded soil's confirmation "
+                "on the angles is the next run to make.")
+    n = len(rep["runs"])
+    if rep["measured"]:
+        return (f"Poured through the funnel with the bonds ({n} run{'s' * (n > 1)}, section 7), the bonded soil's angle "
+                f"of repose is {rep['repose_angle_deg_mean']:.2f}° against the lab's {rep['target_deg']:.2f}° "
+                f"({rep['error_pct']:+.1f} %). Not simulated: {untried}.")
+    return (f"Poured through the funnel with the bonds ({n} run{'s' * (n > 1)}, section 7), the bonded soil gives **no "
+            f"angle of repose** against the lab's {rep['target_deg']:.2f}°: at this strength it does not pour, so "
+            f"the calibration on the cohesion fails the repose test. Not simulated: {untried}.")
 
 
 def answer_section(res, out: Path, fig: Path) -> list[str]:

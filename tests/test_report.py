@@ -273,3 +273,21 @@ def test_the_standard_study_report_leads_with_the_material_and_its_confirmation(
 
 def test_the_last_finished_report_leads_with_the_answer():
     _check_report(RECORD)
+
+
+def test_the_lead_says_what_the_bonded_funnel_gave():
+    # the smoke study's lead said the bonded soil's angle was "not simulated" beside a section 7 whose bonded
+    # funnel had run and kept its charge
+    jammed = {"bond_strength_Pa": 6.27e5, "seeds": [44], "measured": 0, "target_deg": 32.28, "error_pct": None,
+              "repose_angle_deg_mean": None, "repose_angle_deg_sd": None,
+              "runs": [{"seed": 44, "status": "failed", "repose_angle_deg": None, "reason": "no flank"}]}
+    poured = {**jammed, "measured": 2, "repose_angle_deg_mean": 35.0, "repose_angle_deg_sd": 1.0, "error_pct": 8.43,
+              "runs": [{"seed": s, "status": "ok", "repose_angle_deg": a, "reason": ""} for s, a in ((1, 34.0), (2, 36.0))]}
+    for rep in (jammed, poured):
+        text = report._bonded_angle_text(rep)
+        assert "Not simulated with the bonds: the angle of repose" not in text
+        assert "32.28°" in text and "shear test at sigma_b" in text
+    assert "**no angle of repose**" in report._bonded_angle_text(jammed)
+    assert "35.00°" in report._bonded_angle_text(poured) and "+8.4 %" in report._bonded_angle_text(poured)
+    for none in (None, {**jammed, "runs": []}):  # the stage did not run
+        assert report._bonded_angle_text(none).startswith("Not simulated with the bonds: the angle of repose")
