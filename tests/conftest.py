@@ -60,9 +60,9 @@ def write(tmp_path: Path, name: str, text: str) -> Path:
     return p
 
 
-def execute_notebook(name: str, **env: str) -> int:
-    """Run notebooks/NAME from its own folder with the given environment; returns the number of
-    figures it drew. A cell that raises fails the test."""
+def execute_notebook(name: str, cwd: Path | None = None, **env: str | None) -> int:
+    """Run notebooks/NAME from ``cwd`` (its own folder unless given) with the given environment (None
+    unsets a variable); returns the number of figures it drew. A cell that raises fails the test."""
     import os
 
     import nbformat
@@ -70,10 +70,14 @@ def execute_notebook(name: str, **env: str) -> int:
 
     nb = nbformat.read(ROOT / "notebooks" / name, as_version=4)
     old = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
+    for k, v in env.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
     try:
         NotebookClient(nb, timeout=600, kernel_name="python3",
-                       resources={"metadata": {"path": str(ROOT / "notebooks")}}).execute()
+                       resources={"metadata": {"path": str(cwd or ROOT / "notebooks")}}).execute()
     finally:
         for k, v in old.items():
             if v is None:
