@@ -466,6 +466,12 @@ def cmd_rekey(args) -> int:
     return 0
 
 
+def _shown(path) -> Path:
+    """``path`` relative to the working directory where it lies under it, else absolute."""
+    p = Path(path).resolve()
+    return p.relative_to(Path.cwd()) if p.is_relative_to(Path.cwd()) else p
+
+
 def cmd_study(args) -> int:
     from soilstudy import simulate, study
 
@@ -477,8 +483,9 @@ def cmd_study(args) -> int:
     if args.check:
         route = (f"sequential route over {', '.join(cfg.sequential['factors'])}" if cfg.method == "sequential"
                  else f"doe route, stops after the {cfg.stop_after}")
-        print(f"{args.config}: ok ({len(cfg.space.factors)} factors, fidelity {cfg.fidelity}, {route}, "
-              f"results in results/{cfg.name})")
+        out = Path(args.out) if args.out else ROOT / "results" / cfg.name
+        print(f"{_shown(args.config)}: ok ({len(cfg.space.factors)} factors, fidelity {cfg.fidelity}, {route}, "
+              f"results in {_shown(out)})")
         return 0
 
     def stop(signum, frame):  # Ctrl-C, kill PID or a closed terminal end the study alike

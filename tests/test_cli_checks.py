@@ -329,3 +329,12 @@ def test_a_misspelt_name_gets_the_nearest_one_suggested(capsys, tmp_path):
         p = tmp_path / "study.toml"
         p.write_text(text.replace(old, new, 1))
         assert hint in one_error(capsys, "study", "--config", p, "--check"), new
+
+
+def test_check_names_the_config_and_the_folder_from_the_working_directory(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    code, out, err = run(capsys, "study", "--check")
+    assert code == 0 and out.startswith("study.toml: ok (") and out.rstrip().endswith("results in results/default)")
+    monkeypatch.chdir(tmp_path)  # outside the repository: the config absolute, the folder as given
+    code, out, err = run(capsys, "study", "--check", "--out", tmp_path / "mine")
+    assert out.startswith(f"{ROOT / 'study.toml'}: ok (") and out.rstrip().endswith("results in mine)")
