@@ -15,6 +15,7 @@ import contextlib
 import dataclasses
 import json
 import os
+import re
 import signal
 import sys
 import threading
@@ -639,9 +640,23 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+_NUMBERS = re.compile(r"-[0-9.][0-9.eE+-]*(,[-+]?[0-9.][0-9.eE+-]*)*")
+
+
+def _joined_negatives(argv: list[str]) -> list[str]:
+    """``--low -1,-1`` as ``--low=-1,-1``: argparse takes a value that starts with '-' for an option."""
+    out = []
+    for a in argv:
+        if out and out[-1] in ("--low", "--high") and _NUMBERS.fullmatch(a):
+            out[-1] = f"{out[-1]}={a}"
+        else:
+            out.append(a)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_joined_negatives(list(sys.argv[1:] if argv is None else argv)))
     try:
         return args.func(args)
     except SoilstudyError as exc:

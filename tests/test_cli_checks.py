@@ -338,3 +338,14 @@ def test_check_names_the_config_and_the_folder_from_the_working_directory(capsys
     monkeypatch.chdir(tmp_path)  # outside the repository: the config absolute, the folder as given
     code, out, err = run(capsys, "study", "--check", "--out", tmp_path / "mine")
     assert out.startswith(f"{ROOT / 'study.toml'}: ok (") and out.rstrip().endswith("results in mine)")
+
+
+def test_negative_low_values_need_no_equals_sign(capsys, tmp_path):
+    a, b = np.meshgrid([-3.0, -2.0, -1.0], [-1.0, 0.0, 1.0])
+    y = 10 + 2 * a.ravel() - b.ravel() + 0.5 * a.ravel() * b.ravel() + np.tile([0.1, -0.2, 0.1], 3)
+    f = csv(tmp_path, "neg.csv", "A,B,y", zip(a.ravel(), b.ravel(), y, strict=True))
+    base = ["rsm", f, "--factors", "A,B", "--response", "y", "--order", "interaction"]
+    code, spaced, err = run(capsys, *base, "--low", "-3,-1", "--high", "-1,1")
+    assert code == 0, err  # argparse took "-3,-1" for an option: "expected one argument"
+    assert run(capsys, *base, "--low=-3,-1", "--high=-1,1")[1] == spaced
+    assert run(capsys, *base)[1] == spaced  # the data's own range: the same coding
