@@ -20,6 +20,7 @@ import importlib.util
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -473,8 +474,34 @@ def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: in
 _NOT_PROGRESS = ("Using python version",)
 
 
+# "gamma 0.100 of 0.25", "sheared 1.20 of 6 mm", "t = 0.26 of at most 5 s", "12 of 100 steps"
+_PROGRESS = re.compile(r"(?P<a>\d+(?:\.\d+)?) of (?P<most>at most )?(?P<b>\d+(?:\.\d+)?)")
+
+
+class TimeLeft:
+    """The time left in a stage of a run, from its progress lines: a stage is what a line says before its
+    "A of B" (a load, the funnel's flow), timed from its first line at the rate seen since. A stress
+    climbing to its goal is not a steady advance and gets no estimate."""
+
+    def __init__(self):
+        self.first: dict[str, tuple[float, float]] = {}
+
+    def __call__(self, line: str, now: float) -> str:
+        m = _PROGRESS.search(line)
+        if not m or "stress" in line[:m.start()]:
+            return ""
+        a, b = float(m["a"]), float(m["b"])
+        t0, a0 = self.first.setdefault(line[:m.start()].strip(), (now, a))
+        if not (a0 < a < b and now > t0):
+            return ""
+        left = (b - a) * (now - t0) / (a - a0)
+        return f" (~{left:.0f} s left{' at most' if m['most'] else ''})"
+
+
 def _relay(log: Path, echo, done: threading.Event, t0: float) -> None:
-    """Copy the lines the YADE process writes to ``log`` onto ``echo`` until ``done`` (then the rest)."""
+    """Copy the lines the YADE process writes to ``log`` onto ``echo`` until ``done`` (then the rest),
+    each with the run's wall time and, where it reports an advance, the time left in its stage."""
+    left = TimeLeft()
     with open(log, errors="replace") as fh:
         partial = ""
         while True:
@@ -483,7 +510,8 @@ def _relay(log: Path, echo, done: threading.Event, t0: float) -> None:
             *lines, partial = partial.split("\n")
             for line in lines:
                 if line.strip() and not line.startswith(_NOT_PROGRESS):
-                    print(f"[{time.time() - t0:6.0f} s] {line}", file=echo, flush=True)
+                    now = time.time() - t0
+                    print(f"[{now:6.0f} s] {line}{left(line, now)}", file=echo, flush=True)
             if finished:
                 return
             done.wait(0.5)

@@ -1,5 +1,6 @@
 """The periodic simple-shear test (yade_scripts/simple_shear.py): real YADE runs in a small cell."""
 
+import re
 import shutil
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -123,4 +124,24 @@ def test_a_run_relays_its_progress_while_it_runs(tmp_path):
     assert echo.lines[0][0] < end - 2
     # and what reached the stream is the log, line for line
     log = [line for line in Path(res.log).read_text().splitlines() if line.strip() and "Using python" not in line]
-    assert [line.split(" s] ", 1)[1] for line in text] == log
+    assert [re.sub(r" \(~\d+ s left( at most)?\)$", "", line.split(" s] ", 1)[1]) for line in text] == log
+    # and the shearing's lines after its first say how long it has left (lines read together share a time,
+    # and the first of them has no rate yet)
+    gammas = [line for line in text if "100 kPa: gamma" in line]
+    assert len(gammas) >= 3 and "s left)" not in gammas[0] and "s left)" not in gammas[-1]  # at its end: none
+    assert any(re.search(r"\(~\d+ s left\)$", g) for g in gammas[1:-1]), gammas
+
+
+def test_time_left_is_the_stage_rate_since_its_first_line():
+    left = simulate.TimeLeft()
+    assert left("200 kPa: gamma 0.025 of 0.25, tau/sigma 0.5", 10.0) == ""  # the stage's first line: no rate yet
+    # 0.025 more in 5 s: 0.2 to go at 0.005 a second
+    assert left("200 kPa: gamma 0.050 of 0.25, tau/sigma 0.6", 15.0) == " (~40 s left)"
+    assert left("300 kPa: gamma 0.025 of 0.25, tau/sigma 0.5", 60.0) == ""  # another load, another stage
+    assert left("300 kPa: gamma 0.100 of 0.25, tau/sigma 0.5", 90.0) == " (~60 s left)"
+    # the funnel's flow ends when the heap is still, before its limit: an upper bound
+    left("funnel: t = 0.26 of at most 5 s, 4977 of 6000 grains above the outlet", 100.0)
+    assert left("funnel: t = 0.52 of at most 5 s, 4016 of 6000 grains above the outlet", 200.0) == " (~1723 s left at most)"
+    for line in ("preparing 100 grains in a periodic cell 20.0 mm wide", "x: stress 10.0, 12.0 of 20 kPa, unbalanced 0.2",
+                 "x: stress 15.0, 16.0 of 20 kPa, unbalanced 0.1", "200 kPa: gamma 0.250 of 0.25, tau/sigma 0.6"):
+        assert left(line, 300.0) == ""  # no advance, a stress climbing to its goal, a stage at its end
