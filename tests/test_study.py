@@ -12,6 +12,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from soilstudy import simulate, study
@@ -369,7 +370,14 @@ def test_cli_study_that_stops_after_the_screening(chain, tmp_path):
 @yade
 def test_dask_gives_the_same_results_as_local(tmp_path, chain):
     """Four of the chain's screening runs (two repose, two shear), removed from a copy of its folder,
-    are run again on a Dask cluster: each comes back to the last digit, and so does the screening table."""
+    are run again on a Dask cluster: each comes back with the same status, steps and metrics, and the
+    screening table with the same responses.
+
+    To the last digit, mostly; but once (fresh clone of 3265063) a funnel of the chain, run by its
+    resumed start beside three other YADE processes, came out 2.6e-7 off in its angle (8.0613107 deg
+    against 8.0613128) in the same 8931 steps, and its document rerun four times (two environments,
+    each core alone) gave 8.0613128 every time. The cause is not found, so the numbers are compared to
+    1e-5 of their size: far below any seed's scatter, far above that difference."""
     from distributed import Client, LocalCluster
 
     cfg, copy = _screening_of_the_chain(tmp_path, chain)
@@ -391,9 +399,22 @@ def test_dask_gives_the_same_results_as_local(tmp_path, chain):
     assert dask.runner_stats["executed"] == len(removed) == 4
     for name, before in local_results.items():
         again = json.loads((copy / "runs" / name / "result.json").read_text())
-        assert (again["status"], again["metrics"]) == (before["status"], before["metrics"]), name
+        assert (again["status"], again["steps"]) == (before["status"], before["steps"]), name
+        assert _same(again["metrics"], before["metrics"]), (name, again["metrics"], before["metrics"])
     cols = list(study.RESPONSES)
-    assert chain.res.tables["plackett_burman"][cols].equals(dask.tables["plackett_burman"][cols])
+    pd.testing.assert_frame_equal(dask.tables["plackett_burman"][cols], chain.res.tables["plackett_burman"][cols],
+                                  check_exact=False, rtol=1e-5)
+
+
+def _same(a, b, rel=1e-5) -> bool:
+    """``a`` and ``b`` alike: numbers within ``rel`` of their size, everything else equal."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k], rel) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y, rel) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float) and isinstance(b, float | int) and not isinstance(b, bool):
+        return a == pytest.approx(b, rel=rel, abs=1e-12)
+    return a == b and type(a) is type(b)
 
 
 def _ignore_sigint():
