@@ -21,7 +21,7 @@ import sys
 import threading
 from pathlib import Path
 
-from soilstudy import __version__
+from soilstudy import __version__, paths
 from soilstudy.errors import AnalysisError, SoilstudyError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -467,12 +467,6 @@ def cmd_rekey(args) -> int:
     return 0
 
 
-def _shown(path) -> Path:
-    """``path`` relative to the working directory where it lies under it, else absolute."""
-    p = Path(path).resolve()
-    return p.relative_to(Path.cwd()) if p.is_relative_to(Path.cwd()) else p
-
-
 def cmd_study(args) -> int:
     from soilstudy import simulate, study
 
@@ -485,8 +479,8 @@ def cmd_study(args) -> int:
         route = (f"sequential route over {', '.join(cfg.sequential['factors'])}" if cfg.method == "sequential"
                  else f"doe route, stops after the {cfg.stop_after}")
         out = Path(args.out) if args.out else ROOT / "results" / cfg.name
-        print(f"{_shown(args.config)}: ok ({len(cfg.space.factors)} factors, fidelity {cfg.fidelity}, {route}, "
-              f"results in {_shown(out)})")
+        print(f"{paths.shown(args.config)}: ok ({len(cfg.space.factors)} factors, fidelity {cfg.fidelity}, {route}, "
+              f"results in {paths.shown(out)})")
         return 0
 
     def stop(signum, frame):  # Ctrl-C, kill PID or a closed terminal end the study alike

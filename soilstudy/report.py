@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from soilstudy import desirability, plots, posterior_report
+from soilstudy import desirability, paths, plots, posterior_report
 from soilstudy.desirability import GOAL_SET_D, GOAL_SET_N
 from soilstudy.extension import LACK_OF_FIT_ALPHA, REFERENCE_RIDGE, RIDGE_STAGE, interval_text
 from soilstudy.paper import RESPONSE_LABEL, RESPONSES, PaperAnalysis
@@ -97,14 +97,6 @@ def _near_words(rs: dict) -> str:
         return ""
     return (f" {n} of the reused runs were stored for settings that differ from the ones computed here in their "
             f"last digits (at most {rs['reused_near_max_rel']:.1g} relative; `soilstudy.runstore`).")
-
-
-def _shown(path: Path) -> str:
-    """A path as a reader of the report can use it: relative to the working folder when inside it."""
-    try:
-        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)
 
 
 def md_table(df: pd.DataFrame, floatfmt: str = ".4g", index: bool = False) -> str:
@@ -225,7 +217,7 @@ def study_report(res) -> Path:
         table.to_csv(out / f"{name}.csv", index=False)
     tg = {k: v.value for k, v in cfg.targets.items()}
     L = [f"# Calibration study `{cfg.name}` ({cfg.fidelity} fidelity)", "",
-         f"Config `{cfg.path.name}`, measured data `{_shown(cfg.measured_dir)}`. The answer first; then each stage's "
+         f"Config `{cfg.path.name}`, measured data `{paths.shown(cfg.measured_dir)}`. The answer first; then each stage's "
          "design, responses, ANOVA and figures (sections 1 to 7), the split ring against the periodic cell where it ran (8) and what the targets identify (9); then the warnings of every run used; the "
          "accounting of the runs and their time last.", ""]
     if cfg.at_fidelity:

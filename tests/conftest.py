@@ -2,11 +2,12 @@ from pathlib import Path
 
 import pytest
 
+from soilstudy import paths
+
 ROOT = Path(__file__).resolve().parent.parent
-# the standard study study.toml describes, and the last finished standard study: the same folder
-# once the standard study has finished, the previous one (the split ring) while it is being rerun
-STANDARD = ROOT / "results" / "default"
-RECORD = STANDARD if (STANDARD / "summary.json").exists() else ROOT / "results" / "ring-study"
+# the last finished standard study: results/default once the standard study has finished, the
+# previous one (the split ring, results/ring-study) while it is being rerun
+RECORD = paths.standard_study(ROOT)
 
 # Shared runs: the tests that use one of these fixtures run on one pytest-xdist worker, one after
 # the other, so that the fixture's simulations run once (`make test` runs `--dist loadgroup`).
