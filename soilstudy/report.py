@@ -502,6 +502,11 @@ def _ci_text(ci) -> str:
     return "-" if ci is None else interval_text(tuple(ci)).replace(" Pa", "") + " Pa"
 
 
+def _named(name: str, description: str) -> str:
+    """A factor's name, with its description where the config gives one."""
+    return f"{name} ({description})" if description else name
+
+
 def _material_lines(res, out: Path) -> list[str]:
     cfg, o = res.cfg, res.optimum
     docs = _docs(res, out)
@@ -528,7 +533,7 @@ def _material_lines(res, out: Path) -> list[str]:
         if gs is not None and len(gs) and name in gs:
             span = (f"{gs[name].min():.4g} to {gs[name].max():.4g} (where {others} are met at d ≥ {GOAL_SET_D:g}; "
                     f"region {rs[name].low:.4g} to {rs[name].high:.4g})")
-        L.append(f"| {name} ({f.description}) | {v:.4g} | {f.unit} | {how} | {span} |")
+        L.append(f"| {_named(name, f.description)} | {v:.4g} | {f.unit} | {how} | {span} |")
     for name, v in cfg.fixed.items():
         if name in o.natural:
             continue
@@ -536,7 +541,7 @@ def _material_lines(res, out: Path) -> list[str]:
         screened = name in cfg.screen_factors
         how = ("fixed: screened, not carried forward (`[screening] fixed`)" if screened else
                "fixed (`[screening] fixed`)")
-        L.append(f"| {name} ({f.description if f else name}) | {v:.4g} | {f.unit if f else '-'} | {how} | - |")
+        L.append(f"| {_named(name, f.description if f else '')} | {v:.4g} | {f.unit if f else '-'} | {how} | - |")
     factor_keys = {k for k in (docs.get(cfg.shear_test) or docs.get("repose") or {}).get("contact", {})
                    for n in list(o.natural) + list(cfg.fixed) if k == n or k.startswith(n + "_")}
     for key in (docs.get(cfg.shear_test) or docs.get("repose") or {}).get("contact", {}):
@@ -556,7 +561,7 @@ def _material_lines(res, out: Path) -> list[str]:
                   if b["line_rejected"] and b.get("bracket_Pa") else " through the bonded runs")
                + f" (section 7){rejected}")
         L.append(f"| bond strength sigma_b (bonded soil) | **{b['bond_strength_Pa']:.4g} Pa** | Pa | {how} | "
-                 f"95 % {_ci_text(b['ci95_Pa'])} |")
+                 f"{'-' if b['ci95_Pa'] is None else '95 % ' + _ci_text(b['ci95_Pa'])} |")
         L.append(f"| numerical damping (bonded soil) | {b['numerical_damping']:g} | - | fixed (`[extension]`): a linear "
                  "bond has no viscous damping | - |")
     elif ex:
@@ -592,7 +597,7 @@ def _confirmation_lines(res, out: Path, fig: Path) -> list[str]:
     cfg = res.cfg
     ctab = res.tables["confirmation"]
     L = ["### Confirmation against the lab", "",
-         f"The optimum simulated again on {len(ctab)} new seeds ({', '.join(str(s) for s in ctab['seed'])}), "
+         f"The optimum simulated again on {len(ctab)} new seed{'s' * (len(ctab) != 1)} ({', '.join(str(s) for s in ctab['seed'])}), "
          "with the Hertz-Mindlin soil: each response's mean over the seeds with its 95 % confidence interval "
          "(t on n - 1 df), against the lab's value with its 95 % CI and the model's 95 % prediction interval.", "",
          "| response | lab (95 % CI) | simulated mean ± sd (n) | its 95 % CI | error | model prediction (95 % PI) | "

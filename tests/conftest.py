@@ -11,18 +11,22 @@ RECORD = paths.standard_study(ROOT)
 
 # Shared runs: the tests that use one of these fixtures run on one pytest-xdist worker, one after
 # the other, so that the fixture's simulations run once (`make test` runs `--dist loadgroup`).
-SHARED_FIXTURES = ("chain", "shear_pair")
+SHARED_FIXTURES = ("chain", "ring")
 # The longest tests first (CPU time of their YADE runs), so that the two workers finish together;
 # the others follow in the order of the files.
 LONGEST_FIRST = (
     "test_study.py::test_whole_chain_at_smoke",
-    "test_yade.py::test_cohesionless_intercept_is_zero_and_adhesion_raises_it",
     "test_extension.py::test_bonded_shear_runs_calibrate_a_ridge_that_stands",
+    "test_yade.py::test_cohesionless_intercept_is_zero",
+    "test_study_sequential.py::test_the_sequential_route_runs_resumes_and_reports",
     "test_study.py::test_failed_point_is_retried_recorded_and_reported",
-    "test_yade.py::test_same_seed_same_result_other_seed_other_packing",
     "test_yade.py::test_repose_rises_with_sliding_and_rolling_friction",
+    "test_study_shear_test.py::test_the_ring_and_the_periodic_cell_run_on_the_same_parameters_and_seeds",
+    "test_bonds.py::test_a_bonded_charge_flows_from_the_funnel_only_when_its_bonds_are_weaker_than_its_weight",
+    "test_convergence.py::test_the_variants_run_stiffer_finer_and_slower_on_the_same_seeds",
     "test_bonds.py::test_bonds_hold_up_the_ridge_that_hertz_mindlin_lets_slump",
     "test_bonds.py::test_bonds_give_the_shear_specimen_a_cohesion",
+    "test_yade.py::test_same_seed_same_result_other_seed_other_packing",
     "test_yade.py::test_grains_hanging_under_a_jammed_funnel_are_not_heap",
 )
 

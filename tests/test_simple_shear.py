@@ -48,7 +48,7 @@ def test_bad_simple_shear_documents_fail_before_yade(tmp_path, edit, msg):
 
 @pytest.mark.yade
 @needs_yade
-def test_periodic_cell_holds_its_load_and_its_width_and_sees_the_friction(tmp_path):
+def test_periodic_cell_holds_its_load_and_its_width_and_sees_the_friction_and_the_adhesion(tmp_path):
     rough, smooth = _pair(tmp_path, {"name": "rough", "friction_soil": 0.8}, {"name": "smooth", "friction_soil": 0.1})
     assert rough.metrics["specimen_hash"] == smooth.metrics["specimen_hash"]  # the same specimen
     for res in (rough, smooth):
@@ -62,8 +62,17 @@ def test_periodic_cell_holds_its_load_and_its_width_and_sees_the_friction(tmp_pa
             assert load["critical_stress_ratio"] <= load["peak_stress_ratio"] + 1e-12
             assert 3.0 < load["coordination_critical"] < 7.0
         assert (Path(res.run_dir) / "result.load100.csv").exists()
-    other = _run(tmp_path / "seed2", seed=2, friction_soil=0.8, shear_strain=0.02)
+    # 1000 J/m2, far above Table 2's range, on the rough grains: the adhesive pull-off is a large share of the
+    # contact forces at 100-400 kPa. Seeds 1, 2, 3: intercepts 303, 280, 350 kPa (CI from 157, 107, 266)
+    # against the rough grains' 29, 30, 36 (CI from -51, -118, -291)
+    other, sticky = _pair(tmp_path, {"name": "seed2", "seed": 2, "friction_soil": 0.8, "shear_strain": 0.02},
+                          {"name": "sticky", "friction_soil": 0.8, "adhesion": True, "surface_energy_J_m2": 1000.0})
     assert other.metrics["specimen_hash"] != rough.metrics["specimen_hash"]  # and another seed, another one
+    assert sticky.metrics["specimen_hash"] == rough.metrics["specimen_hash"]  # prepared without adhesion
+    fits = {k: mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"])
+            for k, r in (("rough", rough), ("sticky", sticky))}
+    assert fits["sticky"].cohesion_ci95[0] > 0, fits["sticky"].summary()
+    assert fits["sticky"].cohesion_kPa > fits["rough"].cohesion_kPa + 150
     # the friction between grains shows in the soil's, at every load: 0.1 gives a loose sand's stress
     # ratio, 0.8 a far larger one (the envelope's intercept is left alone here: in this soft cell, at
     # the smoke level's modulus, the ratio falls with the load, a stiffness effect)

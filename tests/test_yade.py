@@ -44,7 +44,9 @@ def test_contact_law_on_every_wall_kind():
 
 
 def test_same_seed_same_result_other_seed_other_packing(tmp_path):
-    short = {"length_m": 0.15}  # half the smoke segment: about 730 aggregates instead of 1490, at under half the cost
+    # a third of the smoke segment: about 400 aggregates, 12-13 s of YADE each against 35-39 s at 0.15 m. The
+    # Hertz-Mindlin ridge slumps at either length (to 0.15 m here, 0.17 m at 0.15 m) and the scraper still cuts it
+    short = {"length_m": 0.1}
     a, b, c = _parallel([dict(test="ridge", seed=3, overrides=short, tmp=tmp_path / "a"),
                          dict(test="ridge", seed=3, overrides=short, tmp=tmp_path / "b"),
                          dict(test="ridge", seed=4, overrides=short, tmp=tmp_path / "c")])
@@ -55,21 +57,21 @@ def test_same_seed_same_result_other_seed_other_packing(tmp_path):
 
 def test_repose_rises_with_sliding_and_rolling_friction():
     # the former smoke level's 1500 grains (at 1000 the low-friction heap was 13 mm high and had no flank in 5
-    # of its 8 sectors), at the stiffness rule's modulus for them (3.99e5 Pa). Seed 1: 3.2, 22.1, 14.9 and
-    # 37.2 deg (se 0.6, 1.1, 0.8, 2.4) in 43 000 steps; at 1e6 Pa 5.9, 23.0, 17.9, 39.3 deg in 73 000 steps
+    # of its 8 sectors), at the stiffness rule's modulus for them (3.99e5 Pa). Three runs, the middle one in
+    # both comparisons. Seed 1: 3.2, 22.1 and 37.3 deg (se 0.6, 1.1, 1.9)
     soft = {"n_particles": 1500}
-    low_mu, high_mu, low_mur, high_mur = _parallel([
+    low_mu, high_mu, high_mur = _parallel([
         dict(test="repose", contact={"friction_soil": 0.1, "rolling_soil": 0.05}, overrides=soft),
         dict(test="repose", contact={"friction_soil": 0.9, "rolling_soil": 0.05}, overrides=soft),
-        dict(test="repose", contact={"friction_soil": 0.7, "rolling_soil": 0.01}, overrides=soft),
-        dict(test="repose", contact={"friction_soil": 0.7, "rolling_soil": 0.5}, overrides=soft),
+        dict(test="repose", contact={"friction_soil": 0.9, "rolling_soil": 0.5}, overrides=soft),
     ])
     a = {k: r.metrics["repose_angle_deg"] for k, r in
-         zip(("low_mu", "high_mu", "low_mur", "high_mur"), (low_mu, high_mu, low_mur, high_mur), strict=True)}
+         zip(("low_mu", "high_mu", "high_mur"), (low_mu, high_mu, high_mur), strict=True)}
     se = {k: r.metrics["repose_angle_se_deg"] for k, r in
-          zip(("low_mu", "high_mu", "low_mur", "high_mur"), (low_mu, high_mu, low_mur, high_mur), strict=True)}
+          zip(("low_mu", "high_mu", "high_mur"), (low_mu, high_mu, high_mur), strict=True)}
     assert a["high_mu"] - a["low_mu"] > 2 * np.hypot(se["high_mu"], se["low_mu"]), (a, se)
-    assert a["high_mur"] - a["low_mur"] > 2 * np.hypot(se["high_mur"], se["low_mur"]), (a, se)
+    # sliding friction 0.9 with rolling friction 0.05 (high_mu) against the same with 0.5
+    assert a["high_mur"] - a["high_mu"] > 2 * np.hypot(se["high_mur"], se["high_mu"]), (a, se)
 
 
 def test_grains_hanging_under_a_jammed_funnel_are_not_heap(tmp_path):
@@ -84,32 +86,28 @@ def test_grains_hanging_under_a_jammed_funnel_are_not_heap(tmp_path):
     assert tops == pytest.approx(m["heap_height_m"])  # the profiles are the heap's alone
 
 
-# The standard level's grains and stiffness in a 50 mm ring, without and with adhesion, side by side:
-# one pair of runs for the two tests below, at about a third of the standard cell's cost (10 of the
-# largest grains across instead of 12; about 600 grains instead of 950; sheared twice as fast).
-# At the smoke level (soft grains, 2.5 mm of shear, no peak) a cohesionless material has an
-# intercept of about 40 kPa whose confidence interval excludes 0 (make bench), and so has the small
-# study's 32 mm ring sheared past its peaks (seven loads, seed 1: 38 kPa, CI 15 to 61 kPa; six grains
-# across, the envelope bends). In this ring every load passed its peak and the cohesionless
-# intercept's interval held 0 (seeds 1, 2, 3: 13 kPa, CI -22 to 48; 20, CI -92 to 132; -16, CI -57 to 25).
-# At 0.12 m/s the inertial number is 2e-3 at 100 kPa: the cohesionless peaks of seed 1 came out within
-# 1 % of those at the standard 0.06 m/s (130, 249, 354, 482 kPa against 128, 247, 354, 485).
-# 1000 J/m2 is far above Table 2's range, so that the adhesive pull-off is a large share of the contact
-# forces at 100-400 kPa: its intercept's interval lay well above 0 (seeds 1, 2, 3: 173 kPa, CI 126 to
-# 219; 153, CI 112 to 194; 184, CI 141 to 227); with 600 J/m2 it did not always (seed 1 at 0.06 m/s:
-# CI -12 to 120 kPa).
-CELL = {"box_diameter_m": 0.05, "shear_velocity_m_s": 0.12}
-STICKY = {"adhesion": True, "surface_energy_J_m2": 1000.0}
+# The standard level's grains and stiffness in a 50 mm ring: one run for the two tests below, at about a
+# third of the standard cell's cost (10 of the largest grains across instead of 12; about 600 grains
+# instead of 950; sheared twice as fast). At the smoke level (soft grains, 2.5 mm of shear, no peak) a
+# cohesionless material has an intercept of about 40 kPa whose confidence interval excludes 0 (make
+# bench), and so has the small study's 32 mm ring sheared past its peaks (seven loads, seed 1: 38 kPa,
+# CI 15 to 61 kPa; six grains across, the envelope bends): the check below can fail. In this ring every
+# load passed its peak and the cohesionless intercept's interval held 0 (seeds 1, 2, 3: 13 kPa, CI -22
+# to 48; 20, CI -92 to 132; -16, CI -57 to 25). At 0.12 m/s the inertial number is 2e-3 at 100 kPa: the
+# cohesionless peaks of seed 1 came out within 1 % of those at the standard 0.06 m/s (130, 249, 354, 482
+# kPa against 128, 247, 354, 485); at 0.24 m/s 20 % above them (158, 293, 443, 577). That adhesion
+# raises the intercept is tested in the periodic cell, whose contact law is the same module
+# (tests/test_simple_shear.py; in this ring 1000 J/m2 gave 173, 153 and 184 kPa on seeds 1, 2, 3).
+RING = {"box_diameter_m": 0.05, "shear_velocity_m_s": 0.12}
 
 
 @pytest.fixture(scope="module")
-def shear_pair():
-    return _parallel([dict(test="shear", fidelity="standard", overrides=CELL),
-                      dict(test="shear", fidelity="standard", contact=STICKY, overrides=CELL)])
+def ring():
+    return _run("shear", fidelity="standard", overrides=RING)
 
 
-def test_shear_peak_rises_with_vertical_stress(shear_pair):
-    res = shear_pair[0]
+def test_shear_peak_rises_with_vertical_stress(ring):
+    res = ring
     loads = res.metrics["loads"]
     peaks = [ld["peak_shear_stress_kPa"] for ld in loads]
     assert [ld["normal_stress_kPa"] for ld in loads] == res.params["geometry"]["normal_stresses_kPa"]
@@ -122,13 +120,9 @@ def test_shear_peak_rises_with_vertical_stress(shear_pair):
     assert 10 < fit.friction_angle_deg < 60
 
 
-def test_cohesionless_intercept_is_zero_and_adhesion_raises_it(shear_pair):
-    plain, sticky = shear_pair
-
-    def fit(r):
-        return mohr_coulomb.fit(r.metrics["normal_stress_kPa"], r.metrics["peak_shear_stress_kPa"])
-
-    f0, f1 = fit(plain), fit(sticky)
+def test_cohesionless_intercept_is_zero(ring):
+    plain = ring
+    f0 = mohr_coulomb.fit(plain.metrics["normal_stress_kPa"], plain.metrics["peak_shear_stress_kPa"])
     assert all(ld["peak_found"] for ld in plain.metrics["loads"])
     # the loads whose peak was behind them stopped early, a millimetre or more past it
     stopped = [ld for ld in plain.metrics["loads"] if ld["stopped_after_peak"]]
@@ -139,8 +133,6 @@ def test_cohesionless_intercept_is_zero_and_adhesion_raises_it(shear_pair):
         assert ld["displacement_at_peak_m"] + g["stop_after_peak_m"] <= ld["displacement_sheared_m"] \
             < g["shear_displacement_m"]
     assert f0.cohesion_ci95[0] <= 0 <= f0.cohesion_ci95[1], f0.summary()
-    assert f1.cohesion_ci95[0] > 0, f1.summary()
-    assert f1.cohesion_kPa > f0.cohesion_kPa
 
 
 @pytest.mark.parametrize("edit,msg", [
