@@ -287,24 +287,20 @@ def test_the_parser_loads_no_statistics_library():
 @pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="OpenBLAS kernel names of x86-64")
 def test_the_paper_report_has_the_same_digits_with_another_blas_kernel(tmp_path):
     """The machines differ in their BLAS kernels, which differ in the last bits of a least-squares fit:
-    the report must not. OPENBLAS_CORETYPE=Prescott forces the oldest x86-64 kernels."""
-    texts = {}
-    # the kernel is the only difference between the two runs: the same small environment otherwise (no
-    # variable another test left behind, one BLAS thread, one hash seed, one matplotlib cache)
-    base = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": str(tmp_path), "PYTHONHASHSEED": "0",
-            "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
-    for kernel in ("", "Prescott"):
-        env = dict(base)
-        if kernel:
-            env["OPENBLAS_CORETYPE"] = kernel
-        out = tmp_path / (kernel or "default")
-        r = subprocess.run([sys.executable, "-m", "soilstudy", "paper", "--out", str(out)], capture_output=True,
-                           text=True, env=env, timeout=900)
-        assert r.returncode == 0, r.stderr
-        texts[kernel] = [(out / name).read_text() for name in ("report.md", "audit.json")]
-    for a, b, name in zip(texts[""], texts["Prescott"], ("report.md", "audit.json"), strict=True):
+    the report must not. OPENBLAS_CORETYPE=Prescott forces the oldest x86-64 kernels; the committed
+    results/paper was written by `make paper` with the machine's own."""
+    # the kernel is the only difference from `make paper`: a small environment otherwise (no variable
+    # another test left behind, one BLAS thread, one hash seed, one matplotlib cache)
+    env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": str(tmp_path), "PYTHONHASHSEED": "0",
+           "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg", "OPENBLAS_CORETYPE": "Prescott"}
+    out = tmp_path / "Prescott"
+    r = subprocess.run([sys.executable, "-m", "soilstudy", "paper", "--out", str(out)], capture_output=True,
+                       text=True, env=env, timeout=900)
+    assert r.returncode == 0, r.stderr
+    for name in ("report.md", "audit.json"):
+        a, b = (ROOT / "results" / "paper" / name).read_text(), (out / name).read_text()
         diff = [f"{x!r} | {y!r}" for x, y in zip(a.splitlines(), b.splitlines(), strict=False) if x != y]
-        assert a == b, f"{name} differs with the Prescott kernel; first lines: {diff[:3]}"
+        assert a == b, f"{name} differs from the committed one with the Prescott kernel; first lines: {diff[:3]}"
 
 
 def test_a_reader_that_goes_away_ends_the_output_without_a_traceback():
