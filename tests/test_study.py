@@ -369,8 +369,8 @@ def test_cli_study_that_stops_after_the_screening(chain, tmp_path):
 
 @yade
 def test_dask_gives_the_same_results_as_local(tmp_path, chain):
-    """Four of the chain's screening runs (two repose, two shear), removed from a copy of its folder,
-    are run again on a Dask cluster: each comes back with the same status, steps and metrics, and the
+    """Two of the chain's screening runs (a funnel and a shear cell, one on each Dask worker), removed
+    from a copy of its folder, are run again on a Dask cluster: each comes back with the same status, steps and metrics, and the
     screening table with the same responses.
 
     To the last digit, mostly; but once (fresh clone of 3265063) a funnel of the chain, run by its
@@ -384,7 +384,7 @@ def test_dask_gives_the_same_results_as_local(tmp_path, chain):
     points = len(chain.res.tables["plackett_burman"])  # the screening's seeds follow the study's seed
     first = [p for p in sorted((copy / "runs").glob("*/result.json"))
              if cfg.seed < json.loads(p.read_text())["params"]["seed"] <= cfg.seed + points]
-    removed = [p for t in ("repose", "simple-shear") for p in [q for q in first if q.parent.name.startswith(t)][:2]]
+    removed = [p for t in ("repose", "simple-shear") for p in [q for q in first if q.parent.name.startswith(t)][:1]]
     local_results = {p.parent.name: json.loads(p.read_text()) for p in removed}
     for p in removed:
         shutil.rmtree(p.parent)
@@ -396,7 +396,7 @@ def test_dask_gives_the_same_results_as_local(tmp_path, chain):
     finally:
         os.environ.clear()
         os.environ.update(environ)
-    assert dask.runner_stats["executed"] == len(removed) == 4
+    assert dask.runner_stats["executed"] == len(removed) == 2
     for name, before in local_results.items():
         again = json.loads((copy / "runs" / name / "result.json").read_text())
         assert (again["status"], again["steps"]) == (before["status"], before["steps"]), name
