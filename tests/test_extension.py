@@ -286,6 +286,9 @@ def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
     # three times the smoke cell's 100 grains: on one seed of 100 the bonds' share of the cohesion was
     # lost in the scatter (-5.3 kPa; the smoke study's five seeds: sd 14 kPa at 1 MPa)
     text = text.replace("[overrides]\n", "[overrides]\nsimple-shear = { n_particles = 300 }\n", 1)
+    # half the smoke segment, as in tests/test_bonds.py: its bonded ridge must stand and its reference slump
+    text = text.replace("ridge = { length_m = 0.1 }", "ridge = { length_m = 0.15 }")
+    assert "length_m = 0.15" in text
     (tmp_path / "cfg.toml").write_text(text)
     cfg = study.load_config(tmp_path / "cfg.toml")
     runner = study.Runner(cfg, tmp_path / "study")
