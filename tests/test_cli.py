@@ -47,18 +47,6 @@ def test_rsm_and_optimize_json(root):
     assert 0.95 < d["desirability"] < 0.97
 
 
-def test_paper_command(root, tmp_path):
-    r = run("paper", "--out", tmp_path / "paper", "--json")
-    assert r.returncode == 0, r.stderr
-    d = json.loads(r.stdout)
-    verdicts = {i["id"]: i["verdict"] for i in d["audit"]}
-    assert verdicts["regression"] == "reproduced"
-    assert verdicts["error-repose_angle_deg"] == "differs"
-    assert verdicts["pb-structure"] == "inconsistent"
-    assert (tmp_path / "paper" / "report.md").exists()
-    assert (tmp_path / "paper" / "figures" / "pareto_repose_angle_deg.png").exists()
-
-
 @pytest.mark.parametrize("args,msg", [
     (["mc-fit", "{tmp}/missing.csv"], "not found"),
     (["mc-fit", "{bad}"], "not a number"),

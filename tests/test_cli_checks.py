@@ -4,6 +4,7 @@ on stderr. Each case runs the real command line (soilstudy.cli.main)."""
 
 import importlib.metadata
 import itertools
+import json
 import os
 import platform
 import re
@@ -284,19 +285,26 @@ def test_the_parser_loads_no_statistics_library():
 
 # ------------------------------------------------------------------------------ make paper
 
-@pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="OpenBLAS kernel names of x86-64")
-def test_the_paper_report_has_the_same_digits_with_another_blas_kernel(tmp_path):
+def test_the_paper_command_audits_and_has_the_same_digits_with_another_blas_kernel(tmp_path):
     """The machines differ in their BLAS kernels, which differ in the last bits of a least-squares fit:
     the report must not. OPENBLAS_CORETYPE=Prescott forces the oldest x86-64 kernels; the committed
     results/paper was written by `make paper` with the machine's own."""
     # the kernel is the only difference from `make paper`: a small environment otherwise (no variable
     # another test left behind, one BLAS thread, one hash seed, one matplotlib cache)
     env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": str(tmp_path), "PYTHONHASHSEED": "0",
-           "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg", "OPENBLAS_CORETYPE": "Prescott"}
+           "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    if platform.machine() in ("x86_64", "AMD64"):  # OpenBLAS's kernel names of x86-64
+        env["OPENBLAS_CORETYPE"] = "Prescott"
     out = tmp_path / "Prescott"
-    r = subprocess.run([sys.executable, "-m", "soilstudy", "paper", "--out", str(out)], capture_output=True,
-                       text=True, env=env, timeout=900)
+    r = subprocess.run([sys.executable, "-m", "soilstudy", "paper", "--out", str(out), "--json"],
+                       capture_output=True, text=True, env=env, timeout=900)
     assert r.returncode == 0, r.stderr
+    # the audit's verdicts, as the command prints them (one run of the paper serves both checks)
+    verdicts = {i["id"]: i["verdict"] for i in json.loads(r.stdout)["audit"]}
+    assert verdicts["regression"] == "reproduced"
+    assert verdicts["error-repose_angle_deg"] == "differs"
+    assert verdicts["pb-structure"] == "inconsistent"
+    assert (out / "figures" / "pareto_repose_angle_deg.png").exists()
     for name in ("report.md", "audit.json"):
         a, b = (ROOT / "results" / "paper" / name).read_text(), (out / name).read_text()
         diff = [f"{x!r} | {y!r}" for x, y in zip(a.splitlines(), b.splitlines(), strict=False) if x != y]
