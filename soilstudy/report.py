@@ -499,7 +499,8 @@ def material(res, out: Path) -> dict | None:
 
 
 def _ci_text(ci) -> str:
-    return "-" if ci is None else interval_text(tuple(ci)).replace(" Pa", "") + " Pa"
+    """A bond strength's 95 % interval, or that it has none (one seed: nothing to estimate it from)."""
+    return "no 95 % interval" if ci is None else "95 % " + interval_text(tuple(ci)).replace(" Pa", "") + " Pa"
 
 
 def _named(name: str, description: str) -> str:
@@ -561,7 +562,7 @@ def _material_lines(res, out: Path) -> list[str]:
                   if b["line_rejected"] and b.get("bracket_Pa") else " through the bonded runs")
                + f" (section 7){rejected}")
         L.append(f"| bond strength sigma_b (bonded soil) | **{b['bond_strength_Pa']:.4g} Pa** | Pa | {how} | "
-                 f"{'-' if b['ci95_Pa'] is None else '95 % ' + _ci_text(b['ci95_Pa'])} |")
+                 f"{_ci_text(b['ci95_Pa'])} |")
         L.append(f"| numerical damping (bonded soil) | {b['numerical_damping']:g} | - | fixed (`[extension]`): a linear "
                  "bond has no viscous damping | - |")
     elif ex:
@@ -740,7 +741,7 @@ def _failure_and_gain_lines(res) -> list[str]:
                 + f" (means of {ex['seeds'] and len(ex['seeds'])} seeds; the lab {t.value:.2f} kPa and "
                 f"{cfg.targets['friction_angle_deg'].value:.2f} deg).")
         L += [f"Brittle bonds between the grains, of the strength calibrated on the lab's cohesion, sigma_b = "
-              f"{b['bond_strength_Pa']:.4g} Pa (95 % {_ci_text(b['ci95_Pa'])}; the {b['chosen_by']}, section 7)." + near]
+              f"{b['bond_strength_Pa']:.4g} Pa ({_ci_text(b['ci95_Pa'])}; the {b['chosen_by']}, section 7)." + near]
         rb = ex.get("ridge", {})
         ref = ex.get(REFERENCE_RIDGE, {})
         if rb.get("status") == "ok" and res.ridge.get("status") == "ok":

@@ -370,8 +370,8 @@ def test_cli_study_that_stops_after_the_screening(chain, tmp_path):
 @yade
 def test_dask_gives_the_same_results_as_local(tmp_path, chain):
     """Two of the chain's screening runs (a funnel and a shear cell, one on each Dask worker), removed
-    from a copy of its folder, are run again on a Dask cluster: each comes back with the same status, steps and metrics, and the
-    screening table with the same responses.
+    from a copy of its folder, are run again on a Dask cluster: each comes back with the same status,
+    steps and metrics, and the screening table with the same responses.
 
     To the last digit, mostly; but once (fresh clone of 3265063) a funnel of the chain, run by its
     resumed start beside three other YADE processes, came out 2.6e-7 off in its angle (8.0613107 deg

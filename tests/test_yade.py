@@ -107,21 +107,20 @@ def ring():
 
 
 def test_shear_peak_rises_with_vertical_stress(ring):
-    res = ring
-    loads = res.metrics["loads"]
+    loads = ring.metrics["loads"]
     peaks = [ld["peak_shear_stress_kPa"] for ld in loads]
-    assert [ld["normal_stress_kPa"] for ld in loads] == res.params["geometry"]["normal_stresses_kPa"]
+    assert [ld["normal_stress_kPa"] for ld in loads] == ring.params["geometry"]["normal_stresses_kPa"]
     assert len(loads) >= 3
     assert all(b > a for a, b in zip(peaks, peaks[1:], strict=False))
     for ld in loads:  # the platen held the vertical stress
         assert ld["mean_normal_stress_kPa"] == pytest.approx(ld["normal_stress_kPa"], rel=0.02)
-    assert res.metrics["bulk_density_kg_m3"] == pytest.approx(1655, rel=1e-6)
+    assert ring.metrics["bulk_density_kg_m3"] == pytest.approx(1655, rel=1e-6)
     fit = mohr_coulomb.fit([ld["normal_stress_kPa"] for ld in loads], peaks)
     assert 10 < fit.friction_angle_deg < 60
 
 
 def test_cohesionless_intercept_is_zero(ring):
-    plain = ring
+    plain = ring  # without adhesion
     f0 = mohr_coulomb.fit(plain.metrics["normal_stress_kPa"], plain.metrics["peak_shear_stress_kPa"])
     assert all(ld["peak_found"] for ld in plain.metrics["loads"])
     # the loads whose peak was behind them stopped early, a millimetre or more past it
