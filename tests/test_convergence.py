@@ -74,7 +74,7 @@ def test_bad_convergence_settings_are_refused(raw, msg):
                     reason="Debian's yade package is not installed (make test installs it)")
 def test_the_variants_run_stiffer_finer_and_slower_on_the_same_seeds(tmp_path):
     text = TINY.read_text().replace("../../data/measured", str(ROOT / "data" / "measured"))
-    # the smoke cell as the tiny study runs it: 100 grains to a shear strain of 0.1
+    # the smoke cell as the tiny study runs it: 100 grains to a shear strain of 0.05
     (tmp_path / "study.toml").write_text(text)
     cfg = study.load_config(tmp_path / "study.toml")
     runner = study.Runner(cfg, tmp_path / "s")

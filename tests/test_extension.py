@@ -285,7 +285,9 @@ def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
         'measured_dir = "../../data/measured"', f'measured_dir = "{(HERE.parent / "data" / "measured").as_posix()}"')
     # three times the smoke cell's 100 grains: on one seed of 100 the bonds' share of the cohesion was
     # lost in the scatter (-5.3 kPa; the smoke study's five seeds: sd 14 kPa at 1 MPa)
-    text = text.replace("[overrides]\n", "[overrides]\nsimple-shear = { n_particles = 300 }\n", 1)
+    # (sheared to the smoke strain, 0.1, where the tiny study's other tests stop at 0.05)
+    text = text.replace("simple-shear = { shear_strain = 0.05 }", "simple-shear = { n_particles = 300, shear_strain = 0.1 }")
+    assert "n_particles = 300" in text
     # half the smoke segment, as in tests/test_bonds.py: its bonded ridge must stand and its reference slump
     text = text.replace("ridge = { length_m = 0.1 }", "ridge = { length_m = 0.15 }")
     assert "length_m = 0.15" in text

@@ -292,11 +292,10 @@ def test_rerun_reuses_every_finished_point(chain):
 
 
 def _screening_only(text):
-    """Stop after the screening, with smaller runs (600 grains, 1 s; a shear strain of 0.05): these
-    tests are about what the pipeline does with runs, not about the runs' numbers."""
+    """Stop after the screening, with smaller funnels (600 grains, 1 s): these tests are about what the
+    pipeline does with runs, not about the runs' numbers."""
     return (text.replace("seed = 11\n", 'seed = 11\nstop_after = "screening"\n')
-            .replace("n_particles = 750, max_sim_time_s = 1.6", "n_particles = 600, max_sim_time_s = 1.0")
-            .replace("[overrides]\n", "[overrides]\nsimple-shear = { shear_strain = 0.05 }\n"))
+            .replace("n_particles = 750, max_sim_time_s = 1.6", "n_particles = 600, max_sim_time_s = 1.0"))
 
 
 def _yade_left(folder, wait_s=10.0):

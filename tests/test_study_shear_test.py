@@ -16,7 +16,9 @@ def _config(tmp_path: Path, line: str, overrides: str = "") -> Path:
     text = "\n".join(x for x in TINY.read_text().splitlines() if not x.startswith("shear_test"))  # the line's own
     text = text.replace("[study]\n", f"[study]\n{line}\n", 1)
     text = text.replace("../../data/measured", str(ROOT / "data" / "measured"))
-    if overrides:
+    if overrides:  # in place of the tiny study's line for the same test
+        key = overrides.split("=")[0].strip()
+        text = "\n".join(x for x in text.splitlines() if not x.startswith(f"{key} ="))
         text = text.replace("[overrides]\n", f"[overrides]\n{overrides}\n", 1)
     p = tmp_path / "study.toml"
     p.write_text(text)
