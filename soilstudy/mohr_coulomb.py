@@ -27,7 +27,7 @@ import statsmodels.api as sm
 from scipy import optimize
 
 from soilstudy.errors import AnalysisError
-from soilstudy.lack_of_fit import LackOfFit, lack_of_fit
+from soilstudy.lack_of_fit import ROUNDING, LackOfFit, lack_of_fit
 from soilstudy.tables import steady
 
 
@@ -194,15 +194,18 @@ def fit(normal_stress_kPa, shear_stress_kPa, alpha: float = 0.05,
                             "add a third test")
     X = sm.add_constant(sigma)
     res = sm.OLS(tau, X).fit()
+    sst = float(((tau - tau.mean()) ** 2).sum())
     c, b = res.params
     se_c, se_b = res.bse
     ci = res.conf_int(alpha)
     phi = np.degrees(np.arctan(b))
     phi_se = float(np.degrees(se_b / (1 + b * b)))
     notes = []
-    sst = float(((tau - tau.mean()) ** 2).sum())
     exact = res.ssr <= 1e-20 * max(sst, np.finfo(float).tiny)  # the tests lie on a line, to rounding
     warnings = _unit_warnings(sigma, tau)
+    if sst == 0:
+        warnings.append(f"the shear stress is {tau[0]:g} kPa in every test: R^2 is undefined and the envelope "
+                        "flat; check that the column holds each test's peak")
     lo_phi, hi_phi = PLAUSIBLE_PHI_DEG
     if phi < lo_phi:
         warnings.append(f"the friction angle is {phi:.2f} deg, below {lo_phi:g}: the shear stress falls as the "
@@ -228,22 +231,31 @@ def fit(normal_stress_kPa, shear_stress_kPa, alpha: float = 0.05,
                         f"({ci[0, 0]:.2f} to {ci[0, 1]:.2f}): a soil has none below zero; look for an outlier, "
                         "a curved envelope or a wrong reading")
     lof = lack_of_fit(sigma, tau, res, alpha)
+    if lof is not None and lof.ss_pure_error == 0:
+        notes.append("the replicates at each normal stress agree exactly: there is no pure error, so any miss "
+                     "of the line counts as lack of fit (F = inf) and the curvature cannot be tested; readings rounded to "
+                     "the same value do this")
     curv = None
     if len(levels) >= 3 and len(sigma) >= 4 and not exact:
         scale = float(sigma.max())  # the quadratic term is fitted on sigma / scale, for conditioning
         Xq = np.column_stack([X, (sigma / scale) ** 2])
         rq = sm.OLS(tau, Xq).fit()
-        F, p, _ = rq.compare_f_test(res)
-        F, p = max(float(F), 0.0), float(p)
+        if rq.ssr > ROUNDING * sst:
+            F, p, _ = rq.compare_f_test(res)
+            F, p = max(float(F), 0.0), float(p)
+        else:  # the parabola passes through every test (three levels, exact replicates): nothing to test with
+            F, p = np.nan, np.nan
         a_pw, b_pw, rss_pw = _power_law(sigma, tau)
         curv = Curvature(float(rq.params[2]) / scale ** 2, float(rq.bse[2]) / scale ** 2, F, p, bool(p < alpha),
                          alpha, a_pw, b_pw, rss_pw, float(res.ssr))
     st = steady  # ten significant digits: the rest is the machine's linear-algebra noise
+    with np.errstate(divide="ignore", invalid="ignore"):  # nan where the shear stress never varies
+        r2 = st(float(res.rsquared)) if sst > 0 else float("nan")
     return MohrCoulombFit(
         cohesion_kPa=st(float(c)), cohesion_se=st(float(se_c)), cohesion_ci95=(st(float(ci[0, 0])), st(float(ci[0, 1]))),
         friction_angle_deg=st(float(phi)), friction_angle_se=st(phi_se),
         friction_angle_ci95=(st(float(np.degrees(np.arctan(ci[1, 0])))), st(float(np.degrees(np.arctan(ci[1, 1]))))),
-        slope=st(float(b)), slope_se=st(float(se_b)), r2=st(float(res.rsquared)),
+        slope=st(float(b)), slope_se=st(float(se_b)), r2=r2,
         residual_sd_kPa=st(float(np.sqrt(res.scale))), n=len(sigma), n_levels=len(levels),
         normal_stress_kPa=tuple(sigma.tolist()), shear_stress_kPa=tuple(tau.tolist()),
         residuals_kPa=tuple(st(v) for v in res.resid.tolist()), lack_of_fit=lof, curvature=curv, notes=tuple(notes),

@@ -51,6 +51,7 @@ class PaperAnalysis:
     targets: dict
     items: list[AuditItem] = field(default_factory=list)
     extra: dict = field(default_factory=dict)
+    space: FactorSpace | None = None  # the screening's seven factors, Table 2's ranges
 
     def to_dict(self) -> dict:
         return {
@@ -119,7 +120,7 @@ def analyse(paper_dir: str | Path = PAPER_DIR, measured_dir: str | Path = MEASUR
     t8 = t["table8"].rename(columns=BBD_LETTERS)
     fits = {r: rsm.fit(t8, r, bbd_space) for r in (*RESPONSES, "evaluation_index")}
     tg = targets(measured_dir)
-    a = PaperAnalysis(scr, bbd_space, fits, pub, t, tg)
+    a = PaperAnalysis(scr, bbd_space, fits, pub, t, tg, space=space)
     for check in (_check_pb_tables, _check_pb_structure, _check_steepest, _check_replicates,
                   _check_eq8, _check_regression, _check_table9, _check_optimum, _check_errors,
                   _check_desirability_method, _check_model_choice, _check_ridge):

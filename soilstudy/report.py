@@ -14,7 +14,7 @@ import pandas as pd
 from soilstudy import desirability, paths, plots, posterior_report
 from soilstudy.desirability import GOAL_SET_D, GOAL_SET_N
 from soilstudy.extension import LACK_OF_FIT_ALPHA, REFERENCE_RIDGE, RIDGE_STAGE, interval_text
-from soilstudy.paper import RESPONSE_LABEL, RESPONSES, PaperAnalysis
+from soilstudy.paper import BBD_LETTERS, RESPONSE_LABEL, RESPONSES, PaperAnalysis
 from soilstudy.screening import format_anova
 
 VERDICT_MARK = {"reproduced": "reproduced", "differs": "**differs**", "inconsistent": "**inconsistent**",
@@ -135,11 +135,15 @@ def paper_report(a: PaperAnalysis, out: str | Path) -> Path:
     fig = out / "figures"
     out.mkdir(parents=True, exist_ok=True)
     paths = {}
+    labels = {f.symbol: f"{f.symbol} {f.name}" for f in a.space.factors} if a.space else None
     for r, s in a.screening.items():
-        paths[f"pareto_{r}"] = plots.pareto(s, fig / f"pareto_{r}.png")
+        paths[f"pareto_{r}"] = plots.pareto(s, fig / f"pareto_{r}.png", labels=labels)
     tg = {k: v.value for k, v in a.targets.items()}
+    design = a.bbd_space.coded(a.tables["table8"].rename(columns=BBD_LETTERS))  # Table 8's runs
+    optimum = a.extra.get("target_optimum", {}).get("optimum_coded")  # the target goals' optimum
     for r, f in a.bbd_fits.items():
-        paths[f"contour_{r}"] = plots.contours(f, fig / f"contour_{r}.png", target=tg.get(r))
+        paths[f"contour_{r}"] = plots.contours(f, fig / f"contour_{r}.png", target=tg.get(r), design=design,
+                                               optimum=optimum, optimum_label="target goals' optimum")
     counts = pd.Series([i.verdict for i in a.items]).value_counts()
     L = ["# The paper reproduced from its own tables, and audited", "",
          "Source: `data/paper/` (Tables 2, 3, 7, 8 as printed; Tables 4-6, 9 and the published results).",
@@ -169,11 +173,12 @@ def paper_report(a: PaperAnalysis, out: str | Path) -> Path:
               md_table(s.effects.round(4), index=True), "",
               f"Lenth over all 11 columns: PSE {s.lenth.pse:.3f}, ME {s.lenth.margin_of_error:.3f}, "
               f"SME {s.lenth.simultaneous_margin_of_error:.3f}.", "",
-              f"![Pareto chart]({paths[f'pareto_{r}'].relative_to(out)})", ""]
+              f"![Pareto chart of {r}]({paths[f'pareto_{r}'].relative_to(out)})", ""]
     L += ["## Box-Behnken response surfaces (Table 9 and the equation from Table 8)", ""]
     for r, f in a.bbd_fits.items():
         L += [f"### {RESPONSE_LABEL[r]}", "", "```", f.summary(), "```", "",
-              f"![contours]({paths[f'contour_{r}'].relative_to(out)})", ""]
+              f"![contours of {r}: Table 8's runs and the target goals' optimum (star), the factor not drawn held "
+              f"there]({paths[f'contour_{r}'].relative_to(out)})", ""]
     opt = a.extra.get("target_optimum")
     if opt:
         L += ["## Target desirability on the paper's own surfaces", "",
@@ -936,19 +941,20 @@ def bonded_repose_lines(rep: dict | None) -> list[str]:
     """The bonded soil poured through the funnel at its calibrated strength, against the lab's angle."""
     if not rep:
         return []
+    seeds = f"seed{'s' if len(rep['seeds']) > 1 else ''} {', '.join(str(s) for s in rep['seeds'])}"
     L = [f"The bonded soil in the funnel at sigma_b = {rep['bond_strength_Pa']:.4g} Pa (its charge bonded at rest "
-         f"behind the closed outlet, then released), seeds {', '.join(str(s) for s in rep['seeds'])}: "]
+         f"behind the closed outlet, then released), {seeds}: "]
     if rep["measured"]:
         sd = f" ± {rep['repose_angle_deg_sd']:.2f}" if rep["repose_angle_deg_sd"] is not None else ""
         L[0] += (f"angle of repose {rep['repose_angle_deg_mean']:.2f}{sd}° on {rep['measured']} of {len(rep['runs'])} "
                  f"runs, against the lab's {rep['target_deg']:.2f}° ({rep['error_pct']:+.1f} %).")
     else:
-        L[0] += (f"**no angle of repose** on any of its {len(rep['runs'])} runs, against the lab's "
+        where = f" on any of its {len(rep['runs'])} runs" if len(rep["runs"]) > 1 else ""
+        L[0] += (f"**no angle of repose**{where}, against the lab's "
                  f"{rep['target_deg']:.2f}°: the calibration on the cohesion gives a soil that this test cannot pour.")
-    L += ["", "| seed | angle (deg) | why none |", "|---|---|---|"]
-    L += [f"| {r['seed']} | {'' if r['repose_angle_deg'] is None else format(r['repose_angle_deg'], '.2f')} | "
-          f"{r['reason'].replace('|', '/')} |" for r in rep["runs"]]
-    return L + [""]
+    table = pd.DataFrame([{"seed": r["seed"], "angle (deg)": r["repose_angle_deg"], "why none": r["reason"] or ""}
+                          for r in rep["runs"]])
+    return L + ["", md_table(table.astype({"angle (deg)": float}), floatfmt=".2f"), ""]
 
 
 def _extension_block(res, out: Path, fig: Path) -> list[str]:

@@ -84,3 +84,20 @@ def test_the_checks_catch_what_they_are_for(tmp_path):
     page.write_text("[a](page.md) [b](gone.md#part) ![c](img/none.png) [d](https://x.org/y)\n"
                     "[e](#anchor) `[f](inline.md)`\n```\n[g](in-code.md)\n```\n")
     assert missing_targets(page) == ["gone.md", "img/none.png"]
+
+
+HELP_BLOCK = re.compile(r"```console\n\$ soilstudy (?:([a-z-]+) )?--help\n(.*?)\n```", re.S)
+
+
+def test_the_command_lines_help_in_the_docs_is_the_installed_ones(monkeypatch):
+    # docs/cli.md shows `soilstudy [COMMAND] --help` verbatim: a new option or command must reach it
+    from soilstudy import cli
+
+    monkeypatch.setenv("COLUMNS", "80")  # argparse wraps to the terminal's width
+    parser = cli.build_parser()
+    (commands,) = [a.choices for a in parser._actions if isinstance(a.choices, dict)]
+    blocks = HELP_BLOCK.findall((ROOT / "docs" / "cli.md").read_text(encoding="utf-8"))
+    assert {name for name, _ in blocks} == {""} | set(commands)  # every command has its block
+    for name, shown in blocks:
+        now = (commands[name] if name else parser).format_help().rstrip()
+        assert shown == now, f"docs/cli.md: the help of `soilstudy {name} --help` is not the current one"

@@ -174,3 +174,22 @@ def test_stresses_beyond_any_soil_are_refused(sigma, tau, msg):
 def test_alpha_must_be_a_significance_level(alpha):
     with pytest.raises(AnalysisError, match="between 0 and 1"):
         mohr_coulomb.fit([100, 200, 300], [80, 130, 185], alpha=alpha)
+
+
+def test_a_flat_envelope_says_its_r2_is_undefined(recwarn):
+    fit = mohr_coulomb.fit([100, 200, 300, 400], [86, 86, 86, 86])
+    assert fit.friction_angle_deg == 0 and fit.cohesion_kPa == pytest.approx(86)
+    assert np.isnan(fit.r2) and any("86 kPa in every test" in w for w in fit.warnings)
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]  # no 0/0 from statsmodels
+
+
+def test_exact_replicates_leave_the_curvature_untested_and_say_why():
+    # two readings to the kPa at each load that agree: no pure error. The means 86, 140, 193 miss the
+    # line by 0.33 kPa^2 in all: lack of fit F = inf, and the parabola through them leaves nothing to test
+    sigma, tau = [100, 100, 200, 200, 300, 300], [86, 86, 140, 140, 193, 193]
+    fit = mohr_coulomb.fit(sigma, tau)
+    assert fit.lack_of_fit.ss_pure_error == 0 and fit.lack_of_fit.F == np.inf
+    assert np.isnan(fit.curvature.F) and not fit.curvature.significant
+    assert any("agree exactly" in n for n in fit.notes) and "agree exactly" in fit.summary()
+    scattered = mohr_coulomb.fit(sigma, [85, 87, 139, 141, 192, 194])  # the same means, with scatter
+    assert np.isfinite(scattered.curvature.F) and not scattered.notes

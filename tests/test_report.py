@@ -291,3 +291,17 @@ def test_the_lead_says_what_the_bonded_funnel_gave():
     assert "35.00°" in report._bonded_angle_text(poured) and "+8.4 %" in report._bonded_angle_text(poured)
     for none in (None, {**jammed, "runs": []}):  # the stage did not run
         assert report._bonded_angle_text(none).startswith("Not simulated with the bonds: the angle of repose")
+
+
+def test_the_bonded_funnel_says_what_each_run_gave_without_an_empty_column():
+    failed = {"seed": 38, "repose_angle_deg": None, "reason": "RuntimeError: the heap has no measurable flank"}
+    one = {"bond_strength_Pa": 5.7e5, "seeds": [38], "runs": [failed], "measured": 0, "target_deg": 32.28,
+           "repose_angle_deg_mean": None, "repose_angle_deg_sd": None, "error_pct": None}
+    text = "\n".join(report.bonded_repose_lines(one))
+    assert "seed 38: **no angle of repose**, against the lab's 32.28°" in text
+    assert "| seed | why none |" in text and "angle (deg)" not in text  # no column of empty cells
+    two = {**one, "seeds": [38, 39], "measured": 1, "repose_angle_deg_mean": 30.5, "error_pct": -5.5,
+           "runs": [failed, {"seed": 39, "repose_angle_deg": 30.5, "reason": None}]}
+    text = "\n".join(report.bonded_repose_lines(two))
+    assert "seeds 38, 39: angle of repose 30.50° on 1 of 2 runs" in text
+    assert "| 39 | 30.50 |  |" in text and "None" not in text

@@ -182,3 +182,29 @@ def test_a_model_that_predicts_worse_than_the_mean_comes_with_a_warning():
         assert f"predicted R² is {f.stats['pred_r2']:.2f}" in f.warnings[0]
         assert f.warnings[0] in f.summary() and f.warnings[0] not in f.summary(show_warnings=False)
     assert rsm.fit(_ccd(), "y", space).warnings == ()
+
+
+def test_an_outlier_is_named_and_clean_runs_rarely_are():
+    # a Box-Behnken in 3 factors, noise sd 1, the full quadratic (7 residual df): one run 15 sd high is named
+    # in most replicates (8, 10, 12 sd: 39, 64, 82 of 100, tried); without it a run is named in about 5 %
+    # of them or fewer (a Bonferroni p over the 17 runs below 0.05)
+    space = rsm.space_from_ranges(["a", "b", "c"], [0, 0, 0], [1, 1, 1])
+    design = doe.box_behnken(space, center=5, seed=1)
+    named, clean = [], []
+    for s in range(100):
+        y = 10 + 2 * design["a"] + np.random.default_rng(s).normal(0, 1, len(design))
+        clean.append(any("studentised" in w for w in rsm.fit(design.assign(y=y), "y", space).warnings))
+        y[6] += 15.0
+        w = [w for w in rsm.fit(design.assign(y=y), "y", space).warnings if "studentised" in w]
+        # (with 7 residual df a run can mirror the planted one, at the same |t|: both are named then)
+        named.append(any("row 7 of the data" in x for x in w) and len(w) <= 2)
+    assert np.mean(named) > 0.85 and np.mean(clean) < 0.12, (np.mean(named), np.mean(clean))
+
+
+def test_runs_far_from_the_stated_range_are_warned_of():
+    right = rsm.space_from_ranges(["time", "temp"], [80, 170], [90, 180])
+    assert not [w for w in rsm.fit(_ccd(), "y", right).warnings if "coded units" in w]
+    wrong = rsm.space_from_ranges(["time", "temp"], [10, 170], [20, 180])  # time's range typed wrong
+    (w,) = [w for w in rsm.fit(_ccd(), "y", wrong).warnings if "coded units" in w]
+    # (85 -/+ 5 sqrt 2 - 15) / 5
+    assert w.startswith("the runs' time spans 12.6 to 15.4 coded units of the range 10 to 20")
