@@ -24,11 +24,13 @@ yade:
 lint: $(STAMP)
 	$(BIN)/ruff check soilstudy tests yade_scripts bench
 
-# two pytest-xdist workers (the machine's two cores); the tests that share a fixture's runs stay on one.
-# One BLAS thread per worker: the fits are small, and two workers' threads beside YADE's runs on two
-# cores made the statistics 3.6 times slower (tests/test_sequential.py, three planted calibrations).
+# three pytest-xdist workers on the machine's two cores: a third keeps both busy while a worker waits on
+# a subprocess or its analysis (on fresh clones: 17.7 min of pytest against 19.2 with two, the same CPU
+# time); the tests that share a fixture's runs stay on one. One BLAS thread per worker: the fits are
+# small, and two workers' threads beside YADE's runs on two cores made the statistics 3.6 times slower
+# (tests/test_sequential.py, three planted calibrations).
 test: $(STAMP) yade lint
-	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -q -n 2 --dist loadgroup --durations=15
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -q -n 3 --dist loadgroup --durations=15
 
 paper: $(STAMP)
 	$(BIN)/soilstudy paper --out results/paper

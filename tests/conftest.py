@@ -12,7 +12,7 @@ RECORD = paths.standard_study(ROOT)
 # Shared runs: the tests that use one of these fixtures run on one pytest-xdist worker, one after
 # the other, so that the fixture's simulations run once (`make test` runs `--dist loadgroup`).
 SHARED_FIXTURES = ("chain", "ring")
-# The longest tests first (CPU time of their YADE runs), so that the two workers finish together;
+# The longest tests first (CPU time of their YADE runs), so that the workers finish together;
 # the others follow in the order of the files.
 LONGEST_FIRST = (
     "test_study.py::test_whole_chain_at_smoke",
