@@ -201,7 +201,8 @@ def fit(normal_stress_kPa, shear_stress_kPa, alpha: float = 0.05,
     phi = np.degrees(np.arctan(b))
     phi_se = float(np.degrees(se_b / (1 + b * b)))
     notes = []
-    exact = res.ssr <= 1e-20 * max(sst, np.finfo(float).tiny)  # the tests lie on a line, to rounding
+    # the tests lie on a line, to rounding (a flat one too: no curvature to test, no power law to fit)
+    exact = sst == 0 or res.ssr <= 1e-20 * sst
     warnings = _unit_warnings(sigma, tau)
     if sst == 0:
         warnings.append(f"the shear stress is {tau[0]:g} kPa in every test: R^2 is undefined and the envelope "
@@ -232,9 +233,9 @@ def fit(normal_stress_kPa, shear_stress_kPa, alpha: float = 0.05,
                         "a curved envelope or a wrong reading")
     lof = lack_of_fit(sigma, tau, res, alpha)
     if lof is not None and lof.ss_pure_error == 0:
-        notes.append("the replicates at each normal stress agree exactly: there is no pure error, so any miss "
-                     "of the line counts as lack of fit (F = inf) and the curvature cannot be tested; readings rounded to "
-                     "the same value do this")
+        notes.append("the replicates at each normal stress agree exactly: there is no pure error, so any miss of "
+                     "the line counts as lack of fit and the curvature cannot be tested (F = nan); readings rounded "
+                     "to the same value do this")
     curv = None
     if len(levels) >= 3 and len(sigma) >= 4 and not exact:
         scale = float(sigma.max())  # the quadratic term is fitted on sigma / scale, for conditioning

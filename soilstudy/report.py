@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from soilstudy import desirability, paths, plots, posterior_report
+from soilstudy import desirability, paths, plots, posterior_report, rsm
 from soilstudy.desirability import GOAL_SET_D, GOAL_SET_N
 from soilstudy.extension import LACK_OF_FIT_ALPHA, REFERENCE_RIDGE, RIDGE_STAGE, interval_text
 from soilstudy.paper import BBD_LETTERS, RESPONSE_LABEL, RESPONSES, PaperAnalysis
@@ -190,6 +190,12 @@ def paper_report(a: PaperAnalysis, out: str | Path) -> Path:
             # two decimals, as the targets: the repose angle's prediction is 32.1735 to ten digits, and
             # its third decimal flipped between BLAS kernels (one thread, Prescott against the default)
             L.append(f"| {RESPONSE_LABEL[r]} | {opt['predictions'][r]:.2f} | {tg[r]:.2f} | {opt['d'][r]:.4f} |")
+        weak = rsm.weak_models(a.bbd_fits, RESPONSES)
+        L += [""] + [f"Warning: {w}" for w in opt.get("warnings", [])]
+        if weak:
+            L.append(f"Warning: D = {opt['desirability']:.3f} rests on {len(weak)} of {len(RESPONSES)} models that "
+                     f"predict no better than the mean of their runs ({', '.join(weak)}): the optimum is the "
+                     "surfaces', not the soil's, until new runs confirm it.")
     text = "\n".join(L) + "\n"
     (out / "report.md").write_text(text, encoding="utf-8")
     (out / "audit.json").write_text(json.dumps([asdict(i) for i in a.items], indent=2, default=str),

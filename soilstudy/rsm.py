@@ -40,9 +40,10 @@ from soilstudy.screening import anova_rows, format_anova
 from soilstudy.tables import steady
 
 ORDERS = ("linear", "interaction", "quadratic")
-# the axial runs of a rotatable central composite design lie at (2^k)^(1/4) coded units: 4 for 8 factors. A
-# run beyond that is not a design point; its factor's low and high are not the design's
-MAX_CODED = 4.0
+# the axial runs of a rotatable central composite design in k factors lie at (2^k)^(1/4) coded units (1.68
+# for 3); a run a quarter beyond that is not a design point: its factor's low and high are not the design's
+def max_coded(k: int) -> float:
+    return 1.25 * (2.0 ** k) ** 0.25
 
 
 def term_labels(k: int, order: str = "quadratic", letters: Sequence[str] | None = None) -> list[tuple]:
@@ -402,12 +403,12 @@ def fit(df: pd.DataFrame, response: str, space: FactorSpace, order: str = "quadr
                         "new run worse than the mean of the runs does, so its optimum and contours are not to "
                         "be trusted (a model of another order, or more runs, may predict better)")
     for f, lo, hi in zip(space.factors, x.min(axis=0), x.max(axis=0), strict=True):
-        # a design's runs straddle the centre of its range and lie within MAX_CODED of it
-        if max(-lo, hi) > MAX_CODED or abs(lo + hi) / 2 > 1:
+        # a design's runs straddle the centre of its range and lie within max_coded(k) of it
+        if max(-lo, hi) > max_coded(k) or abs(lo + hi) / 2 > 1:
             warnings.append(f"the runs' {f.name} spans {steady(lo):.3g} to {steady(hi):.3g} coded units of the "
                             f"range {f.low:g} to {f.high:g}, not the range of a design around its centre: "
                             "check the factor's low and high, or whether the data are already coded")
-    warnings += _outliers(res, sst)
+    warnings += _outliers(res, sst, response)
     # The coefficients and fit statistics to ten significant digits: beyond that they are the noise of the
     # linear algebra, which differs between machines and would flip a printed digit that sits on a rounding
     # edge (the ANOVA table keeps every digit; format_anova rounds it the same way before printing).
@@ -417,7 +418,7 @@ def fit(df: pd.DataFrame, response: str, space: FactorSpace, order: str = "quadr
                   res, res_n, n_bp, y, x, tuple(warnings))
 
 
-def _outliers(res, sst: float) -> list[str]:
+def _outliers(res, sst: float, response: str) -> list[str]:
     """The runs whose externally studentised residual is above OUTLIER_T with a Bonferroni p over the runs
     below OUTLIER_P (the rule of ``mohr_coulomb.fit``); runs of leverage 1, and runs whose removal leaves
     the rest without scatter, cannot be judged."""
@@ -428,7 +429,7 @@ def _outliers(res, sst: float) -> list[str]:
         t_ext, s2_without = infl.resid_studentized_external, infl.sigma2_not_obsi
         p_bonf = np.asarray(res.outlier_test(method="bonf"))[:, 2]  # t on n - p - 1 df, times n
     judged = np.isfinite(t_ext) & (s2_without > 1e-12 * sst / max(len(t_ext) - 1, 1))
-    return [f"the run in row {i + 1} of the data has an externally studentised residual of {t_ext[i]:+.1f} (beyond +/-{OUTLIER_T:g}; "
+    return [f"{response}: the run in row {i + 1} of the data has an externally studentised residual of {t_ext[i]:+.1f} (beyond +/-{OUTLIER_T:g}; "
             f"Bonferroni p {p_bonf[i]:.2g} over the {len(t_ext)} runs): an outlier that pulls the surface; check "
             "it, and fit without it to compare"
             for i in np.flatnonzero(judged & (np.abs(t_ext) > OUTLIER_T) & (p_bonf < OUTLIER_P))]

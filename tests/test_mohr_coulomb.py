@@ -180,7 +180,8 @@ def test_a_flat_envelope_says_its_r2_is_undefined(recwarn):
     fit = mohr_coulomb.fit([100, 200, 300, 400], [86, 86, 86, 86])
     assert fit.friction_angle_deg == 0 and fit.cohesion_kPa == pytest.approx(86)
     assert np.isnan(fit.r2) and any("86 kPa in every test" in w for w in fit.warnings)
-    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]  # no 0/0 from statsmodels
+    assert fit.curvature is None  # nothing to test on a flat line, and no power law to fit
+    assert not [str(w.message) for w in recwarn]  # neither statsmodels' 0/0 nor curve_fit's covariance
 
 
 def test_exact_replicates_leave_the_curvature_untested_and_say_why():

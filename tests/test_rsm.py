@@ -197,7 +197,7 @@ def test_an_outlier_is_named_and_clean_runs_rarely_are():
         y[6] += 15.0
         w = [w for w in rsm.fit(design.assign(y=y), "y", space).warnings if "studentised" in w]
         # (with 7 residual df a run can mirror the planted one, at the same |t|: both are named then)
-        named.append(any("row 7 of the data" in x for x in w) and len(w) <= 2)
+        named.append(any(x.startswith("y: the run in row 7 of the data") for x in w) and len(w) <= 2)
     assert np.mean(named) > 0.85 and np.mean(clean) < 0.12, (np.mean(named), np.mean(clean))
 
 
@@ -208,3 +208,9 @@ def test_runs_far_from_the_stated_range_are_warned_of():
     (w,) = [w for w in rsm.fit(_ccd(), "y", wrong).warnings if "coded units" in w]
     # (85 -/+ 5 sqrt 2 - 15) / 5
     assert w.startswith("the runs' time spans 12.6 to 15.4 coded units of the range 10 to 20")
+    # a range three times too wide puts the axial runs at +/-0.47: centred, inside; three times too narrow
+    # puts them at +/-4.2, beyond 1.25 times a rotatable design's 1.41 (two factors)
+    wide = rsm.space_from_ranges(["time", "temp"], [70, 170], [100, 180])
+    assert not [w for w in rsm.fit(_ccd(), "y", wide).warnings if "coded units" in w]
+    narrow = rsm.space_from_ranges(["time", "temp"], [83.33, 170], [86.67, 180])
+    assert [w for w in rsm.fit(_ccd(), "y", narrow).warnings if "coded units" in w]
