@@ -28,6 +28,7 @@ from scipy import optimize
 
 from soilstudy.errors import AnalysisError
 from soilstudy.lack_of_fit import ROUNDING, LackOfFit, lack_of_fit
+from soilstudy.outliers import OUTLIER_T, outliers
 from soilstudy.tables import steady
 
 
@@ -118,9 +119,6 @@ def _power_law(sigma: np.ndarray, tau: np.ndarray) -> tuple[float, float, float]
 MAX_STRESS_KPA = 1e6  # 1 GPa: above the strength of any soil and of most rock; a larger value is a typo or a unit
 PLAUSIBLE_PHI_DEG = (0.0, 60.0)  # friction angles of soils; outside, the fit is reported with a warning
 DIRECT_SHEAR_KPA = (1.0, 5000.0)  # normal stresses of direct-shear tests (usually 10-1000 kPa)
-OUTLIER_T = 3.0  # externally studentised residual above which a test is named as an outlier ...
-OUTLIER_P = 0.05  # ... if its Bonferroni p-value over the tests is also below this: with 4 tests the fit without
-# one has a single degree of freedom, and |t| > 3 happens on one clean envelope in five
 
 
 def check_alpha(alpha: float) -> float:
@@ -215,16 +213,9 @@ def fit(normal_stress_kPa, shear_stress_kPa, alpha: float = 0.05,
         warnings.append(f"the friction angle is {phi:.2f} deg, above the {hi_phi:g} deg of any soil; check the "
                         "readings and the units of both columns")
     if len(sigma) >= 4 and not exact:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            infl = res.get_influence()
-            t_ext, s2_without = infl.resid_studentized_external, infl.sigma2_not_obsi
-            p_bonf = np.asarray(res.outlier_test(method="bonf"))[:, 2]  # t on n - 3 df, times n
-        # a test whose removal leaves the others on a line to rounding (readings to the kPa) has no scatter
-        # to be judged against: its residual is +/-inf, or a rounding error over another
-        judged = s2_without > 1e-12 * sst / (len(sigma) - 1)
-        for i in np.flatnonzero(judged & (np.abs(t_ext) > OUTLIER_T) & (p_bonf < OUTLIER_P)):
+        for i, t_ext, p_bonf in outliers(res, sst):
             warnings.append(f"the test at {_name(point_names, i, sigma, tau)} has an externally studentised "
-                            f"residual of {t_ext[i]:+.1f} (beyond +/-{OUTLIER_T:g}; Bonferroni p {p_bonf[i]:.2g} "
+                            f"residual of {t_ext:+.1f} (beyond +/-{OUTLIER_T:g}; Bonferroni p {p_bonf:.2g} "
                             f"over the {len(sigma)} tests): an outlier that pulls the envelope; check it, and fit "
                             "without it to compare")
     if ci[0, 1] < 0 and c < -1e-9 * float(np.abs(tau).max()):

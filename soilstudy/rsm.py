@@ -35,14 +35,17 @@ from scipy import optimize, stats
 from soilstudy.doe import Factor, FactorSpace
 from soilstudy.errors import AnalysisError
 from soilstudy.lack_of_fit import lack_of_fit
-from soilstudy.mohr_coulomb import OUTLIER_P, OUTLIER_T
+from soilstudy.outliers import OUTLIER_T, outliers
 from soilstudy.screening import anova_rows, format_anova
 from soilstudy.tables import steady
 
 ORDERS = ("linear", "interaction", "quadratic")
-# the axial runs of a rotatable central composite design in k factors lie at (2^k)^(1/4) coded units (1.68
-# for 3); a run a quarter beyond that is not a design point: its factor's low and high are not the design's
+
+
 def max_coded(k: int) -> float:
+    """The farthest a design's run lies from the centre, in coded units: the axial runs of a rotatable
+    central composite design in k factors lie at (2^k)^(1/4) (1.68 for 3), and a run a quarter beyond
+    that is not a design point (its factor's low and high are not the design's)."""
     return 1.25 * (2.0 ** k) ** 0.25
 
 
@@ -419,20 +422,12 @@ def fit(df: pd.DataFrame, response: str, space: FactorSpace, order: str = "quadr
 
 
 def _outliers(res, sst: float, response: str) -> list[str]:
-    """The runs whose externally studentised residual is above OUTLIER_T with a Bonferroni p over the runs
-    below OUTLIER_P (the rule of ``mohr_coulomb.fit``); runs of leverage 1, and runs whose removal leaves
-    the rest without scatter, cannot be judged."""
+    """The warnings of the runs ``outliers.outliers`` names (the rule of ``mohr_coulomb.fit``)."""
     if res.df_resid < 2:
         return []
-    with np.errstate(divide="ignore", invalid="ignore"):
-        infl = res.get_influence()
-        t_ext, s2_without = infl.resid_studentized_external, infl.sigma2_not_obsi
-        p_bonf = np.asarray(res.outlier_test(method="bonf"))[:, 2]  # t on n - p - 1 df, times n
-    judged = np.isfinite(t_ext) & (s2_without > 1e-12 * sst / max(len(t_ext) - 1, 1))
-    return [f"{response}: the run in row {i + 1} of the data has an externally studentised residual of {t_ext[i]:+.1f} (beyond +/-{OUTLIER_T:g}; "
-            f"Bonferroni p {p_bonf[i]:.2g} over the {len(t_ext)} runs): an outlier that pulls the surface; check "
-            "it, and fit without it to compare"
-            for i in np.flatnonzero(judged & (np.abs(t_ext) > OUTLIER_T) & (p_bonf < OUTLIER_P))]
+    return [f"{response}: the run in row {i + 1} of the data has an externally studentised residual of "
+            f"{t:+.1f} (beyond +/-{OUTLIER_T:g}; Bonferroni p {p:.2g} over the {res.nobs:.0f} runs): an outlier "
+            "that pulls the surface; check it, and fit without it to compare" for i, t, p in outliers(res, sst)]
 
 
 def _row(ss, df, mse, df_e) -> dict:
