@@ -139,7 +139,7 @@ FIDELITY = {
                                "scraper_length_m": 1.4, "scraper_height_m": 0.6, "scraper_radius_m": 0.4,
                                "scraper_depth_m": 0.3, "scraper_inclination_deg": 45.0,
                                "speed_m_s": 5 / 3.6, "stations": 5, "anchored_base": False,
-                               "anchored_ends": False}},
+                               "anchored_ends": False, "periodic": False}},
         # standard: aggregates 3-4.5 cm (16 across the ridge's height, 21 across its top) over
         # 0.6 m of ridge, about 12 000 clumps; 2-3 cm over 1.2 m would be 80 000 clumps and,
         # by the smoke run's cost per clump-step, close to an hour of one core
@@ -148,7 +148,7 @@ FIDELITY = {
                                   "scraper_length_m": 1.4, "scraper_height_m": 0.6, "scraper_radius_m": 0.4,
                                   "scraper_depth_m": 0.3, "scraper_inclination_deg": 45.0,
                                   "speed_m_s": 5 / 3.6, "stations": 5, "anchored_base": False,
-                                  "anchored_ends": False}},
+                                  "anchored_ends": False, "periodic": False}},
     },
 }
 # One stiffness rule (soilstudy.stiffness): every test's G gives the same dimensionless stiffness
@@ -290,7 +290,7 @@ def script_files(test: str, scripts: Path = SCRIPTS) -> list[str]:
             visit(f"{module}.py")
     visit(f"{_script_name(test)}.py")
     schema = f"schema_{_script_stem(test)}.py"  # older scripts kept every schema in params.py
-    return order + [schema] if (scripts / schema).exists() else order
+    return order + [schema] if (scripts / schema).exists() and schema not in order else order
 
 
 @functools.lru_cache(maxsize=256)

@@ -5,7 +5,10 @@
    widths, height, ``length_m`` along x) is carved out of the fill (the aggregates outside
    it are removed) and the mould taken away. The ridge then settles on its own: its height before the
    scraper arrives is measured and reported (a cohesionless ridge slumps; that is a
-   result, not a failure).
+   result, not a failure). The fill is the same for every model of a seed (``fill``: the
+   linear law without bonds, Cundall's damping 0.2, its ``specimen_hash`` recorded); each model
+   then starts from those aggregates at those places under its own law, so that the models of a
+   seed are moulded alike, to one height.
 2. Scrapers: one curved blade on each side of the ridge, each a cylindrical sheet of
    facets (``scraper_radius_m``, ``scraper_height_m`` high, ``scraper_length_m`` long) whose
    long axis lies at ``scraper_inclination_deg`` to the travel direction, concave side
@@ -17,10 +20,16 @@
    stands on (the model's ground is steel, on which a bonded ridge slides off whole); with
    ``geometry.anchored_ends`` so are those at the segment's two ends between the blades' paths,
    as the ridge that runs on along the row (a free bonded segment is pushed off its base whole).
+   With ``geometry.periodic`` the segment is one period of an endless ridge (YADE's periodic
+   cell along x; across and up the cell is wide enough that nothing meets its own image): no
+   ends, so none to hold. The blades start inside it, in a slot cut to their shape, and travel
+   one period, so that every point of the ridge is cut once; the period must exceed the blades'
+   reach along the row (``schema_ridge.check`` says by how much).
 3. Measurement: the ridge height (highest grain top within one grain of the ridge
-   axis) at ``stations`` positions spread over the middle half of the ridge, before the
-   blades arrive and after they have passed, and the cross-section (highest grain top in
-   bins across the ridge) at the middle station before and after.
+   axis) at ``stations`` positions spread over the middle half of the segment (periodic: over the
+   part where the blades cut the whole flank during the run, away from where they started),
+   before the blades arrive and after they have passed, and the cross-section (highest grain
+   top in bins across the ridge) at the middle station before and after.
 
 Usage: /usr/bin/python3 ridge.py PARAMS.json RESULT.json
 """
@@ -33,6 +42,7 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import bonds  # noqa: E402
 import contact  # noqa: E402
+from schema_ridge import blade_geometry, periodic_margin  # noqa: E402
 
 
 def _inside_trapezoid(y, z, top, bottom, height, margin):
@@ -77,7 +87,7 @@ def _blade_facets(utils, side, g, material, x0, n_len=14, n_arc=8):
     return facets
 
 
-def _heights(O, ns, stations, band):
+def _heights(O, ns, stations, band, g):
     out = []
     for xs in stations:
         zmax = 0.0
@@ -85,20 +95,20 @@ def _heights(O, ns, stations, band):
             if b is None or not isinstance(b.shape, ns["Sphere"]):
                 continue
             p = b.state.pos
-            if abs(p[0] - xs) < band and abs(p[1]) < band:
+            if abs(wrap_x(p[0] - xs, g)) < band and abs(p[1]) < band:
                 zmax = max(zmax, p[2] + b.shape.radius)
         out.append(zmax)
     return out
 
 
-def _section(O, ns, xs, band, width, bins=40):
+def _section(O, ns, xs, band, width, g, bins=40):
     edges = [-width + 2 * width * k / bins for k in range(bins + 1)]
     tops = [0.0] * bins
     for b in O.bodies:
         if b is None or not isinstance(b.shape, ns["Sphere"]):
             continue
         p = b.state.pos
-        if abs(p[0] - xs) < band and -width <= p[1] < width:
+        if abs(wrap_x(p[0] - xs, g)) < band and -width <= p[1] < width:
             k = min(bins - 1, int((p[1] + width) / (2 * width) * bins))
             tops[k] = max(tops[k], p[2] + b.shape.radius)
     return [0.5 * (edges[k] + edges[k + 1]) for k in range(bins)], tops
@@ -108,38 +118,114 @@ UNSTABLE_SPEED = 30.0  # m/s: the blades move at 1.4 m/s, a fall from the ridge 
 
 
 def _fastest(O, stage: str) -> float:
-    vmax = max((b.state.vel.norm() for b in O.bodies if b is not None and b.isClump), default=0.0)
+    vmax, fast = max(((b.state.vel.norm(), b) for b in O.bodies if b is not None and b.isClump),
+                     default=(0.0, None), key=lambda t: t[0])
     if vmax > UNSTABLE_SPEED:
-        raise RuntimeError(f"{stage}: the simulation is unstable, an aggregate moved at {vmax:.3g} m/s")
+        p = fast.state.pos
+        raise RuntimeError(f"{stage}: the simulation is unstable, an aggregate moved at {vmax:.3g} m/s "
+                           f"(at x {p[0]:.3f}, y {p[1]:.3f}, z {p[2]:.3f} m)")
     return vmax
 
 
-def run(ns, doc):
+FILL_DAMPING = 0.2  # Cundall's damping of every model's fill: each model is moulded alike, to one height
+# Every model's fill runs under the linear law of the bonded contacts, without bonds (a strength of
+# 1e-6 Pa, which no bond is ever given here). Rebuilt from a Hertz-Mindlin fill, whose overlaps reach
+# 13 % of a radius at the rule's modulus, the linear law (three times Hertz's force there) threw the
+# grains out at the bonded model's own step; a Hertz-Mindlin model rebuilt from the linear fill meets
+# softer contacts and settles
+FILL_BOND_Pa = 1e-6
+
+
+def _world(sc, doc, d_max):
+    """The ground (and, periodic, the cell) and the mould of a scene; returns the mould's ids."""
+    from yade import utils
+    from yade.minieigenHP import Matrix3
+
+    O, g = sc.O, doc["geometry"]
+    bottom, height, length = g["bottom_width_m"], g["height_m"], g["length_m"]
+    t_w = 0.02
+    if g["periodic"]:
+        # one period of an endless ridge along x; across (y) and up (z) the cell is wide enough that
+        # nothing meets its own image: the blades' reach and the spoil beside them, the fill's height
+        O.bodies.enableRedirection = False  # erasing bodies in a periodic scene stalls this build otherwise
+        O.periodic = True
+        reach_y = bottom / 2 + g["scraper_length_m"] + g["scraper_radius_m"]
+        t_g = max(0.25, 4 * d_max)  # half the ground's thickness: no grain goes through it
+        width, tall = 2 * (reach_y + 1.0), 3.5 * height + 2 * t_g + 0.5
+        O.cell.hSize = Matrix3(length, 0, 0, 0, width, 0, 0, 0, tall)
+        # boxes longer than the period (the collider allows them, below): no infinite wall here, whose
+        # bounds stall this build's periodic collider. A box's contact pushes a sphere out through its
+        # nearer face: the ground is thick, so that a grain that hits it hard is not pushed through
+        sc.add_wall_bodies(O.bodies.append(utils.box((0, 0, -t_g), (length, width, t_g), fixed=True,
+                                                     material=sc.steel)))
+        mould = [utils.box((0, side * (bottom / 2 + t_w), 1.8 * height), (length, t_w, 1.8 * height),
+                           fixed=True, material=sc.steel) for side in (1, -1)]
+    else:
+        sc.add_wall_bodies(O.bodies.append(utils.wall((0, 0, 0), axis=2, material=sc.steel)))
+        mould = [utils.box((0, side * (bottom / 2 + t_w), 1.8 * height), (length / 2 + 2 * t_w, t_w, 1.8 * height),
+                           fixed=True, material=sc.steel) for side in (1, -1)]
+        mould += [utils.box((side * (length / 2 + t_w), 0, 1.8 * height), (t_w, bottom / 2, 1.8 * height),
+                            fixed=True, material=sc.steel) for side in (1, -1)]
+    return sc.add_wall_bodies(O.bodies.append(mould))
+
+
+def _remove_mould(O, ids, periodic):
+    """Take the mould away. In a periodic scene its boxes, longer than the period, stay where they
+    are, touching nothing: erasing them there left the collider with contacts that blew the ridge up."""
+    for i in ids:
+        if not periodic:
+            O.bodies.erase(i)
+            continue
+        O.bodies[i].mask = 0  # no new contacts (the collider pairs bodies whose masks share a bit)
+        for inter in list(O.bodies[i].intrs()):
+            O.interactions.erase(inter.id1, inter.id2)
+
+
+def _engines(sc, periodic):
+    sc.engines()
+    if periodic:
+        collider = next(e for e in sc.O.engines if type(e).__name__ == "InsertionSortCollider")
+        collider.boundDispatcher.functors = [f for f in collider.boundDispatcher.functors
+                                             if type(f).__name__ != "Bo1_Wall_Aabb"]
+        collider.allowBiggerThanPeriod = True
+
+
+def wrap_x(x: float, g: dict) -> float:
+    """Position along the ridge; in a periodic ridge, within the period [-length/2, length/2)."""
+    if not g["periodic"]:
+        return x
+    L = g["length_m"]
+    return (x + L / 2) % L - L / 2
+
+
+def fill(ns, doc):
+    """The seed's moulded ridge, the same for every model: aggregates rained into the mould under
+    the document's contact parameters with the linear law and no bonds (``FILL_BOND_Pa``, damping
+    ``FILL_DAMPING``) until they rest, then
+    carved to the trapezoid. Returns the aggregates (their two spheres' centres and radius), the
+    steps and simulated time it took, and its hash."""
+    import copy
+    import hashlib
+
     from yade import utils
 
+    ref = copy.deepcopy(doc)
+    ref["bonds"]["bond_strength_Pa"] = FILL_BOND_Pa
     g, c, m = doc["geometry"], doc["control"], doc["material"]
-    sc = contact.Scene(ns, doc)
+    sc = contact.Scene(ns, ref)
     O = sc.O
-    bonded = bonds.active(doc)
-    if bonded:
-        bonds.bonded_soil(sc)
+    bonds.bonded_soil(sc)  # the linear law; no bond is ever made in the fill
     top, bottom, height, length = g["top_width_m"], g["bottom_width_m"], g["height_m"], g["length_m"]
     d = m["psd_diameters_m"]
-    d_mean = 0.5 * (d[0] + d[-1])
-    sc.add_wall_bodies(O.bodies.append(utils.wall((0, 0, 0), axis=2, material=sc.steel)))
-    # a box mould as wide as the ridge's foot, filled with aggregates rained from a jittered
-    # lattice 3.5 times the ridge height (the lattice is about 20 % solid, the settled fill 55 %)
-    t_w = 0.02
-    mould = [utils.box((0, side * (bottom / 2 + t_w), 1.8 * height), (length / 2 + 2 * t_w, t_w, 1.8 * height),
-                       fixed=True, material=sc.steel) for side in (1, -1)]
-    mould += [utils.box((side * (length / 2 + t_w), 0, 1.8 * height), (t_w, bottom / 2, 1.8 * height),
-                        fixed=True, material=sc.steel) for side in (1, -1)]
-    mould_ids = sc.add_wall_bodies(O.bodies.append(mould))
+    _world(sc, ref, d[-1])
+    # aggregates rained from a jittered lattice 3.5 times the ridge height (the lattice is about 20 %
+    # solid, the settled fill 55 %); along a periodic ridge the lattice fills the period evenly
     rng = random.Random(doc["seed"])
     cum, sizes = m["psd_cumulative"], d
     step = 1.02 * d[-1]
+    nx, ny, nz = max(1, int(length / step)), int(bottom / step), int(3.5 * height / step)
+    step_x = length / nx if g["periodic"] else step
     n_clumps = 0
-    nx, ny, nz = int(length / step), int(bottom / step), int(3.5 * height / step)
     for i in range(nx):
         for j in range(ny):
             for k in range(nz):
@@ -147,8 +233,8 @@ def run(ns, doc):
                 q = next(q for q in range(1, len(cum)) if cum[q] >= u)
                 dia = sizes[q - 1] + (sizes[q] - sizes[q - 1]) * (u - cum[q - 1]) / max(cum[q] - cum[q - 1], 1e-12)
                 rad = dia / 2
-                jit = 0.5 * (step - dia)
-                cen = [-length / 2 + (i + 0.5) * step + rng.uniform(-jit, jit),
+                jit, jit_x = 0.5 * (step - dia), 0.5 * (step_x - dia)
+                cen = [-length / 2 + (i + 0.5) * step_x + rng.uniform(-jit_x, jit_x),
                        -bottom / 2 + (j + 0.5) * step + rng.uniform(-jit, jit),
                        (k + 0.5) * step + rng.uniform(-jit, jit)]
                 th, ph = math.acos(rng.uniform(-1, 1)), rng.uniform(0, 2 * math.pi)
@@ -158,11 +244,11 @@ def run(ns, doc):
                 s2 = utils.sphere([cen[q] - off * e[q] for q in range(3)], r2, material=sc.soil)
                 O.bodies.appendClumped([s1, s2])
                 n_clumps += 1
-    sc.engines()
-    bond_ip2 = bonds.install(sc) if bonded else None
+    _engines(sc, g["periodic"])
+    bonds.install(sc)
     print(f"ridge: {n_clumps} aggregates raining into the mould, time step {sc.dt:.3g} s", file=sys.stderr,
           flush=True)
-    next(e for e in O.engines if type(e).__name__ == "NewtonIntegrator").damping = doc["bonds"]["numerical_damping"]
+    next(e for e in O.engines if type(e).__name__ == "NewtonIntegrator").damping = FILL_DAMPING
     t0 = O.time
     while True:
         contact.advance(O, 100)
@@ -172,15 +258,72 @@ def run(ns, doc):
                   file=sys.stderr, flush=True)
         if (O.time - t0 > 0.3 and vmax < 0.05) or O.time - t0 > c["max_sim_time_s"] / 2:
             break
-    # carve the trapezoid: aggregates outside it (or above the ridge height) are taken away
-    for b in list(O.bodies):
+    # carve the trapezoid: the aggregates inside it (and below the ridge height) are the ridge
+    clumps = []
+    for b in O.bodies:
+        if b is None or not b.isClump:
+            continue
+        members = [O.bodies[mid] for mid in b.shape.members.keys()]
+        rad = max(s.shape.radius for s in members) * (1 / 0.7)
+        if _inside_trapezoid(b.state.pos[1], b.state.pos[2], top, bottom, height, 0.5 * rad):
+            clumps.append([(tuple(s.state.pos), s.shape.radius) for s in members])
+    h = hashlib.sha256(repr([[(tuple(round(x, 9) for x in p), round(r, 9)) for p, r in cl]
+                             for cl in clumps]).encode())
+    return clumps, O.iter, O.time, h.hexdigest()[:16], list(sc.warnings)
+
+
+def _slot(O, g, d_max, x_lead):
+    """Erase the aggregates that the blades, placed with their leading points at ``x_lead``, would
+    overlap (a periodic ridge has no end for the blades to enter from); returns how many."""
+    inc = math.radians(g["scraper_inclination_deg"])
+    Rb, Hb, Lb = g["scraper_radius_m"], g["scraper_height_m"], g["scraper_length_m"]
+    alpha = math.asin(min(1.0, Hb / (2 * Rb)))
+    y0 = g["bottom_width_m"] / 2 - g["scraper_depth_m"]
+    gone = []
+    for b in O.bodies:
         if b is None or not b.isClump:
             continue
         p = b.state.pos
-        rad = max(O.bodies[mid].shape.radius for mid in b.shape.members.keys()) * (1 / 0.7)
-        if not _inside_trapezoid(p[1], p[2], top, bottom, height, 0.5 * rad):
-            O.bodies.erase(b.id, True)
-            n_clumps -= 1
+        rad = max(O.bodies[mid].shape.radius for mid in b.shape.members.keys()) / 0.7
+        side = 1 if p[1] >= 0 else -1
+        ux, uy = -math.cos(inc), side * math.sin(inc)
+        nx, ny = (math.sin(inc), side * math.cos(inc)) if inc > 1e-9 else (0.0, -side)
+        dx, dy = wrap_x(p[0] - x_lead, g), p[1] - side * y0
+        s, w = dx * ux + dy * uy, dx * nx + dy * ny
+        if s < -rad or s > Lb + rad or p[2] > Hb + rad:
+            continue
+        a = math.asin(max(-1.0, min(1.0, (min(max(p[2], 0.0), Hb) - Hb / 2) / Rb)))
+        sag = Rb * (math.cos(a) - math.cos(alpha))
+        if abs(w + sag) < rad + 0.5 * d_max:
+            gone.append(b.id)
+    for i in gone:
+        O.bodies.erase(i, True)
+    return len(gone)
+
+
+def run(ns, doc):
+    from yade import utils
+
+    g, c, m = doc["geometry"], doc["control"], doc["material"]
+    periodic = g["periodic"]
+    clumps, fill_steps, fill_time, specimen_hash, warnings = fill(ns, doc)
+    # the model on that ridge: its own law and damping, bonded as moulded, then the mould goes
+    sc = contact.Scene(ns, doc)
+    O = sc.O
+    bonded = bonds.active(doc)
+    if bonded:
+        bonds.bonded_soil(sc)
+    bottom, height, length = g["bottom_width_m"], g["height_m"], g["length_m"]
+    d = m["psd_diameters_m"]
+    d_mean = 0.5 * (d[0] + d[-1])
+    mould_ids = _world(sc, doc, d[-1])
+    for cl in clumps:
+        O.bodies.appendClumped([utils.sphere(p, r, material=sc.soil) for p, r in cl])
+    n_clumps = len(clumps)
+    _engines(sc, periodic)
+    bond_ip2 = bonds.install(sc) if bonded else None
+    next(e for e in O.engines if type(e).__name__ == "NewtonIntegrator").damping = doc["bonds"]["numerical_damping"]
+    contact.advance(O, 2)
     # the ridge's soil goes on into the ground (anchored_base: its lowest aggregates do not move) and along
     # the row (anchored_ends: nor do those within one aggregate of its two ends), in both cases only
     # between the blades' paths, where the blades do not reach
@@ -197,11 +340,10 @@ def run(ns, doc):
             anchored += 1
             anchored_ends += bool(end) and not base
     n_bonds = bonds.bond_now(O, bond_ip2) if bonded else 0
-    for i in mould_ids:
-        O.bodies.erase(i)
-    sc.wall_ids = [i for i in sc.wall_ids if O.bodies[i] is not None]
+    _remove_mould(O, mould_ids, periodic)
+    sc.wall_ids = [i for i in sc.wall_ids if i not in mould_ids]
     contact.advance(O, 2)
-    h_moulded = _heights(O, ns, [0.0], d_mean)[0]
+    h_moulded = _heights(O, ns, [0.0], d_mean, g)[0]
     print(f"ridge: {n_clumps} aggregates carved, {h_moulded:.3f} m high, {n_bonds} bonds; settling",
           file=sys.stderr, flush=True)
     t0 = O.time
@@ -210,21 +352,34 @@ def run(ns, doc):
         vmax = _fastest(O, "the ridge settling")
         if (O.time - t0 > 0.2 and vmax < c["settle_speed_m_s"] * 10) or O.time - t0 > c["max_sim_time_s"] / 2:
             break
-    stations = [-length / 4 + length / 2 * k / max(1, g["stations"] - 1) for k in range(g["stations"])]
+    blade = blade_geometry(g, d[-1])
+    if periodic:
+        # the blades start with their leading points at the period's edge and travel one period: every
+        # point of the ridge is cut once. The stations lie where the blades cut the whole flank during
+        # the run, away from where they started
+        x_start = -length / 2
+        a = periodic_margin(d[-1], length)
+        lo, hi = x_start + a, x_start + length - blade["in_ridge"] - a
+        travel = length
+    else:
+        # the middle half of the segment; the blades come in from behind it and leave it whole
+        x_start = -length / 2 - d[-1]
+        lo, hi = -length / 4, length / 4
+        travel = length + blade["extent"] + 2 * d[-1]
+    stations = [0.5 * (lo + hi)] if g["stations"] == 1 else \
+        [lo + (hi - lo) * k / (g["stations"] - 1) for k in range(g["stations"])]
     band = d[-1]
-    before = _heights(O, ns, stations, band)
+    slot = _slot(O, g, d[-1], x_start) if periodic else 0
+    before = _heights(O, ns, stations, band, g)
     bonds_before = bonds.intact(O) if bonded else 0
-    sec_before = _section(O, ns, 0.0, band, bottom)
-    # blades: leading points just behind the ridge, both sides, moving +x over the whole ridge
-    reach = g["scraper_length_m"] * math.cos(math.radians(g["scraper_inclination_deg"]))
-    x_start = -length / 2 - d[-1]
+    mid = stations[len(stations) // 2]
+    sec_before = _section(O, ns, mid, band, bottom, g)
     blade_ids = []
     for side in (1, -1):
         blade_ids += sc.add_wall_bodies(O.bodies.append(_blade_facets(utils, side, g, sc.steel, x_start)))
     v = g["speed_m_s"]
     for i in blade_ids:
         O.bodies[i].state.vel = (v, 0, 0)
-    travel = length + reach + 2 * d[-1]
     t0 = O.time
     print(f"ridge: {sum(before) / len(before):.3f} m high before the scraper; cutting {travel:.2f} m in "
           f"{int(travel / v / sc.dt)} steps", file=sys.stderr, flush=True)
@@ -233,9 +388,9 @@ def run(ns, doc):
         O.bodies[i].state.vel = (0, 0, 0)
     t_cut = O.time - t0
     contact.advance(O, int(0.2 / sc.dt))
-    after = _heights(O, ns, stations, band)
-    sec_after = _section(O, ns, 0.0, band, bottom)
-    warnings = list(sc.warnings)
+    after = _heights(O, ns, stations, band, g)
+    sec_after = _section(O, ns, mid, band, bottom, g)
+    warnings += sc.warnings
     mean_before = sum(before) / len(before)
     mean_after = sum(after) / len(after)
     if mean_before < 0.9 * height:
@@ -248,12 +403,14 @@ def run(ns, doc):
         "height_moulded_m": h_moulded, "height_before_m": mean_before, "height_after_m": mean_after,
         "heights_before_m": before, "heights_after_m": after, "stations_m": stations,
         "clumps": n_clumps, "cut_time_s": t_cut, "timestep_s": sc.dt, "mean_overlap_ratio": ov_mean,
-        "anchored_clumps": anchored, "anchored_end_clumps": anchored_ends, "bonds_made": n_bonds, "bonds_before_scraper": bonds_before,
-        "bonds_at_end": bonds.intact(O) if bonded else 0,
+        "anchored_clumps": anchored, "anchored_end_clumps": anchored_ends, "bonds_made": n_bonds,
+        "bonds_before_scraper": bonds_before, "bonds_at_end": bonds.intact(O) if bonded else 0,
+        "specimen_hash": specimen_hash, "fill_steps": fill_steps, "slot_clumps": slot,
+        "periodic": bool(periodic),
     }
     series = {"section": {"y_m": sec_before[0], "z_before_m": sec_before[1], "z_after_m": sec_after[1]},
               "stations": {"x_m": stations, "before_m": before, "after_m": after}}
-    return metrics, series, warnings, {}
+    return metrics, series, warnings, {"steps": fill_steps + O.iter, "sim_time_s": fill_time + O.time}
 
 
 if __name__ == "__main__":

@@ -1,0 +1,163 @@
+"""The ridge verification of the extension, made so that it could fail.
+
+Three models on the same moulded ridge of each seed (``yade_scripts/ridge.py`` fills every model's
+ridge alike and records its ``specimen_hash``), each differing from the next in one thing:
+Hertz-Mindlin at the extension's damping, the linear contact law without bonds at that damping
+(``extension.LINEAR_BASELINE_Pa``), and the bonded soil at its calibrated strength. Beside them a
+sweep of the bond strength (multiples of the calibrated one) shows whether the field's remaining
+height can tell strengths apart at all. Each run's remaining height is set against the field's; the
+change from one model to the next is split into the contact law's share and the bonds' share, seed
+by seed (paired differences with their 95 % t interval).
+
+The stage takes the runner, the contact parameters and the calibrated strength, and returns a
+:class:`RidgeModels`; ``summary.json`` keeps it under ``extension`` as ``ridge_models`` and
+``ridge_sensitivity``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from soilstudy.errors import ConfigError
+
+STAGE = "extension (ridge models)"
+KEYS = {"seeds", "multiples", "overrides"}
+MODELS = ("hertz_mindlin", "linear", "bonded")
+
+
+@dataclass
+class RidgeConfig:
+    seeds: int = 3
+    multiples: list[float] = field(default_factory=lambda: [0.0, 0.25, 0.5, 1.0, 2.0])
+    overrides: dict = field(default_factory=dict)  # the ridge's parameters in these runs (periodic, length_m ...)
+
+
+def parse(table, where: str) -> RidgeConfig:
+    """``[extension] ridge = { seeds = 3, multiples = [...], overrides = {...} }``; a ConfigError names the key."""
+    if not isinstance(table, dict) or set(table) - KEYS:
+        raise ConfigError(f"{where} [extension] ridge must be a table of {', '.join(sorted(KEYS))} "
+                          f"(got {table!r})")
+    cfg = RidgeConfig(**{k: table[k] for k in table})
+    if not isinstance(cfg.seeds, int) or isinstance(cfg.seeds, bool) or cfg.seeds < 2:
+        raise ConfigError(f"{where} [extension] ridge.seeds must be a whole number of at least 2 (a seed sd needs two)")
+    m = cfg.multiples
+    if not isinstance(m, list) or not all(isinstance(v, int | float) and not isinstance(v, bool) and v >= 0 for v in m) \
+            or sorted(set(m)) != list(m) or 0 not in m or 1 not in m:
+        raise ConfigError(f"{where} [extension] ridge.multiples must list multiples of the calibrated strength, "
+                          f"ascending, none twice, with 0 (the linear law) and 1 (the calibrated soil); got {m!r}")
+    if not isinstance(cfg.overrides, dict):
+        raise ConfigError(f"{where} [extension] ridge.overrides must be a table of ridge parameters")
+    cfg.multiples = [float(v) for v in m]
+    return cfg
+
+
+def runs(cfg: RidgeConfig, strength_Pa: float, linear_Pa: float, seeds: list[int]) -> list[dict]:
+    """The runs, as (model, multiple, strength, seed): Hertz-Mindlin, then each multiple of the strength
+    (0 is the linear law without bonds, 1 the bonded soil), on every seed."""
+    out = [{"model": "hertz_mindlin", "multiple": None, "bond_strength_Pa": 0.0, "seed": s} for s in seeds]
+    for k in cfg.multiples:
+        model = "linear" if k == 0 else "bonded" if k == 1 else "sweep"
+        out += [{"model": model, "multiple": k, "bond_strength_Pa": linear_Pa if k == 0 else k * strength_Pa,
+                 "seed": s} for s in seeds]
+    return out
+
+
+@dataclass
+class RidgeModels:
+    runs: pd.DataFrame  # one row per run: model, multiple, strength, seed, heights, specimen hash, status
+    models: list[dict]  # model, seeds, height_after_m_mean, height_after_m_sd, error_pct (and its interval)
+    sensitivity: list[dict]  # strength_Pa, multiple, seeds, height_after_m_mean, height_after_m_sd, consistent
+    shares: list[dict]  # the contact law's and the bonds' shares of the change, seed by seed
+    same_specimens: bool  # every run of a seed moulded the same ridge (one specimen hash per seed)
+    verdict: str  # over which strengths the field height is met, in one sentence
+
+    def record(self) -> dict:
+        return {"ridge_models": self.models, "ridge_sensitivity": self.sensitivity, "ridge_shares": self.shares,
+                "ridge_same_specimens": self.same_specimens, "ridge_verdict": self.verdict}
+
+
+def _interval(values) -> tuple[float, float, float | None]:
+    """Mean, sd and the half-width of the mean's 95 % t interval (None below two values)."""
+    v = np.asarray(values, float)
+    if len(v) < 2:
+        return float(v.mean()) if len(v) else math.nan, math.nan, None
+    sd = float(v.std(ddof=1))
+    return float(v.mean()), sd, float(stats.t.ppf(0.975, len(v) - 1) * sd / math.sqrt(len(v)))
+
+
+def _paired(table: pd.DataFrame, a: str, b: str, share: str) -> dict:
+    ha = table[table["key"] == a].set_index("seed")["height_after_m"]
+    hb = table[table["key"] == b].set_index("seed")["height_after_m"]
+    diff = (hb - ha).dropna()
+    mean, sd, hw = _interval(diff)
+    return {"share": share, "from": a, "to": b, "seeds": len(diff), "change_m": mean, "sd_m": sd,
+            "ci95_m": None if hw is None else [mean - hw, mean + hw]}
+
+
+def analyse(table: pd.DataFrame, measured_m: float, strength_Pa: float) -> RidgeModels:
+    """The models, the sweep and the shares from ``table`` (one row per run, ``runs`` plus
+    ``height_after_m``, ``specimen_hash``, ``status``); ``measured_m`` the field's remaining height."""
+    t = table.copy()
+    t["key"] = [m if m != "sweep" else f"x{k:g}" for m, k in zip(t["model"], t["multiple"], strict=True)]
+    ok = t[t["status"] == "ok"]
+    models = []
+    for m in MODELS:
+        h = ok[ok["key"] == m]["height_after_m"]
+        mean, sd, hw = _interval(h)
+        err = 100 * (mean - measured_m) / measured_m
+        models.append({"model": m, "seeds": int(len(h)), "height_after_m_mean": mean, "height_after_m_sd": sd,
+                       "error_pct": err, "error_pct_ci95": None if hw is None else
+                       [100 * (mean - hw - measured_m) / measured_m, 100 * (mean + hw - measured_m) / measured_m]})
+    sens = []
+    for k in sorted(ok["multiple"].dropna().unique()):
+        rows = ok[ok["multiple"] == k]
+        mean, sd, hw = _interval(rows["height_after_m"])
+        sens.append({"strength_Pa": float(rows["bond_strength_Pa"].iloc[0]), "multiple": float(k),
+                     "seeds": int(len(rows)), "height_after_m_mean": mean, "height_after_m_sd": sd,
+                     "consistent": None if hw is None else bool(abs(mean - measured_m) <= hw)})
+    shares = [_paired(ok, "hertz_mindlin", "linear", "contact law"), _paired(ok, "linear", "bonded", "bonds")]
+    hashes = ok.groupby("seed")["specimen_hash"].nunique()
+    same = bool(len(ok) and ok["specimen_hash"].notna().all() and (hashes == 1).all())
+    return RidgeModels(t.drop(columns="key"), models, sens, shares, same, verdict(sens, strength_Pa, measured_m))
+
+
+def verdict(sens: list[dict], strength_Pa: float, measured_m: float) -> str:
+    met = [s for s in sens if s["consistent"]]
+    judged = [s for s in sens if s["consistent"] is not None]
+    if not judged:
+        return "no strength of the sweep ran on two seeds: the field height was not put to the test"
+    names = ", ".join(f"{s['multiple']:g}" for s in met)
+    if not met:
+        return (f"no strength of the sweep (0 to {judged[-1]['multiple']:g} times {strength_Pa:.3g} Pa) leaves the "
+                f"field's {measured_m:.4g} m within its seed interval: the bonded soil fails this verification")
+    if len(met) == len(judged):
+        return (f"every strength of the sweep (0 to {judged[-1]['multiple']:g} times {strength_Pa:.3g} Pa) leaves the "
+                f"field's {measured_m:.4g} m within its seed interval: the field height cannot tell them apart")
+    return (f"the field's {measured_m:.4g} m lies within the seed interval at {names} times the calibrated "
+            f"{strength_Pa:.3g} Pa, and outside it at the other strengths of the sweep")
+
+
+def run(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linear_Pa: float, damping: float,
+        anchored_base: bool, seeds: list[int], measured_m: float) -> RidgeModels:
+    """Run the models and the sweep on ``seeds`` (all at ``damping``, held as ``anchored_base`` says)."""
+    plan = runs(cfg, strength_Pa, linear_Pa, seeds)
+    docs = [runner.doc("ridge", contact, p["seed"], extra={**cfg.overrides, "anchored_base": anchored_base,
+                                                          "numerical_damping": damping,
+                                                          "bond_strength_Pa": p["bond_strength_Pa"]})
+            for p in plan]
+    rows = []
+    for p, r in zip(plan, runner.results(STAGE, docs), strict=True):
+        runner.note_warnings(STAGE, f"{p['model']} ridge", "ridge", r)
+        m = r.metrics if r.ok else {}
+        rows.append({**p, "status": r.status, "height_moulded_m": m.get("height_moulded_m"),
+                     "height_before_m": m.get("height_before_m"), "height_after_m": m.get("height_after_m"),
+                     "specimen_hash": m.get("specimen_hash"), "bonds_made": m.get("bonds_made"),
+                     "reason": "" if r.ok else r.reason,
+                     "run": os.path.relpath(r.run_dir, runner.folder) if r.run_dir else ""})
+    return analyse(pd.DataFrame(rows), measured_m, strength_Pa)

@@ -1,0 +1,108 @@
+"""The extension's ridge verification (soilstudy/ridge_models.py): planted heights that the analysis
+must read back, and the config's errors."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from soilstudy import ridge_models
+from soilstudy.errors import ConfigError
+
+FIELD = 0.5695
+SIGMA = 1e6
+
+
+def _table(height_of, seeds=(1, 2, 3), noise=0.0, seed_effect=0.0, hashes=None, rng_seed=0):
+    """Rows of ``ridge_models.runs`` with planted remaining heights: ``height_of(model, multiple)`` plus a
+    seed effect shared by every model of a seed and independent noise."""
+    rng = np.random.default_rng(rng_seed)
+    cfg = ridge_models.RidgeConfig()
+    plan = ridge_models.runs(cfg, SIGMA, 1e-6, list(seeds))
+    effect = {s: seed_effect * rng.standard_normal() for s in seeds}
+    rows = []
+    for p in plan:
+        h = height_of(p["model"], p["multiple"]) + effect[p["seed"]] + noise * rng.standard_normal()
+        rows.append({**p, "status": "ok", "height_after_m": h,
+                     "specimen_hash": (hashes or {}).get((p["model"], p["multiple"], p["seed"]), f"s{p['seed']}")})
+    return pd.DataFrame(rows)
+
+
+def _steep(model, multiple):
+    """A ridge whose height rises with the bond strength and meets the field's at the calibrated one."""
+    if model == "hertz_mindlin":
+        return 0.20
+    return {0.0: 0.25, 0.25: 0.35, 0.5: 0.45, 1.0: FIELD, 2.0: 0.60}[multiple]
+
+
+def test_the_plan_differs_in_one_thing_at_a_time():
+    plan = ridge_models.runs(ridge_models.RidgeConfig(), SIGMA, 1e-6, [7, 8, 9])
+    assert len(plan) == 3 * 6
+    by = {(p["model"], p["multiple"]) for p in plan}
+    assert ("hertz_mindlin", None) in by and ("linear", 0.0) in by and ("bonded", 1.0) in by
+    assert {p["bond_strength_Pa"] for p in plan if p["model"] == "sweep"} == {0.25 * SIGMA, 0.5 * SIGMA, 2 * SIGMA}
+    assert {p["bond_strength_Pa"] for p in plan if p["model"] == "linear"} == {1e-6}
+
+
+def test_a_steep_ridge_tells_the_calibrated_strength_apart():
+    res = ridge_models.analyse(_table(_steep, noise=0.005, rng_seed=1), FIELD, SIGMA)
+    met = [s["multiple"] for s in res.sensitivity if s["consistent"]]
+    assert met == [1.0]
+    assert "1 times" in res.verdict and "outside it" in res.verdict
+    bonded = next(m for m in res.models if m["model"] == "bonded")
+    assert bonded["seeds"] == 3 and abs(bonded["error_pct"]) < 2
+    lo, hi = bonded["error_pct_ci95"]
+    assert lo < 0 < hi
+
+
+def test_a_ridge_that_stands_at_every_strength_cannot_tell_them_apart():
+    def flat(model, multiple):
+        return 0.20 if model == "hertz_mindlin" else FIELD + 0.002
+    res = ridge_models.analyse(_table(flat, noise=0.01, rng_seed=2), FIELD, SIGMA)
+    assert all(s["consistent"] for s in res.sensitivity)
+    assert "cannot tell them apart" in res.verdict
+
+
+def test_a_soil_that_misses_the_field_everywhere_fails():
+    res = ridge_models.analyse(_table(lambda m, k: 0.10, noise=0.002, rng_seed=3), FIELD, SIGMA)
+    assert not any(s["consistent"] for s in res.sensitivity)
+    assert "fails this verification" in res.verdict
+
+
+def test_shares_are_paired_by_seed_and_read_back_the_planted_changes():
+    # a seed effect ten times the noise: paired differences see through it, unpaired sds would not
+    res = ridge_models.analyse(_table(_steep, seeds=(1, 2, 3, 4, 5), noise=0.002, seed_effect=0.05, rng_seed=4),
+                               FIELD, SIGMA)
+    law, bonds = res.shares
+    assert law["share"] == "contact law" and bonds["share"] == "bonds"
+    for share, planted in ((law, 0.05), (bonds, FIELD - 0.25)):
+        lo, hi = share["ci95_m"]
+        assert lo < planted < hi
+        assert hi - lo < 0.02
+    lm = next(m for m in res.models if m["model"] == "linear")
+    assert lm["height_after_m_sd"] > 0.02  # the seed effect is in each model's own scatter
+
+
+def test_same_specimens_only_where_every_run_of_a_seed_shares_a_hash():
+    assert ridge_models.analyse(_table(_steep), FIELD, SIGMA).same_specimens
+    odd = _table(_steep, hashes={("bonded", 1.0, 2): "other"})
+    assert not ridge_models.analyse(odd, FIELD, SIGMA).same_specimens
+
+
+def test_failed_runs_are_kept_in_the_table_and_left_out_of_the_statistics():
+    t = _table(_steep, noise=0.001)
+    t.loc[(t["model"] == "bonded") & (t["seed"] == 3), ["status", "height_after_m"]] = ["failed", np.nan]
+    res = ridge_models.analyse(t, FIELD, SIGMA)
+    assert len(res.runs) == len(t) and (res.runs["status"] == "failed").sum() == 1
+    assert next(m for m in res.models if m["model"] == "bonded")["seeds"] == 2
+
+
+@pytest.mark.parametrize("table, fix", [
+    ({"seeds": 1}, "at least 2"),
+    ({"multiples": [0.5, 1.0]}, "with 0"),
+    ({"multiples": [0.0, 2.0, 1.0]}, "ascending"),
+    ({"overrides": 3}, "table of ridge parameters"),
+    ({"seed": 3}, "must be a table of"),
+])
+def test_config_errors_name_the_key(table, fix):
+    with pytest.raises(ConfigError, match=fix):
+        ridge_models.parse(table, "study.toml")
