@@ -29,12 +29,15 @@ import pandas as pd
 import statsmodels.api as sm
 from scipy import stats
 
+from soilstudy import ridge_models
 from soilstudy.errors import ConfigError, did_you_mean
 from soilstudy.lack_of_fit import lack_of_fit
 from soilstudy.points import Point
 
 KEYS = {"bond_strengths_Pa", "seeds", "numerical_damping", "anchored_base", "anchored_ends"}
-OPTIONAL_KEYS = {"repose_seeds"}  # the bonded soil poured through the funnel, on this many seeds (default 3)
+# the bonded soil poured through the funnel, on this many seeds (default 3); the ridge verification's models
+# and strength sweep (soilstudy.ridge_models; none when left out)
+OPTIONAL_KEYS = {"repose_seeds", "ridge"}
 REPOSE_STAGE = "extension (bonded repose)"
 # A bond strength that holds nothing (1e-12 N on a 1 mm radius): the bonded model's linear contact
 # law with every bond broken by the first shear. A strength of 0 would mean Hertz-Mindlin.
@@ -50,6 +53,7 @@ class ExtensionConfig:
     anchored_base: bool
     anchored_ends: bool
     repose_seeds: int = 3
+    ridge: ridge_models.RidgeConfig | None = None
 
 
 def parse(table: dict, where: str) -> ExtensionConfig:
@@ -81,8 +85,9 @@ def parse(table: dict, where: str) -> ExtensionConfig:
     if not isinstance(r, int) or isinstance(r, bool) or r < 0:
         raise ConfigError(f"{where} [extension] repose_seeds must be a whole number of at least 0 (0: no bonded "
                           f"funnel; got {r!r})")
+    ridge = ridge_models.parse(table["ridge"], where) if "ridge" in table else None
     return ExtensionConfig([float(v) for v in s], int(table["seeds"]), float(d), table["anchored_base"],
-                           table["anchored_ends"], r)
+                           table["anchored_ends"], r, ridge)
 
 
 @dataclass

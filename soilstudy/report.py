@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from soilstudy import desirability, paths, plots, posterior_report, rsm
+from soilstudy import desirability, paths, plots, posterior_report, ridge_models, ridge_report, rsm
 from soilstudy.desirability import GOAL_SET_D, GOAL_SET_N
 from soilstudy.extension import LACK_OF_FIT_ALPHA, REFERENCE_RIDGE, RIDGE_STAGE, interval_text
 from soilstudy.paper import BBD_LETTERS, RESPONSE_LABEL, RESPONSES, PaperAnalysis
@@ -769,7 +769,7 @@ def _failure_and_gain_lines(res) -> list[str]:
                   "measured."]
         elif rb:
             L += ["", f"The bonded ridge did not run to the end: {rb.get('reason', '')}."]
-        L += ["", _bonded_angle_text(ex.get("repose")), ""]
+        L += ["", _bonded_angle_text(ex.get("repose")), ""] + ridge_report.answer_lines(ex)
     return L
 
 
@@ -807,7 +807,7 @@ def answer_section(res, out: Path, fig: Path) -> list[str]:
     if "confirmation" in res.tables:
         L += _confirmation_lines(res, out, fig)
     stages = {"confirmation": "the confirmation", "ridge": "the ridge",
-              RIDGE_STAGE: "the extension's ridges"}
+              RIDGE_STAGE: "the extension's ridges", ridge_models.STAGE: "the ridge models"}
     if "confirmation" in res.tables or res.ridge:
         L += ["Warnings of these runs:", ""] + _warning_lines(res, {k: v for k, v in stages.items()
                                                                   if k != "ridge" or res.ridge})
@@ -1029,6 +1029,7 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
              "**outside the strengths simulated** (extrapolated: widen bond_strengths_Pa).") + interval + check
           + test + used, ""]
     L += bonded_repose_lines(ex.get("repose"))
+    L += ridge_report.section_lines(ex)
     rb = ex.get("ridge")
     if not rb:
         return L

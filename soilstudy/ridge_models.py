@@ -76,10 +76,12 @@ class RidgeModels:
     shares: list[dict]  # the contact law's and the bonds' shares of the change, seed by seed
     same_specimens: bool  # every run of a seed moulded the same ridge (one specimen hash per seed)
     verdict: str  # over which strengths the field height is met, in one sentence
+    measured_m: float  # the field's remaining height
 
     def record(self) -> dict:
         return {"ridge_models": self.models, "ridge_sensitivity": self.sensitivity, "ridge_shares": self.shares,
-                "ridge_same_specimens": self.same_specimens, "ridge_verdict": self.verdict}
+                "ridge_same_specimens": self.same_specimens, "ridge_verdict": self.verdict,
+                "ridge_measured_m": self.measured_m}
 
 
 def _interval(values) -> tuple[float, float, float | None]:
@@ -124,7 +126,8 @@ def analyse(table: pd.DataFrame, measured_m: float, strength_Pa: float) -> Ridge
     shares = [_paired(ok, "hertz_mindlin", "linear", "contact law"), _paired(ok, "linear", "bonded", "bonds")]
     hashes = ok.groupby("seed")["specimen_hash"].nunique()
     same = bool(len(ok) and ok["specimen_hash"].notna().all() and (hashes == 1).all())
-    return RidgeModels(t.drop(columns="key"), models, sens, shares, same, verdict(sens, strength_Pa, measured_m))
+    return RidgeModels(t.drop(columns="key"), models, sens, shares, same, verdict(sens, strength_Pa, measured_m),
+                       measured_m)
 
 
 def verdict(sens: list[dict], strength_Pa: float, measured_m: float) -> str:

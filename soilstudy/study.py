@@ -37,6 +37,7 @@ from soilstudy import (
     extension,
     measured,
     mohr_coulomb,
+    ridge_models,
     runstore,
     sequential_route,
     shear_bias,
@@ -724,6 +725,15 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
         stage(extension.REPOSE_STAGE)
         extension.run_repose(res.extension, runner, opt_contact,
                              [next_seed() for _ in range(cfg.extension.repose_seeds)], cfg.targets["repose_angle_deg"])
+    # 10. the ridge that could fail: Hertz-Mindlin, the linear law and the bonded soil on the same ridge of each
+    # seed, and a sweep over the bond strength (soilstudy.ridge_models; seeds drawn last, as above)
+    if bdoc is not None and cfg.extension.ridge is not None:
+        stage(ridge_models.STAGE)
+        rm = ridge_models.run(cfg.extension.ridge, runner, opt_contact, res.extension["calibration"]["chosen_strength_Pa"],
+                              extension.LINEAR_BASELINE_Pa, cfg.extension.numerical_damping, cfg.extension.anchored_base,
+                              [next_seed() for _ in range(cfg.extension.ridge.seeds)], ridge_data["remaining_height"])
+        res.extension.update(rm.record())
+        res.tables["extension_ridges"] = rm.runs
     for rec in (res.ridge, res.extension.get("ridge", {}), res.extension.get(extension.REFERENCE_RIDGE, {})):
         if rec.get("run_dir"):  # the folder can move
             rec["run_dir"] = os.path.relpath(rec["run_dir"], folder)

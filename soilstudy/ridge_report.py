@@ -1,0 +1,54 @@
+"""The report's lines on the ridge verification (``soilstudy.ridge_models``), from the extension's record."""
+
+from __future__ import annotations
+
+import math
+
+NAMES = {"hertz_mindlin": "Hertz-Mindlin", "linear": "linear law, no bonds", "bonded": "bonded"}
+
+
+def _num(v, fmt=".3f") -> str:
+    return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
+
+
+def _ci(ci, fmt="+.1f", unit=" %") -> str:
+    return "n/a" if not ci else f"{format(ci[0], fmt)} to {format(ci[1], fmt)}{unit}"
+
+
+def answer_lines(ex: dict) -> list[str]:
+    """The first section's paragraph: each model's error with its seed interval, and the verdict."""
+    if "ridge_models" not in ex:
+        return []
+    errs = "; ".join(f"{NAMES[m['model']]} {_num(m['error_pct'], '+.1f')} % (95 % {_ci(m['error_pct_ci95'])}, "
+                     f"{m['seeds']} seeds)" for m in ex["ridge_models"])
+    return [f"On the ridge that could fail (the same moulded ridge for every model of a seed; section 7), the "
+            f"error of the remaining height is: {errs}. The strength sweep: {ex['ridge_verdict']}.", ""]
+
+
+def section_lines(ex: dict) -> list[str]:
+    """Section 7's table of the models, the sweep and the shares."""
+    if "ridge_models" not in ex:
+        return []
+    field_m = ex["ridge_measured_m"]
+    same = ("every run of a seed started from the same moulded ridge (one specimen hash per seed)"
+            if ex["ridge_same_specimens"] else
+            "**not every run of a seed started from the same moulded ridge** (the specimen hashes differ)")
+    L = ["### The ridge that could fail: three models and a strength sweep", "",
+         f"Each model differs from the next in one thing: Hertz-Mindlin and the linear law without bonds at the "
+         f"extension's damping, then the bonds at the calibrated strength; {same}. Against the field's "
+         f"{field_m:.4f} m after the scraper:", "",
+         "| model | seeds | after the scraper (m) | seed sd (m) | error | 95 % interval of the error |",
+         "|---|---|---|---|---|---|"]
+    L += [f"| {NAMES[m['model']]} | {m['seeds']} | {_num(m['height_after_m_mean'])} | {_num(m['height_after_m_sd'])} | "
+          f"{_num(m['error_pct'], '+.1f')} % | {_ci(m['error_pct_ci95'])} |" for m in ex["ridge_models"]]
+    L += ["", "The change from one model to the next, seed by seed:", "",
+          "| share | from | to | seeds | change of the height (m) | 95 % interval (m) |", "|---|---|---|---|---|---|"]
+    L += [f"| {s['share']} | {NAMES[s['from']]} | {NAMES[s['to']]} | {s['seeds']} | {_num(s['change_m'], '+.3f')} | "
+          f"{_ci(s['ci95_m'], '+.3f', '')} |" for s in ex["ridge_shares"]]
+    L += ["", "The bond strength swept (0 is the linear law without bonds, 1 the calibrated strength):", "",
+          "| multiple | sigma_b (Pa) | seeds | after the scraper (m) | seed sd (m) | field within the seed interval |",
+          "|---|---|---|---|---|---|"]
+    L += [f"| {s['multiple']:g} | {s['strength_Pa']:.3g} | {s['seeds']} | {_num(s['height_after_m_mean'])} | "
+          f"{_num(s['height_after_m_sd'])} | {'n/a' if s['consistent'] is None else 'yes' if s['consistent'] else 'no'} |"
+          for s in ex["ridge_sensitivity"]]
+    return L + ["", f"Verdict: {ex['ridge_verdict']}.", ""]
