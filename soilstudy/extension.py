@@ -85,7 +85,7 @@ def parse(table: dict, where: str) -> ExtensionConfig:
     if not isinstance(r, int) or isinstance(r, bool) or r < 0:
         raise ConfigError(f"{where} [extension] repose_seeds must be a whole number of at least 0 (0: no bonded "
                           f"funnel; got {r!r})")
-    ridge = ridge_models.parse(table["ridge"], where) if "ridge" in table else None
+    ridge = ridge_models.parse(table["ridge"], where) if table.get("ridge", False) is not False else None
     return ExtensionConfig([float(v) for v in s], int(table["seeds"]), float(d), table["anchored_base"],
                            table["anchored_ends"], r, ridge)
 

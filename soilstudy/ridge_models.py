@@ -24,10 +24,11 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from soilstudy import simulate
 from soilstudy.errors import ConfigError
 
 STAGE = "extension (ridge models)"
-KEYS = {"seeds", "multiples", "overrides"}
+KEYS = {"seeds", "multiples", "overrides", "fidelity"}
 MODELS = ("hertz_mindlin", "linear", "bonded")
 
 
@@ -36,6 +37,7 @@ class RidgeConfig:
     seeds: int = 3
     multiples: list[float] = field(default_factory=lambda: [0.0, 0.25, 0.5, 1.0, 2.0])
     overrides: dict = field(default_factory=dict)  # the ridge's parameters in these runs (periodic, length_m ...)
+    fidelity: str | None = None  # the ridge's level in these runs (its aggregates), when not the study's
 
 
 def parse(table, where: str) -> RidgeConfig:
@@ -53,6 +55,9 @@ def parse(table, where: str) -> RidgeConfig:
                           f"ascending, none twice, with 0 (the linear law) and 1 (the calibrated soil); got {m!r}")
     if not isinstance(cfg.overrides, dict):
         raise ConfigError(f"{where} [extension] ridge.overrides must be a table of ridge parameters")
+    if cfg.fidelity is not None and cfg.fidelity not in simulate.FIDELITY["ridge"]:
+        raise ConfigError(f"{where} [extension] ridge.fidelity must be one of {', '.join(simulate.FIDELITY['ridge'])} "
+                          f"(got {cfg.fidelity!r})")
     cfg.multiples = [float(v) for v in m]
     return cfg
 
@@ -152,7 +157,8 @@ def run(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linear_Pa: 
     plan = runs(cfg, strength_Pa, linear_Pa, seeds)
     docs = [runner.doc("ridge", contact, p["seed"], extra={**cfg.overrides, "anchored_base": anchored_base,
                                                           "numerical_damping": damping,
-                                                          "bond_strength_Pa": p["bond_strength_Pa"]})
+                                                          "bond_strength_Pa": p["bond_strength_Pa"]},
+                       fidelity=cfg.fidelity)
             for p in plan]
     rows = []
     for p, r in zip(plan, runner.results(STAGE, docs), strict=True):

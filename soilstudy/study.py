@@ -385,14 +385,14 @@ class Runner:
         tmp.write_text(json.dumps(self.starts, indent=1))
         os.replace(tmp, self.starts_file)
 
-    def doc(self, test: str, contact: dict, seed: int, extra: dict | None = None) -> dict:
-        """The document of one run: the study's fidelity, its overrides for ``test``, then ``extra``."""
+    def doc(self, test: str, contact: dict, seed: int, extra: dict | None = None, fidelity: str | None = None) -> dict:
+        """The document of one run: the study's fidelity (or ``fidelity``), its overrides for ``test``, then ``extra``."""
         c = dict(contact)
         if "restitution_soil" in c:
             c["restitution_soil_tangential"] = c["restitution_soil"]
         if c.get("surface_energy_J_m2", 0) > 0:
             c["adhesion"] = True
-        return simulate.build_params(test, self.cfg.fidelity, seed, contact=c, measured_dir=self.cfg.measured_dir,
+        return simulate.build_params(test, fidelity or self.cfg.fidelity, seed, contact=c, measured_dir=self.cfg.measured_dir,
                                      overrides={**self.cfg.overrides.get(test, {}), **(extra or {})})
 
     def _run_dir(self, doc) -> Path:

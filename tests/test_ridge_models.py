@@ -106,3 +106,25 @@ def test_failed_runs_are_kept_in_the_table_and_left_out_of_the_statistics():
 def test_config_errors_name_the_key(table, fix):
     with pytest.raises(ConfigError, match=fix):
         ridge_models.parse(table, "study.toml")
+
+
+def test_a_ridge_level_of_its_own_is_checked():
+    assert ridge_models.parse({"fidelity": "smoke"}, "study.toml").fidelity == "smoke"
+    with pytest.raises(ConfigError, match="ridge.fidelity must be one of smoke, standard"):
+        ridge_models.parse({"fidelity": "coarse"}, "study.toml")
+
+
+def test_the_report_gives_the_models_the_sweep_and_the_verdict():
+    from soilstudy import ridge_report
+
+    rec = ridge_models.analyse(_table(_steep, noise=0.005, rng_seed=1), FIELD, SIGMA).record()
+    section = "\n".join(ridge_report.section_lines(rec))
+    assert rec["ridge_verdict"] in section
+    assert "| bonded | 3 | 0.57" in section and "| 0.25 | 2.5e+05 | 3 | 0.35" in section
+    assert "| bonds | linear law, no bonds | bonded | 3 | +0.319" in section
+    answer = "\n".join(ridge_report.answer_lines(rec))
+    assert "Hertz-Mindlin -64.9 %" in answer and "3 seeds" in answer
+    one = ridge_models.analyse(_table(_steep, seeds=(1,)), FIELD, SIGMA).record()  # one seed: no interval, no verdict
+    assert "n/a" in "\n".join(ridge_report.section_lines(one))
+    assert "not put to the test" in one["ridge_verdict"]
+    assert ridge_report.section_lines({}) == [] and ridge_report.answer_lines({}) == []
