@@ -122,12 +122,19 @@ def analyse(table: pd.DataFrame, measured_m: float, strength_Pa: float) -> Ridge
                        "error_pct": err, "error_pct_ci95": None if hw is None else
                        [100 * (mean - hw - measured_m) / measured_m, 100 * (mean + hw - measured_m) / measured_m]})
     sens = []
+    calibrated = ok[ok["multiple"] == 1].set_index("seed")["height_after_m"]
     for k in sorted(ok["multiple"].dropna().unique()):
         rows = ok[ok["multiple"] == k]
         mean, sd, hw = _interval(rows["height_after_m"])
+        diff = (rows.set_index("seed")["height_after_m"] - calibrated).dropna()
+        dm, _, dhw = _interval(diff)
         sens.append({"strength_Pa": float(rows["bond_strength_Pa"].iloc[0]), "multiple": float(k),
                      "seeds": int(len(rows)), "height_after_m_mean": mean, "height_after_m_sd": sd,
-                     "consistent": None if hw is None else bool(abs(mean - measured_m) <= hw)})
+                     "consistent": None if hw is None else bool(abs(mean - measured_m) <= hw),
+                     # against the calibrated strength, seed by seed: told apart when the 95 % interval of
+                     # the paired change excludes zero
+                     "minus_calibrated_m": dm if k != 1 else 0.0,
+                     "told_apart": None if k == 1 or dhw is None else bool(abs(dm) > dhw)})
     shares = [_paired(ok, "hertz_mindlin", "linear", "contact law"), _paired(ok, "linear", "bonded", "bonds")]
     hashes = ok.groupby("seed")["specimen_hash"].nunique()
     same = bool(len(ok) and ok["specimen_hash"].notna().all() and (hashes == 1).all())
@@ -136,19 +143,34 @@ def analyse(table: pd.DataFrame, measured_m: float, strength_Pa: float) -> Ridge
 
 
 def verdict(sens: list[dict], strength_Pa: float, measured_m: float) -> str:
-    met = [s for s in sens if s["consistent"]]
+    """Which strengths of the sweep meet the field height, and whether the ridge tells the calibrated
+    strength from its neighbours in the sweep at all (paired by seed), in one sentence."""
     judged = [s for s in sens if s["consistent"] is not None]
     if not judged:
         return "no strength of the sweep ran on two seeds: the field height was not put to the test"
-    names = ", ".join(f"{s['multiple']:g}" for s in met)
+    met = [s for s in judged if s["consistent"]]
+    span = f"{judged[0]['multiple']:g} to {judged[-1]['multiple']:g} times {strength_Pa:.3g} Pa"
     if not met:
-        return (f"no strength of the sweep (0 to {judged[-1]['multiple']:g} times {strength_Pa:.3g} Pa) leaves the "
-                f"field's {measured_m:.4g} m within its seed interval: the bonded soil fails this verification")
-    if len(met) == len(judged):
-        return (f"every strength of the sweep (0 to {judged[-1]['multiple']:g} times {strength_Pa:.3g} Pa) leaves the "
-                f"field's {measured_m:.4g} m within its seed interval: the field height cannot tell them apart")
-    return (f"the field's {measured_m:.4g} m lies within the seed interval at {names} times the calibrated "
-            f"{strength_Pa:.3g} Pa, and outside it at the other strengths of the sweep")
+        first = (f"no strength of the sweep ({span}) leaves the field's {measured_m:.4g} m within its seed "
+                 "interval: the bonded soil fails this verification")
+    elif len(met) == len(judged):
+        first = f"every strength of the sweep ({span}) leaves the field's {measured_m:.4g} m within its seed interval"
+    else:
+        first = (f"the field's {measured_m:.4g} m lies within the seed interval at "
+                 f"{', '.join(format(s['multiple'], 'g') for s in met)} times the calibrated {strength_Pa:.3g} Pa, "
+                 "and outside it at the other strengths of the sweep")
+    below = [s for s in sens if s["multiple"] < 1 and s["told_apart"] is not None]
+    above = [s for s in sens if s["multiple"] > 1 and s["told_apart"] is not None]
+    near = ([below[-1]] if below else []) + ([above[0]] if above else [])
+    if not near:
+        return first
+    same = [f"{s['multiple']:g}" for s in near if not s["told_apart"]]
+    if len(same) == len(near):
+        return (first + f"; the ridge cannot tell the calibrated strength from {' or '.join(same)} times it "
+                "(paired by seed): the field height cannot discriminate the calibrated strength")
+    apart = [f"{s['multiple']:g}" for s in near if s["told_apart"]]
+    return first + (f"; the ridge tells the calibrated strength from {' and '.join(apart)} times it (paired by seed)"
+                    + (f", not from {' or '.join(same)} times it" if same else ""))
 
 
 def run(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linear_Pa: float, damping: float,

@@ -11,6 +11,10 @@ def _num(v, fmt=".3f") -> str:
     return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
 
 
+def _yes(v) -> str:
+    return "n/a" if v is None else "yes" if v else "no"
+
+
 def _ci(ci, fmt="+.1f", unit=" %") -> str:
     return "n/a" if not ci else f"{format(ci[0], fmt)} to {format(ci[1], fmt)}{unit}"
 
@@ -21,8 +25,10 @@ def answer_lines(ex: dict) -> list[str]:
         return []
     errs = "; ".join(f"{NAMES[m['model']]} {_num(m['error_pct'], '+.1f')} % (95 % {_ci(m['error_pct_ci95'])}, "
                      f"{m['seeds']} seeds)" for m in ex["ridge_models"])
-    return [f"On the ridge that could fail (the same moulded ridge for every model of a seed; section 7), the "
-            f"error of the remaining height is: {errs}. The strength sweep: {ex['ridge_verdict']}.", ""]
+    same = ("the same moulded ridge for every model of a seed" if ex["ridge_same_specimens"] else
+            "**not the same moulded ridge for every model of a seed**")
+    return [f"On the ridge that could fail ({same}; section 7), the error of the remaining height is: {errs}. "
+            f"The strength sweep: {ex['ridge_verdict']}.", ""]
 
 
 def section_lines(ex: dict) -> list[str]:
@@ -46,9 +52,9 @@ def section_lines(ex: dict) -> list[str]:
     L += [f"| {s['share']} | {NAMES[s['from']]} | {NAMES[s['to']]} | {s['seeds']} | {_num(s['change_m'], '+.3f')} | "
           f"{_ci(s['ci95_m'], '+.3f', '')} |" for s in ex["ridge_shares"]]
     L += ["", "The bond strength swept (0 is the linear law without bonds, 1 the calibrated strength):", "",
-          "| multiple | sigma_b (Pa) | seeds | after the scraper (m) | seed sd (m) | field within the seed interval |",
-          "|---|---|---|---|---|---|"]
+          "| multiple | sigma_b (Pa) | seeds | after the scraper (m) | seed sd (m) | field within the seed interval "
+          "| minus the calibrated, by seed (m) | told apart from it |", "|---|---|---|---|---|---|---|---|"]
     L += [f"| {s['multiple']:g} | {s['strength_Pa']:.3g} | {s['seeds']} | {_num(s['height_after_m_mean'])} | "
-          f"{_num(s['height_after_m_sd'])} | {'n/a' if s['consistent'] is None else 'yes' if s['consistent'] else 'no'} |"
-          for s in ex["ridge_sensitivity"]]
+          f"{_num(s['height_after_m_sd'])} | {_yes(s['consistent'])} | {_num(s['minus_calibrated_m'], '+.3f')} | "
+          f"{_yes(s['told_apart'])} |" for s in ex["ridge_sensitivity"]]
     return L + ["", f"Verdict: {ex['ridge_verdict']}.", ""]

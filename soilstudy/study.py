@@ -301,6 +301,14 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
             simulate.build_params(t, fid, cfg.seed, overrides=ov, measured_dir=mdir)
         except SoilstudyError as exc:
             raise ConfigError(f"{path}: [overrides] {t}: {exc}") from None
+    ridge = cfg.extension.ridge if cfg.extension is not None else None
+    if ridge is not None:  # the ridge models' documents, checked now rather than after hours of runs
+        try:
+            simulate.build_params("ridge", ridge.fidelity or fid, cfg.seed, measured_dir=mdir, overrides={
+                **cfg.overrides.get("ridge", {}), **ridge.overrides, "anchored_base": cfg.extension.anchored_base,
+                "numerical_damping": cfg.extension.numerical_damping, "bond_strength_Pa": 1e6})
+        except SoilstudyError as exc:
+            raise ConfigError(f"{path}: [extension] ridge: {exc}") from None
     cfg.targets = measured.targets(mdir)  # loads and checks the lab data now
     for r, t in cfg.targets.items():
         lo, hi = goals[r]

@@ -1,6 +1,8 @@
 """The extension's ridge verification (soilstudy/ridge_models.py): planted heights that the analysis
 must read back, and the config's errors."""
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -48,6 +50,9 @@ def test_a_steep_ridge_tells_the_calibrated_strength_apart():
     met = [s["multiple"] for s in res.sensitivity if s["consistent"]]
     assert met == [1.0]
     assert "1 times" in res.verdict and "outside it" in res.verdict
+    assert "tells the calibrated strength from 0.5 and 2 times it" in res.verdict
+    by = {x["multiple"]: x for x in res.sensitivity}
+    assert by[2.0]["minus_calibrated_m"] == pytest.approx(0.60 - FIELD, abs=0.01) and by[1.0]["told_apart"] is None
     bonded = next(m for m in res.models if m["model"] == "bonded")
     assert bonded["seeds"] == 3 and abs(bonded["error_pct"]) < 2
     lo, hi = bonded["error_pct_ci95"]
@@ -59,13 +64,15 @@ def test_a_ridge_that_stands_at_every_strength_cannot_tell_them_apart():
         return 0.20 if model == "hertz_mindlin" else FIELD + 0.002
     res = ridge_models.analyse(_table(flat, noise=0.01, rng_seed=2), FIELD, SIGMA)
     assert all(s["consistent"] for s in res.sensitivity)
-    assert "cannot tell them apart" in res.verdict
+    assert "every strength of the sweep (0 to 2 times 1e+06 Pa)" in res.verdict
+    assert "cannot tell the calibrated strength from 0.5 or 2 times it" in res.verdict
+    assert "cannot discriminate" in res.verdict
 
 
 def test_a_soil_that_misses_the_field_everywhere_fails():
     res = ridge_models.analyse(_table(lambda m, k: 0.10, noise=0.002, rng_seed=3), FIELD, SIGMA)
     assert not any(s["consistent"] for s in res.sensitivity)
-    assert "fails this verification" in res.verdict
+    assert "fails this verification" in res.verdict and "cannot discriminate" in res.verdict
 
 
 def test_shares_are_paired_by_seed_and_read_back_the_planted_changes():
@@ -120,7 +127,7 @@ def test_the_report_gives_the_models_the_sweep_and_the_verdict():
     rec = ridge_models.analyse(_table(_steep, noise=0.005, rng_seed=1), FIELD, SIGMA).record()
     section = "\n".join(ridge_report.section_lines(rec))
     assert rec["ridge_verdict"] in section
-    assert "| bonded | 3 | 0.57" in section and "| 0.25 | 2.5e+05 | 3 | 0.35" in section
+    assert "| bonded | 3 | 0.57" in section and "| 0.25 | 2.5e+05 | 3 | 0.35" in section and "| no | -0.2" in section
     assert "| bonds | linear law, no bonds | bonded | 3 | +0.319" in section
     answer = "\n".join(ridge_report.answer_lines(rec))
     assert "Hertz-Mindlin -64.9 %" in answer and "3 seeds" in answer
@@ -128,3 +135,29 @@ def test_the_report_gives_the_models_the_sweep_and_the_verdict():
     assert "n/a" in "\n".join(ridge_report.section_lines(one))
     assert "not put to the test" in one["ridge_verdict"]
     assert ridge_report.section_lines({}) == [] and ridge_report.answer_lines({}) == []
+
+
+def test_a_ridge_stage_that_could_not_run_is_refused_when_the_study_loads(tmp_path):
+    from soilstudy import study
+
+    root = Path(__file__).parent.parent
+    text = (root / "study.toml").read_text().replace('measured_dir = "data/measured"',
+                                                    f'measured_dir = "{(root / "data" / "measured").as_posix()}"')
+    text = text.replace("repose_seeds = 3 ", "ridge = { seeds = 3, fidelity = \"smoke\", overrides = { periodic = true, "
+                                             "length_m = 1.2 } }\nrepose_seeds = 3 ")
+    assert "overrides = { periodic = true, length_m = 1.2 }" in text
+    (tmp_path / "ok.toml").write_text(text)
+    assert study.load_config(tmp_path / "ok.toml").extension.ridge.overrides["length_m"] == 1.2
+    (tmp_path / "short.toml").write_text(text.replace("periodic = true, length_m = 1.2", "periodic = true, length_m = 0.6"))
+    with pytest.raises(ConfigError, match=r"\[extension\] ridge: .*must be at least 1.1"):
+        study.load_config(tmp_path / "short.toml")
+    (tmp_path / "typo.toml").write_text(text.replace("periodic = true,", "periodc = true,"))
+    with pytest.raises(ConfigError, match=r"\[extension\] ridge: unknown parameter 'periodc'"):
+        study.load_config(tmp_path / "typo.toml")
+
+
+def test_the_first_section_says_when_the_specimens_differ():
+    from soilstudy import ridge_report
+
+    rec = ridge_models.analyse(_table(_steep, hashes={("bonded", 1.0, 2): "other"}), FIELD, SIGMA).record()
+    assert "**not the same moulded ridge for every model of a seed**" in "\n".join(ridge_report.answer_lines(rec))

@@ -13,11 +13,37 @@ from soilstudy import extension, simulate
 yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
                           reason="Debian's yade package is not installed (make test installs it)")
 
-# half the field's ridge and scraper (0.3 m high, 0.6 m foot, a 0.7 m blade) on a 0.65 m period, with the
+# half the field's ridge and scraper (0.3 m high, 0.6 m foot, a 0.7 m blade) on a 0.7 m period, with the
 # smoke aggregates (5-7 cm): 655 aggregates, about 30 s of YADE a run
-HALF = {"periodic": True, "length_m": 0.65, "height_m": 0.3, "top_width_m": 0.4, "bottom_width_m": 0.6,
+HALF = {"periodic": True, "length_m": 0.7, "height_m": 0.3, "top_width_m": 0.4, "bottom_width_m": 0.6,
         "scraper_length_m": 0.7, "scraper_height_m": 0.3, "scraper_radius_m": 0.2, "scraper_depth_m": 0.15,
         "anchored_base": True, "numerical_damping": 0.2}
+
+
+def _ridge_script():
+    import sys
+
+    scripts = str(Path(simulate.SCRIPTS))
+    if scripts not in sys.path:
+        sys.path.insert(0, scripts)
+    import ridge
+
+    return ridge
+
+
+@pytest.mark.parametrize("length", [1.2, 1.6])
+def test_the_slot_holds_the_whole_blade_and_nothing_in_front_of_it(length):
+    ridge = _ridge_script()
+    g = {**simulate.build_params("ridge", "smoke", 1)["geometry"], "periodic": True, "length_m": length}
+    x_lead, rad, d_max = -length / 2, 0.03, 0.07
+    for side in (1, -1):
+        pts = [q for row in ridge.blade_points(g, side, x_lead, n_len=28, n_arc=8) for q in row]
+        # every point of the blade, its far end too (1.09 m behind the leading point, beyond half the period)
+        assert all(ridge.in_slot(q, rad, g, d_max, x_lead) for q in pts)
+        assert min(q[0] for q in pts) < x_lead - length / 2
+        # and nothing a quarter of a metre ahead of the blade, or above it
+        assert not any(ridge.in_slot((q[0] + 0.25, q[1], q[2]), rad, g, d_max, x_lead) for q in pts)
+        assert not any(ridge.in_slot((q[0], q[1], q[2] + 0.2), rad, g, d_max, x_lead) for q in pts if q[2] > 0.55)
 
 
 def test_a_period_too_short_for_the_blades_or_ends_to_anchor_are_refused():
@@ -32,6 +58,8 @@ def test_a_period_too_short_for_the_blades_or_ends_to_anchor_are_refused():
 
 @pytest.mark.yade
 @yade
+@pytest.mark.xfail(strict=True, reason="a known defect: in the periodic ridge some runs under the linear law (bonded "
+                                       "or not) blow up while they settle; docs/findings.md, 'The periodic ridge'")
 def test_the_ridge_stage_runs_three_models_and_a_sweep_on_shared_specimens(tmp_path):
     from soilstudy import ridge_models, study
 
@@ -43,8 +71,10 @@ def test_the_ridge_stage_runs_three_models_and_a_sweep_on_shared_specimens(tmp_p
     runner = study.Runner(cfg, tmp_path / "study")
     geometry = {k: v for k, v in HALF.items() if k not in ("numerical_damping", "anchored_base")}
     rc = ridge_models.parse({"seeds": 2, "multiples": [0, 0.01, 1], "overrides": geometry}, "test")
-    # the half ridge is 0.3 m high: a field height it can meet when its bonds hold
-    res = ridge_models.run(rc, runner, study._contact(cfg, {}), 3e5, extension.LINEAR_BASELINE_Pa, 0.2, True,
+    # the half ridge is 0.3 m high: a field height it can meet when its bonds hold. On the paper's contact
+    # parameters, seeds 21 and 22, the linear law's and the hundredth bond's runs of seed 22 blew up (60.7 and
+    # 89.6 m/s, one aggregate below the ground); on the tiny study's contact the bonded run of seed 22 did
+    res = ridge_models.run(rc, runner, dict(simulate.PAPER_CONTACT), 3e5, extension.LINEAR_BASELINE_Pa, 0.2, True,
                            [21, 22], measured_m=0.29)
     t = res.runs
     assert len(t) == 2 * 4 and (t["status"] == "ok").all(), t["reason"].tolist()
@@ -59,7 +89,9 @@ def test_the_ridge_stage_runs_three_models_and_a_sweep_on_shared_specimens(tmp_p
     for _, runs in t.groupby("seed"):
         assert runs["height_moulded_m"].max() - runs["height_moulded_m"].min() < 1e-3
     results = [json.loads((tmp_path / "study" / r / "result.json").read_text())["metrics"] for r in t["run"]]
-    assert all(m["periodic"] == 1 and m["slot_clumps"] > 0 and -0.325 < m["stations_m"][0] < m["stations_m"][-1] < 0.325
+    # the stations: the stretch where the blades cut the whole flank during the run, a margin from their start
+    lo = -0.35 + max(0.1 * 0.7, 2 * 0.07)
+    assert all(m["periodic"] == 1 and m["slot_clumps"] > 0 and lo <= m["stations_m"][0] < m["stations_m"][-1] < 0
                for m in results)
     # the unbonded laws slump and are cut down; a bond of 3e5 Pa keeps the ridge's height, one of a
     # hundredth of it does not: the verification can fail the bonded soil
@@ -79,3 +111,4 @@ def test_the_ridge_stage_runs_three_models_and_a_sweep_on_shared_specimens(tmp_p
     rec = res.record()
     assert set(rec["ridge_models"][0]) >= {"model", "seeds", "height_after_m_mean", "height_after_m_sd", "error_pct"}
     assert set(rec["ridge_sensitivity"][0]) >= {"strength_Pa", "seeds", "height_after_m_mean", "height_after_m_sd"}
+

@@ -52,8 +52,8 @@ def _inside_trapezoid(y, z, top, bottom, height, margin):
     return abs(y) < half - margin
 
 
-def _blade_facets(utils, side, g, material, x0, n_len=14, n_arc=8):
-    """Facets of one curved blade on the ridge's ``side`` (+1: +y flank, -1: -y flank).
+def blade_points(g, side, x0, n_len=14, n_arc=8):
+    """The grid of one curved blade's surface on the ridge's ``side`` (+1: +y flank, -1: -y flank).
 
     The blade's leading point is at x0, ``scraper_depth_m`` inside the ridge foot; its
     line runs backwards and outwards at the inclination to x. Across the line the blade
@@ -78,6 +78,12 @@ def _blade_facets(utils, side, g, material, x0, n_len=14, n_arc=8):
             sag = Rb * (math.cos(a) - math.cos(alpha))  # 0 at top and bottom, deepest at mid-height
             row.append((x0 + s * ux - sag * nx, y0 + s * uy - sag * ny, z))
         pts.append(row)
+    return pts
+
+
+def _blade_facets(utils, side, g, material, x0, n_len=14, n_arc=8):
+    """Facets of one curved blade (``blade_points``)."""
+    pts = blade_points(g, side, x0, n_len, n_arc)
     facets = []
     for i in range(n_len):
         for j in range(n_arc):
@@ -114,13 +120,15 @@ def _section(O, ns, xs, band, width, g, bins=40):
     return [0.5 * (edges[k] + edges[k + 1]) for k in range(bins)], tops
 
 
+CUT_CHUNK = 2000  # steps of the cut between two checks that the scene is stable
 UNSTABLE_SPEED = 30.0  # m/s: the blades move at 1.4 m/s, a fall from the ridge top reaches 3.4 m/s
 
 
 def _fastest(O, stage: str) -> float:
+    # a speed that is not a number counts as the fastest: NaN compares false with every limit
     vmax, fast = max(((b.state.vel.norm(), b) for b in O.bodies if b is not None and b.isClump),
-                     default=(0.0, None), key=lambda t: t[0])
-    if vmax > UNSTABLE_SPEED:
+                     default=(0.0, None), key=lambda t: t[0] if math.isfinite(t[0]) else math.inf)
+    if not vmax <= UNSTABLE_SPEED:
         p = fast.state.pos
         raise RuntimeError(f"{stage}: the simulation is unstable, an aggregate moved at {vmax:.3g} m/s "
                            f"(at x {p[0]:.3f}, y {p[1]:.3f}, z {p[2]:.3f} m)")
@@ -272,30 +280,34 @@ def fill(ns, doc):
     return clumps, O.iter, O.time, h.hexdigest()[:16], list(sc.warnings)
 
 
-def _slot(O, g, d_max, x_lead):
-    """Erase the aggregates that the blades, placed with their leading points at ``x_lead``, would
-    overlap (a periodic ridge has no end for the blades to enter from); returns how many."""
+def in_slot(p, rad: float, g: dict, d_max: float, x_lead: float) -> bool:
+    """Whether an aggregate of radius ``rad`` at ``p`` overlaps (within half an aggregate) the blades
+    placed with their leading points at ``x_lead``. Along a periodic ridge the blade reaches back
+    further than half the period: both images of the point that it can reach are tried."""
     inc = math.radians(g["scraper_inclination_deg"])
     Rb, Hb, Lb = g["scraper_radius_m"], g["scraper_height_m"], g["scraper_length_m"]
     alpha = math.asin(min(1.0, Hb / (2 * Rb)))
     y0 = g["bottom_width_m"] / 2 - g["scraper_depth_m"]
-    gone = []
-    for b in O.bodies:
-        if b is None or not b.isClump:
-            continue
-        p = b.state.pos
-        rad = max(O.bodies[mid].shape.radius for mid in b.shape.members.keys()) / 0.7
-        side = 1 if p[1] >= 0 else -1
-        ux, uy = -math.cos(inc), side * math.sin(inc)
-        nx, ny = (math.sin(inc), side * math.cos(inc)) if inc > 1e-9 else (0.0, -side)
-        dx, dy = wrap_x(p[0] - x_lead, g), p[1] - side * y0
+    if p[2] > Hb + rad:
+        return False
+    side = 1 if p[1] >= 0 else -1
+    ux, uy = -math.cos(inc), side * math.sin(inc)
+    nx, ny = (math.sin(inc), side * math.cos(inc)) if inc > 1e-9 else (0.0, -side)
+    a = math.asin(max(-1.0, min(1.0, (min(max(p[2], 0.0), Hb) - Hb / 2) / Rb)))
+    sag = Rb * (math.cos(a) - math.cos(alpha))
+    dx0, dy = wrap_x(p[0] - x_lead, g), p[1] - side * y0
+    for dx in ((dx0, dx0 - g["length_m"]) if g["periodic"] else (p[0] - x_lead,)):
         s, w = dx * ux + dy * uy, dx * nx + dy * ny
-        if s < -rad or s > Lb + rad or p[2] > Hb + rad:
-            continue
-        a = math.asin(max(-1.0, min(1.0, (min(max(p[2], 0.0), Hb) - Hb / 2) / Rb)))
-        sag = Rb * (math.cos(a) - math.cos(alpha))
-        if abs(w + sag) < rad + 0.5 * d_max:
-            gone.append(b.id)
+        if -rad <= s <= Lb + rad and abs(w + sag) < rad + 0.5 * d_max:
+            return True
+    return False
+
+
+def _slot(O, g, d_max, x_lead):
+    """Erase the aggregates that the blades, placed with their leading points at ``x_lead``, would
+    overlap (a periodic ridge has no end for the blades to enter from); returns how many."""
+    gone = [b.id for b in O.bodies if b is not None and b.isClump and in_slot(
+        b.state.pos, max(O.bodies[mid].shape.radius for mid in b.shape.members.keys()) / 0.7, g, d_max, x_lead)]
     for i in gone:
         O.bodies.erase(i, True)
     return len(gone)
@@ -383,14 +395,17 @@ def run(ns, doc):
     t0 = O.time
     print(f"ridge: {sum(before) / len(before):.3f} m high before the scraper; cutting {travel:.2f} m in "
           f"{int(travel / v / sc.dt)} steps", file=sys.stderr, flush=True)
-    contact.advance(O, int(travel / v / sc.dt))
+    n_cut = int(travel / v / sc.dt)
+    for k in range(0, n_cut, CUT_CHUNK):
+        contact.advance(O, min(CUT_CHUNK, n_cut - k))
+        _fastest(O, "the cut")
     for i in blade_ids:
         O.bodies[i].state.vel = (0, 0, 0)
     t_cut = O.time - t0
     contact.advance(O, int(0.2 / sc.dt))
     after = _heights(O, ns, stations, band, g)
     sec_after = _section(O, ns, mid, band, bottom, g)
-    warnings += sc.warnings
+    warnings = list(dict.fromkeys(warnings + sc.warnings))  # the fill's scene and the model's give the same ones
     mean_before = sum(before) / len(before)
     mean_after = sum(after) / len(after)
     if mean_before < 0.9 * height:

@@ -34,7 +34,10 @@ def blade_geometry(g: dict, d_max: float) -> dict:
     sag = Rb * (1 - math.cos(math.asin(min(1.0, Hb / (2 * Rb)))))
     y0 = g["bottom_width_m"] / 2 - g["scraper_depth_m"]
     s_in = Lb if math.sin(inc) < 1e-9 else min(Lb, (g["bottom_width_m"] / 2 + d_max - y0) / math.sin(inc))
-    return {"extent": Lb * math.cos(inc) + sag * math.sin(inc), "in_ridge": s_in * math.cos(inc) + sag * math.sin(inc)}
+    extent = Lb * math.cos(inc) + sag * math.sin(inc)
+    # the arc's sag sets the surface back along its normal: by sag / sin(inc) along x at a given y
+    back = sag / math.sin(inc) if math.sin(inc) > 1e-9 else extent
+    return {"extent": extent, "in_ridge": min(extent, s_in * math.cos(inc) + back)}
 
 
 def periodic_margin(d_max: float, period: float) -> float:
