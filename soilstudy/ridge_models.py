@@ -173,13 +173,17 @@ def verdict(sens: list[dict], strength_Pa: float, measured_m: float) -> str:
                     + (f", not from {' or '.join(same)} times it" if same else ""))
 
 
+def overrides(cfg: RidgeConfig, strength_Pa: float, damping: float, anchored_base: bool) -> dict:
+    """The ridge document's overrides of one run of the stage (the study's own ``[overrides]`` come first)."""
+    return {**cfg.overrides, "anchored_base": anchored_base, "numerical_damping": damping,
+            "bond_strength_Pa": strength_Pa}
+
+
 def run(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linear_Pa: float, damping: float,
         anchored_base: bool, seeds: list[int], measured_m: float) -> RidgeModels:
     """Run the models and the sweep on ``seeds`` (all at ``damping``, held as ``anchored_base`` says)."""
     plan = runs(cfg, strength_Pa, linear_Pa, seeds)
-    docs = [runner.doc("ridge", contact, p["seed"], extra={**cfg.overrides, "anchored_base": anchored_base,
-                                                          "numerical_damping": damping,
-                                                          "bond_strength_Pa": p["bond_strength_Pa"]},
+    docs = [runner.doc("ridge", contact, p["seed"], extra=overrides(cfg, p["bond_strength_Pa"], damping, anchored_base),
                        fidelity=cfg.fidelity)
             for p in plan]
     rows = []

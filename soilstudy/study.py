@@ -305,8 +305,8 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
     if ridge is not None:  # the ridge models' documents, checked now rather than after hours of runs
         try:
             simulate.build_params("ridge", ridge.fidelity or fid, cfg.seed, measured_dir=mdir, overrides={
-                **cfg.overrides.get("ridge", {}), **ridge.overrides, "anchored_base": cfg.extension.anchored_base,
-                "numerical_damping": cfg.extension.numerical_damping, "bond_strength_Pa": 1e6})
+                **cfg.overrides.get("ridge", {}), **ridge_models.overrides(
+                    ridge, 1e6, cfg.extension.numerical_damping, cfg.extension.anchored_base)})
         except SoilstudyError as exc:
             raise ConfigError(f"{path}: [extension] ridge: {exc}") from None
     cfg.targets = measured.targets(mdir)  # loads and checks the lab data now

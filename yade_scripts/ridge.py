@@ -52,6 +52,24 @@ def _inside_trapezoid(y, z, top, bottom, height, margin):
     return abs(y) < half - margin
 
 
+def _blade_frame(g, side):
+    """One blade's frame: its leading point's y (signed), its direction along the line from that point
+    (backwards and outwards at the inclination to x), the horizontal normal of its working face
+    (forward; towards the ridge axis for a blade parallel to the travel direction) and the half-angle
+    of its arc."""
+    Rb, Hb = g["scraper_radius_m"], g["scraper_height_m"]
+    inc = math.radians(g["scraper_inclination_deg"])
+    y0 = side * (g["bottom_width_m"] / 2 - g["scraper_depth_m"])
+    u = (-math.cos(inc), side * math.sin(inc))
+    n = (math.sin(inc), side * math.cos(inc)) if inc > 1e-9 else (0.0, -side)
+    return y0, u, n, math.asin(min(1.0, Hb / (2 * Rb)))
+
+
+def _sag(g, alpha, a):
+    """How far the arc lies behind the blade's line at arc angle ``a``: 0 at top and bottom."""
+    return g["scraper_radius_m"] * (math.cos(a) - math.cos(alpha))
+
+
 def blade_points(g, side, x0, n_len=14, n_arc=8):
     """The grid of one curved blade's surface on the ridge's ``side`` (+1: +y flank, -1: -y flank).
 
@@ -61,13 +79,7 @@ def blade_points(g, side, x0, n_len=14, n_arc=8):
     concave towards the front, so that the soil it meets slides up and outwards.
     """
     Rb, Hb, Lb = g["scraper_radius_m"], g["scraper_height_m"], g["scraper_length_m"]
-    inc = math.radians(g["scraper_inclination_deg"])
-    y0 = side * (g["bottom_width_m"] / 2 - g["scraper_depth_m"])
-    ux, uy = -math.cos(inc), side * math.sin(inc)  # along the blade, from its leading point
-    nx, ny = (-uy, ux) if -uy > 0 else (uy, -ux)  # horizontal normal of the working face (forward)
-    if nx <= 0:  # a blade parallel to the travel direction: face the ridge axis
-        nx, ny = 0.0, -side
-    alpha = math.asin(min(1.0, Hb / (2 * Rb)))
+    y0, (ux, uy), (nx, ny), alpha = _blade_frame(g, side)
     pts = []
     for i in range(n_len + 1):
         s = Lb * i / n_len
@@ -75,7 +87,7 @@ def blade_points(g, side, x0, n_len=14, n_arc=8):
         for j in range(n_arc + 1):
             a = -alpha + 2 * alpha * j / n_arc
             z = Hb / 2 + Rb * math.sin(a)
-            sag = Rb * (math.cos(a) - math.cos(alpha))  # 0 at top and bottom, deepest at mid-height
+            sag = _sag(g, alpha, a)
             row.append((x0 + s * ux - sag * nx, y0 + s * uy - sag * ny, z))
         pts.append(row)
     return pts
@@ -178,7 +190,8 @@ def _world(sc, doc, d_max):
 
 def _remove_mould(O, ids, periodic):
     """Take the mould away. In a periodic scene its boxes, longer than the period, stay where they
-    are, touching nothing: erasing them there left the collider with contacts that blew the ridge up."""
+    are, touching nothing. (They were first masked to cure a blow-up that erasing them was thought to
+    cause; the blow-up came back with the mask, so it lay elsewhere, and the mask was kept.)"""
     for i in ids:
         if not periodic:
             O.bodies.erase(i)
@@ -270,10 +283,9 @@ def fill(ns, doc):
     for b in O.bodies:
         if b is None or not b.isClump:
             continue
-        members = [O.bodies[mid] for mid in b.shape.members.keys()]
-        rad = max(s.shape.radius for s in members) * (1 / 0.7)
-        if _inside_trapezoid(b.state.pos[1], b.state.pos[2], top, bottom, height, 0.5 * rad):
-            clumps.append([(tuple(s.state.pos), s.shape.radius) for s in members])
+        if _inside_trapezoid(b.state.pos[1], b.state.pos[2], top, bottom, height, 0.5 * _aggregate_radius(O, b)):
+            clumps.append([(tuple(O.bodies[mid].state.pos), O.bodies[mid].shape.radius)
+                           for mid in b.shape.members.keys()])
     h = hashlib.sha256(repr([[(tuple(round(x, 9) for x in p), round(r, 9)) for p, r in cl]
                              for cl in clumps]).encode())
     return clumps, O.iter, O.time, h.hexdigest()[:16], list(sc.warnings)
@@ -283,18 +295,12 @@ def in_slot(p, rad: float, g: dict, d_max: float, x_lead: float) -> bool:
     """Whether an aggregate of radius ``rad`` at ``p`` overlaps (within half an aggregate) the blades
     placed with their leading points at ``x_lead``. Along a periodic ridge the blade reaches back
     further than half the period: both images of the point that it can reach are tried."""
-    inc = math.radians(g["scraper_inclination_deg"])
     Rb, Hb, Lb = g["scraper_radius_m"], g["scraper_height_m"], g["scraper_length_m"]
-    alpha = math.asin(min(1.0, Hb / (2 * Rb)))
-    y0 = g["bottom_width_m"] / 2 - g["scraper_depth_m"]
     if p[2] > Hb + rad:
         return False
-    side = 1 if p[1] >= 0 else -1
-    ux, uy = -math.cos(inc), side * math.sin(inc)
-    nx, ny = (math.sin(inc), side * math.cos(inc)) if inc > 1e-9 else (0.0, -side)
-    a = math.asin(max(-1.0, min(1.0, (min(max(p[2], 0.0), Hb) - Hb / 2) / Rb)))
-    sag = Rb * (math.cos(a) - math.cos(alpha))
-    dx0, dy = wrap_x(p[0] - x_lead, g), p[1] - side * y0
+    y0, (ux, uy), (nx, ny), alpha = _blade_frame(g, 1 if p[1] >= 0 else -1)
+    sag = _sag(g, alpha, math.asin(max(-1.0, min(1.0, (min(max(p[2], 0.0), Hb) - Hb / 2) / Rb))))
+    dx0, dy = wrap_x(p[0] - x_lead, g), p[1] - y0
     for dx in ((dx0, dx0 - g["length_m"]) if g["periodic"] else (p[0] - x_lead,)):
         s, w = dx * ux + dy * uy, dx * nx + dy * ny
         if -rad <= s <= Lb + rad and abs(w + sag) < rad + 0.5 * d_max:
@@ -302,11 +308,16 @@ def in_slot(p, rad: float, g: dict, d_max: float, x_lead: float) -> bool:
     return False
 
 
+def _aggregate_radius(O, b) -> float:
+    """The radius of the sphere an aggregate (clump ``b``) was drawn as: its spheres are 0.7 of it."""
+    return max(O.bodies[mid].shape.radius for mid in b.shape.members.keys()) / 0.7
+
+
 def _slot(O, g, d_max, x_lead):
     """Erase the aggregates that the blades, placed with their leading points at ``x_lead``, would
     overlap (a periodic ridge has no end for the blades to enter from); returns how many."""
-    gone = [b.id for b in O.bodies if b is not None and b.isClump and in_slot(
-        b.state.pos, max(O.bodies[mid].shape.radius for mid in b.shape.members.keys()) / 0.7, g, d_max, x_lead)]
+    gone = [b.id for b in O.bodies if b is not None and b.isClump
+            and in_slot(b.state.pos, _aggregate_radius(O, b), g, d_max, x_lead)]
     for i in gone:
         O.bodies.erase(i, True)
     return len(gone)
