@@ -143,8 +143,7 @@ def test_a_ridge_stage_that_could_not_run_is_refused_when_the_study_loads(tmp_pa
     root = Path(__file__).parent.parent
     text = (root / "study.toml").read_text().replace('measured_dir = "data/measured"',
                                                     f'measured_dir = "{(root / "data" / "measured").as_posix()}"')
-    text = text.replace("repose_seeds = 3 ", "ridge = { seeds = 3, fidelity = \"smoke\", overrides = { periodic = true, "
-                                             "length_m = 1.2 } }\nrepose_seeds = 3 ")
+    # the standard study runs the stage on a 1.2 m period
     assert "overrides = { periodic = true, length_m = 1.2 }" in text
     (tmp_path / "ok.toml").write_text(text)
     assert study.load_config(tmp_path / "ok.toml").extension.ridge.overrides["length_m"] == 1.2

@@ -56,10 +56,63 @@ def test_a_period_too_short_for_the_blades_or_ends_to_anchor_are_refused():
     assert doc["geometry"]["periodic"] is True
 
 
+# aggregates resting on the periodic ridge's ground when the scene is built, as every model's ridge is
+# rebuilt from its fill; 0.3 s later, how many went through it (with ridge.py's collider, or with the
+# collider's own sort axis, x, which is the case the check must catch)
+_GROUND_PROBE = r"""
+import json, math, sys
+sys.path.insert(0, sys.argv[1])
+import contact, ridge
+doc, axis = json.load(open(sys.argv[2])), int(sys.argv[3])
+ns = contact.boot(1)
+from yade import utils
+sc = contact.Scene(ns, doc)
+O, g = sc.O, doc["geometry"]
+ridge._world(sc, doc, 0.07)
+rad, n = 0.03, 0
+for i in range(int(g["length_m"] / (2.2 * rad))):
+    for j in range(int(0.5 * g["bottom_width_m"] / (2.2 * rad))):
+        c = (-g["length_m"] / 2 + (i + 0.5) * 2.2 * rad, -0.25 * g["bottom_width_m"] + (j + 0.5) * 2.2 * rad, 0.7 * rad)
+        O.bodies.appendClumped([utils.sphere((c[0] + 0.3 * rad, c[1], c[2]), 0.7 * rad, material=sc.soil),
+                                utils.sphere((c[0] - 0.3 * rad, c[1], c[2]), 0.7 * rad, material=sc.soil)])
+        n += 1
+ridge._engines(sc, True)
+if axis >= 0:
+    next(e for e in O.engines if type(e).__name__ == "InsertionSortCollider").sortAxis = axis
+contact.advance(O, int(0.3 / sc.dt))
+fell = sum(1 for b in O.bodies if b is not None and b.isClump and b.state.pos[2] < 0)
+try:
+    ridge._above_ground(O, "the probe")
+    message = ""
+except RuntimeError as exc:
+    message = str(exc)
+print(json.dumps({"aggregates": n, "fell": fell, "message": message}))
+"""
+
+
 @pytest.mark.yade
 @yade
-@pytest.mark.xfail(strict=True, reason="a known defect: in the periodic ridge some runs under the linear law (bonded "
-                                       "or not) blow up while they settle; docs/findings.md, 'The periodic ridge'")
+def test_no_aggregate_resting_on_the_periodic_ground_goes_through_it(tmp_path):
+    import subprocess
+
+    doc = simulate.build_params("ridge", "smoke", 1, overrides={**HALF, "length_m": 1.2})
+    (tmp_path / "p.json").write_text(json.dumps(doc))
+    (tmp_path / "probe.py").write_text(_GROUND_PROBE)
+
+    def probe(axis):
+        r = subprocess.run([simulate.YADE_PYTHON, str(tmp_path / "probe.py"), str(simulate.SCRIPTS),
+                            str(tmp_path / "p.json"), str(axis)], capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr[-2000:]
+        return json.loads(r.stdout.strip().splitlines()[-1])
+
+    ours, default = probe(-1), probe(0)
+    assert ours["aggregates"] > 100 and ours["fell"] == 0 and ours["message"] == ""
+    # the collider's default sort axis misses some of them, and the script's check says so
+    assert default["fell"] > 0 and "went through the ground" in default["message"], default
+
+
+@pytest.mark.yade
+@yade
 def test_the_ridge_stage_runs_three_models_and_a_sweep_on_shared_specimens(tmp_path):
     from soilstudy import ridge_models, study
 

@@ -146,6 +146,16 @@ def _fastest(O, stage: str) -> float:
     return vmax
 
 
+def _above_ground(O, stage: str) -> None:
+    """Fail if an aggregate's centre lies below the ground's top: it went through the ground (the
+    periodic collider once missed the ground's contacts with a tenth of the grains; docs/findings.md)."""
+    below = [b.state.pos for b in O.bodies if b is not None and b.isClump and b.state.pos[2] < 0]
+    if below:
+        p = min(below, key=lambda q: q[2])
+        raise RuntimeError(f"{stage}: {len(below)} aggregates went through the ground (the lowest at x {p[0]:.3f}, "
+                           f"y {p[1]:.3f}, z {p[2]:.3f} m)")
+
+
 FILL_DAMPING = 0.2  # Cundall's damping of every model's fill: each model is moulded alike, to one height
 # Every model's fill runs under the linear law of the bonded contacts, without bonds (a strength of
 # 1e-6 Pa, which no bond is ever given here). Rebuilt from a Hertz-Mindlin fill, whose overlaps reach
@@ -153,6 +163,9 @@ FILL_DAMPING = 0.2  # Cundall's damping of every model's fill: each model is mou
 # grains out at the bonded model's own step; a Hertz-Mindlin model rebuilt from the linear fill meets
 # softer contacts and settles
 FILL_BOND_Pa = 1e-6
+
+
+BIG = 1000  # periods: how far a periodic scene's ground and mould reach either way along the cell
 
 
 def _world(sc, doc, d_max):
@@ -172,12 +185,15 @@ def _world(sc, doc, d_max):
         t_g = max(0.25, 4 * d_max)  # half the ground's thickness: no grain goes through it
         width, tall = 2 * (reach_y + 1.0), 3.5 * height + 2 * t_g + 0.5
         O.cell.hSize = Matrix3(length, 0, 0, 0, width, 0, 0, 0, tall)
-        # boxes longer than the period (the collider allows them, below): no infinite wall here, whose
-        # bounds stall this build's periodic collider. A box's contact pushes a sphere out through its
-        # nearer face: the ground is thick, so that a grain that hits it hard is not pushed through
-        sc.add_wall_bodies(O.bodies.append(utils.box((0, 0, -t_g), (length, width, t_g), fixed=True,
+        # boxes far longer than the period (the collider allows them, below; YADE's periodicSandPile
+        # example makes them a thousand periods long): no infinite wall here, whose bounds stall this
+        # build's periodic collider. A box one or a few periods long is missed by the collider: a tenth
+        # of the grains dropped on it fell through (docs/findings.md). A box's contact pushes a sphere
+        # out through its nearer face: the ground is thick, so that a grain that hits it hard is not
+        # pushed through
+        sc.add_wall_bodies(O.bodies.append(utils.box((0, 0, -t_g), (BIG * length, BIG * width, t_g), fixed=True,
                                                      material=sc.steel)))
-        mould = [utils.box((0, side * (bottom / 2 + t_w), 1.8 * height), (length, t_w, 1.8 * height),
+        mould = [utils.box((0, side * (bottom / 2 + t_w), 1.8 * height), (BIG * length, t_w, 1.8 * height),
                            fixed=True, material=sc.steel) for side in (1, -1)]
     else:
         sc.add_wall_bodies(O.bodies.append(utils.wall((0, 0, 0), axis=2, material=sc.steel)))
@@ -208,6 +224,11 @@ def _engines(sc, periodic):
         collider.boundDispatcher.functors = [f for f in collider.boundDispatcher.functors
                                              if type(f).__name__ != "Bo1_Wall_Aabb"]
         collider.allowBiggerThanPeriod = True
+        # the collider's first sort pairs bodies by walking along its sort axis from each body's lower
+        # bound to its upper one; along x the ground's bounds, a thousand periods apart, wrap to two
+        # points a grain's width apart, so that the grains resting on the ground when a scene is built
+        # were never paired with it and fell through. Upwards the ground is thin, and the walk finds them
+        collider.sortAxis = 2
 
 
 def wrap_x(x: float, g: dict) -> float:
@@ -278,6 +299,7 @@ def fill(ns, doc):
                   file=sys.stderr, flush=True)
         if (O.time - t0 > 0.3 and vmax < 0.05) or O.time - t0 > c["max_sim_time_s"] / 2:
             break
+    _above_ground(O, "filling the mould")
     # carve the trapezoid: the aggregates inside it (and below the ridge height) are the ridge
     clumps = []
     for b in O.bodies:
@@ -374,6 +396,7 @@ def run(ns, doc):
         vmax = _fastest(O, "the ridge settling")
         if (O.time - t0 > 0.2 and vmax < c["settle_speed_m_s"] * 10) or O.time - t0 > c["max_sim_time_s"] / 2:
             break
+    _above_ground(O, "the ridge settling")
     blade = blade_geometry(g, d[-1])
     if periodic:
         # the blades start with their leading points at the period's edge and travel one period: every
@@ -411,6 +434,7 @@ def run(ns, doc):
     for i in blade_ids:
         O.bodies[i].state.vel = (0, 0, 0)
     t_cut = O.time - t0
+    _above_ground(O, "the cut")
     contact.advance(O, int(0.2 / sc.dt))
     after = _heights(O, ns, stations, band, g)
     sec_after = _section(O, ns, mid, band, bottom, g)
