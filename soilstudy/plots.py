@@ -377,6 +377,26 @@ def ridge_section(series_csv, path, field_m: float | None = None, title: str = "
     return _save(fig, path)
 
 
+def ridge_model_sections(sections: dict, path, field_m: float | None = None) -> Path:
+    """The ridge models' mean cross-sections after the scraper (soilstudy.ridge_models.sections) against
+    the moulded trapezoid, with the field's height after the scraper."""
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    y = np.asarray(sections["y_m"])
+    ax.fill_between(y, sections["moulded_m"], step="mid", color="0.85", label="moulded")
+    for m in sections["models"]:
+        label = m["model"].replace("_", "-") if m["model"] != "sweep" else f"bonds x {m['multiple']:g}"
+        ax.step(y, m["after_m"], where="mid", lw=1.2 if m["model"] != "sweep" else 0.7,
+                ls="-" if m["model"] != "sweep" else ":", label=f"{label}, after ({m['seeds']} seeds)")
+    if field_m is not None:
+        ax.axhline(field_m, color="k", ls="--", lw=1, label=f"field after the scraper, {field_m:.3f} m")
+    ax.set_xlabel("across the ridge (m)")
+    ax.set_ylabel("height (m)")
+    ax.set_aspect("equal")
+    ax.set_ylim(0, max(max(sections["moulded_m"]), field_m or 0.0) * 1.8)
+    ax.legend(fontsize=6, loc="upper left", ncol=2, frameon=False)
+    return _save(fig, path)
+
+
 def bond_calibration(table, calibration: dict | None, target_kPa: float, target_se_kPa: float, path) -> Path:
     """Cohesion of the extension's shear runs against the bond strength: the linear-law runs at 0,
     the bonded ones, the least-squares line, the Hertz-Mindlin runs beside the axis, the lab's

@@ -1030,6 +1030,9 @@ def _extension_block(res, out: Path, fig: Path) -> list[str]:
           + test + used, ""]
     L += bonded_repose_lines(ex.get("repose"))
     L += ridge_report.section_lines(ex)
+    if ex.get("ridge_sections"):
+        p = plots.ridge_model_sections(ex["ridge_sections"], fig / "ridge_model_sections.png", ex.get("ridge_measured_m"))
+        L += [f"![the ridge models' cross-sections]({p.relative_to(out)})", ""]
     rb = ex.get("ridge")
     if not rb:
         return L

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -82,11 +83,60 @@ class RidgeModels:
     same_specimens: bool  # every run of a seed moulded the same ridge (one specimen hash per seed)
     verdict: str  # over which strengths the field height is met, in one sentence
     measured_m: float  # the field's remaining height
+    # the cross-section at the middle station: the moulded trapezoid and each model's mean profile before
+    # and after the scraper, with the areas under them (``sections``); None without section series
+    sections: dict | None = None
 
     def record(self) -> dict:
         return {"ridge_models": self.models, "ridge_sensitivity": self.sensitivity, "ridge_shares": self.shares,
                 "ridge_same_specimens": self.same_specimens, "ridge_verdict": self.verdict,
-                "ridge_measured_m": self.measured_m}
+                "ridge_measured_m": self.measured_m, "ridge_sections": self.sections}
+
+
+def moulded_profile(y, geometry: dict) -> np.ndarray:
+    """The height of the moulded trapezoid (``top_width_m``, ``bottom_width_m``, ``height_m``) at each ``y``."""
+    top, bottom, h = geometry["top_width_m"], geometry["bottom_width_m"], geometry["height_m"]
+    a = np.abs(np.asarray(y, float))
+    return np.clip(h * (bottom / 2 - a) / max((bottom - top) / 2, 1e-12), 0.0, h)
+
+
+def area(y, z) -> float:
+    """The area under a profile of bins of equal width centred at ``y`` (m²)."""
+    y = np.asarray(y, float)
+    return float(np.sum(z) * (y[1] - y[0])) if len(y) > 1 else math.nan
+
+
+def sections(table: pd.DataFrame, profiles: dict, geometry: dict) -> dict | None:
+    """Each model's mean cross-section before and after the scraper (``profiles``: run label to a frame of
+    ``y_m``, ``z_before_m``, ``z_after_m``, the runs of ``table`` that ran) against the moulded trapezoid,
+    with the area under each profile within the moulded footprint (its mean, seed sd and share of the moulded
+    area) and the spoil's beside it."""
+    ok = table[(table["status"] == "ok") & table["run"].isin(list(profiles))]
+    if not len(ok):
+        return None
+    y = np.asarray(profiles[ok["run"].iloc[0]]["y_m"], float)
+    foot = np.abs(y) <= geometry["bottom_width_m"] / 2  # the moulded ridge's footprint; beyond it, the spoil
+    a0 = area(y, moulded_profile(y, geometry))
+    out = {"y_m": y.tolist(), "moulded_m": moulded_profile(y, geometry).tolist(), "moulded_area_m2": a0,
+           "models": []}
+    keys = [("hertz_mindlin", None)] + [("bonded" if k == 1 else "linear" if k == 0 else "sweep", k)
+                                        for k in sorted(ok["multiple"].dropna().unique())]
+    for model, k in keys:
+        rows = ok[(ok["model"] == model) & (ok["multiple"].isna() if k is None else ok["multiple"] == k)]
+        if not len(rows):
+            continue
+        prof = [profiles[r] for r in rows["run"]]
+        entry = {"model": model, "multiple": None if k is None else float(k), "seeds": len(prof)}
+        for when in ("before", "after"):
+            z = np.array([np.asarray(f[f"z_{when}_m"], float) for f in prof])
+            # the area under the profile within the footprint (the ridge that is left), and beside it (the
+            # spoil the blades put there); a profile of grain tops counts the voids below them
+            mean, sd, _ = _interval([area(y, zz * foot) for zz in z])
+            spoil, _, _ = _interval([area(y, zz * ~foot) for zz in z])
+            entry |= {f"{when}_m": z.mean(axis=0).tolist(), f"area_{when}_m2_mean": mean, f"area_{when}_m2_sd": sd,
+                      f"area_{when}_pct_of_moulded": 100 * mean / a0, f"spoil_{when}_m2_mean": spoil}
+        out["models"].append(entry)
+    return out
 
 
 def _interval(values) -> tuple[float, float, float | None]:
@@ -107,9 +157,11 @@ def _paired(table: pd.DataFrame, a: str, b: str, share: str) -> dict:
             "ci95_m": None if hw is None else [mean - hw, mean + hw]}
 
 
-def analyse(table: pd.DataFrame, measured_m: float, strength_Pa: float) -> RidgeModels:
+def analyse(table: pd.DataFrame, measured_m: float, strength_Pa: float, profiles: dict | None = None,
+            geometry: dict | None = None) -> RidgeModels:
     """The models, the sweep and the shares from ``table`` (one row per run, ``runs`` plus
-    ``height_after_m``, ``specimen_hash``, ``status``); ``measured_m`` the field's remaining height."""
+    ``height_after_m``, ``specimen_hash``, ``status``); ``measured_m`` the field's remaining height.
+    With ``profiles`` (run label to its cross-section) and the ridge's ``geometry``, the cross-sections too."""
     t = table.copy()
     t["key"] = [m if m != "sweep" else f"x{k:g}" for m, k in zip(t["model"], t["multiple"], strict=True)]
     ok = t[t["status"] == "ok"]
@@ -138,8 +190,9 @@ def analyse(table: pd.DataFrame, measured_m: float, strength_Pa: float) -> Ridge
     shares = [_paired(ok, "hertz_mindlin", "linear", "contact law"), _paired(ok, "linear", "bonded", "bonds")]
     hashes = ok.groupby("seed")["specimen_hash"].nunique()
     same = bool(len(ok) and ok["specimen_hash"].notna().all() and (hashes == 1).all())
+    secs = sections(t, profiles, geometry) if profiles and geometry else None
     return RidgeModels(t.drop(columns="key"), models, sens, shares, same, verdict(sens, strength_Pa, measured_m),
-                       measured_m)
+                       measured_m, secs)
 
 
 def verdict(sens: list[dict], strength_Pa: float, measured_m: float) -> str:
@@ -186,13 +239,16 @@ def run(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linear_Pa: 
     docs = [runner.doc("ridge", contact, p["seed"], extra=overrides(cfg, p["bond_strength_Pa"], damping, anchored_base),
                        fidelity=cfg.fidelity)
             for p in plan]
-    rows = []
+    rows, profiles = [], {}
     for p, r in zip(plan, runner.results(STAGE, docs), strict=True):
         runner.note_warnings(STAGE, f"{p['model']} ridge", "ridge", r)
         m = r.metrics if r.ok else {}
+        label = os.path.relpath(r.run_dir, runner.folder) if r.run_dir else ""
         rows.append({**p, "status": r.status, "height_moulded_m": m.get("height_moulded_m"),
                      "height_before_m": m.get("height_before_m"), "height_after_m": m.get("height_after_m"),
                      "specimen_hash": m.get("specimen_hash"), "bonds_made": m.get("bonds_made"),
-                     "reason": "" if r.ok else r.reason,
-                     "run": os.path.relpath(r.run_dir, runner.folder) if r.run_dir else ""})
-    return analyse(pd.DataFrame(rows), measured_m, strength_Pa)
+                     "reason": "" if r.ok else r.reason, "run": label})
+        section = Path(r.run_dir) / "result.section.csv" if r.ok and r.run_dir else None
+        if section is not None and section.exists():
+            profiles[label] = pd.read_csv(section)
+    return analyse(pd.DataFrame(rows), measured_m, strength_Pa, profiles, docs[0]["geometry"] if docs else None)

@@ -57,4 +57,26 @@ def section_lines(ex: dict) -> list[str]:
     L += [f"| {s['multiple']:g} | {s['strength_Pa']:.3g} | {s['seeds']} | {_num(s['height_after_m_mean'])} | "
           f"{_num(s['height_after_m_sd'])} | {_yes(s['consistent'])} | {_num(s['minus_calibrated_m'], '+.3f')} | "
           f"{_yes(s['told_apart'])} |" for s in ex["ridge_sensitivity"]]
-    return L + ["", f"Verdict: {ex['ridge_verdict']}.", ""]
+    L += ["", f"Verdict: {ex['ridge_verdict']}.", ""]
+    return L + cross_section_lines(ex.get("ridge_sections"))
+
+
+def _label(m: dict) -> str:
+    return NAMES[m["model"]] if m["model"] != "sweep" else f"bonded, {m['multiple']:g} times"
+
+
+def cross_section_lines(sec: dict | None) -> list[str]:
+    """The table of the cross-sections at the middle station: the area under each model's profile before
+    and after the scraper against the moulded trapezoid's."""
+    if not sec:
+        return []
+    L = [f"The cross-section at the middle station (the highest grain top in {len(sec['y_m'])} bins across the "
+         f"ridge; the area under it within the moulded foot, and beside the foot the spoil) against the moulded "
+         f"trapezoid's {sec['moulded_area_m2']:.4f} m²:", "",
+         "| model | seeds | area before the scraper (m²) | of the moulded | area after (m²) | seed sd (m²) | "
+         "of the moulded | spoil after (m²) |", "|---|---|---|---|---|---|---|---|"]
+    L += [f"| {_label(m)} | {m['seeds']} | {_num(m['area_before_m2_mean'], '.4f')} | "
+          f"{_num(m['area_before_pct_of_moulded'], '.0f')} % | {_num(m['area_after_m2_mean'], '.4f')} | "
+          f"{_num(m['area_after_m2_sd'], '.4f')} | {_num(m['area_after_pct_of_moulded'], '.0f')} % | "
+          f"{_num(m['spoil_after_m2_mean'], '.4f')} |" for m in sec["models"]]
+    return L + [""]

@@ -160,3 +160,36 @@ def test_the_first_section_says_when_the_specimens_differ():
 
     rec = ridge_models.analyse(_table(_steep, hashes={("bonded", 1.0, 2): "other"}), FIELD, SIGMA).record()
     assert "**not the same moulded ridge for every model of a seed**" in "\n".join(ridge_report.answer_lines(rec))
+
+
+def test_the_cross_sections_read_back_what_the_scraper_left(tmp_path):
+    """Planted sections on the field's trapezoid (0.8 m top, 1.2 m foot, 0.6 m high): before the scraper
+    the moulded ridge, after it Hertz-Mindlin keeps only the 0.3 m the blades leave between them
+    (0.18 of 0.6 m²) and heaps 0.06 m² of spoil beside the foot, and the bonded soil keeps all of it.
+    The section spans twice the foot, as the ridge script's does."""
+    g = {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6}
+    y = -1.2 + 0.03 * (np.arange(80) + 0.5)
+    table = _table(_steep)
+    table["run"] = [f"r{i}" for i in range(len(table))]
+    moulded = ridge_models.moulded_profile(y, g)
+    profiles = {}
+    for r, model in zip(table["run"], table["model"], strict=True):
+        spoil = np.where((np.abs(y) > 0.6) & (np.abs(y) < 0.9), 0.1, 0.0)
+        after = moulded if model != "hertz_mindlin" else np.where(np.abs(y) < 0.15, moulded, 0.0) + spoil
+        profiles[r] = pd.DataFrame({"y_m": y, "z_before_m": moulded, "z_after_m": after})
+    rec = ridge_models.analyse(table, FIELD, SIGMA, profiles, g).record()["ridge_sections"]
+    assert rec["moulded_area_m2"] == pytest.approx(0.6, rel=0.01)
+    by = {(m["model"], m["multiple"]): m for m in rec["models"]}
+    hm, bonded = by[("hertz_mindlin", None)], by[("bonded", 1.0)]
+    assert hm["area_after_m2_mean"] == pytest.approx(0.18, rel=1e-9) and hm["seeds"] == 3
+    assert hm["area_after_pct_of_moulded"] == pytest.approx(30, abs=0.5)
+    assert hm["spoil_after_m2_mean"] == pytest.approx(0.06, rel=1e-9) and hm["spoil_before_m2_mean"] == 0
+    assert bonded["area_after_pct_of_moulded"] == pytest.approx(100, abs=1e-9) and bonded["area_after_m2_sd"] == 0
+    assert len(rec["models"]) == 6 and max(rec["models"][0]["after_m"]) == pytest.approx(0.6)
+    from soilstudy import plots, ridge_report
+
+    lines = "\n".join(ridge_report.cross_section_lines(rec))
+    assert "| Hertz-Mindlin | 3 | 0.60" in lines and "| 0.1800 | 0.0000 | 30 % | 0.0600 |" in lines
+    assert plots.ridge_model_sections(rec, tmp_path / "s.png", FIELD).stat().st_size > 10_000
+    # without the runs' sections there are none to report
+    assert ridge_models.analyse(table, FIELD, SIGMA).record()["ridge_sections"] is None

@@ -161,6 +161,12 @@ def test_the_ridge_stage_runs_three_models_and_a_sweep_on_shared_specimens(tmp_p
     bonds_share = next(s for s in res.shares if s["share"] == "bonds")
     assert bonds_share["change_m"] == pytest.approx(models["bonded"]["height_after_m_mean"]
                                                     - models["linear"]["height_after_m_mean"])
+    # the cross-section at the middle station: the scraper takes area off the Hertz-Mindlin ridge, and
+    # the bonded one keeps more of it
+    secs = {(m["model"], m["multiple"]): m for m in res.sections["models"]}
+    hm, bonded = secs[("hertz_mindlin", None)], secs[("bonded", 1.0)]
+    assert hm["seeds"] == 2 and hm["area_after_m2_mean"] < 0.9 * hm["area_before_m2_mean"]
+    assert bonded["area_after_pct_of_moulded"] > hm["area_after_pct_of_moulded"]
     rec = res.record()
     assert set(rec["ridge_models"][0]) >= {"model", "seeds", "height_after_m_mean", "height_after_m_sd", "error_pct"}
     assert set(rec["ridge_sensitivity"][0]) >= {"strength_Pa", "seeds", "height_after_m_mean", "height_after_m_sd"}
