@@ -40,6 +40,7 @@ from soilstudy.measured import load_soil
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPTS = ROOT / "yade_scripts"
 YADE_PYTHON = os.environ.get("SOILSTUDY_YADE_PYTHON", "/usr/bin/python3")
+FILL_DIR_ENV = "SOILSTUDY_FILL_DIR"  # where a ridge keeps its fill for the other runs of its seed
 TESTS = ("contact", "repose", "shear", "simple-shear", "ridge")
 
 
@@ -405,13 +406,14 @@ def _finite(obj) -> bool:
 
 def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: int = 0,
         timeout: float = 3600.0, run_dir: str | Path | None = None, contact: dict | None = None,
-        echo=None) -> SimResult:
+        echo=None, fill_dir: str | Path | None = None) -> SimResult:
     """Run one simulation in its own YADE process and return its validated result.
 
     ``params`` is a complete document (validated here, before any process starts), or
     None to build one from ``test``, ``fidelity``, ``seed`` and ``contact``. With ``echo`` (a
     text stream) the script's progress lines are written to it as the run goes, each with the
-    wall time since the start.
+    wall time since the start. With ``fill_dir`` a ridge keeps its fill there and takes it from there
+    when another run of the same seed made it (``yade_scripts/ridge.py``, ``cached_fill``).
     """
     doc = validate(params) if params is not None else build_params(test, fidelity, seed, contact)
     if doc["test"] != test:
@@ -428,6 +430,9 @@ def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: in
         return _failed(f"{YADE_PYTHON} not found: install Debian's yade package", doc, t0, run_dir, log)
     env = {**os.environ, "OMP_NUM_THREADS": str(doc["control"]["threads"]), "PYTHONNOUSERSITE": "1"}
     env.pop("PYTHONPATH", None)
+    env.pop(FILL_DIR_ENV, None)
+    if fill_dir is not None:
+        env[FILL_DIR_ENV] = str(Path(fill_dir).resolve())
     cmd = _PDEATH + [YADE_PYTHON, str(SCRIPTS / f"{_script_name(test)}.py"), str(pfile), str(rfile)]
     with open(log, "w") as lf:
         with _LIVE_LOCK:

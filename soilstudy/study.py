@@ -436,10 +436,16 @@ class Runner:
         run_dir = self._run_dir(doc)
         if self.client is not None:
             return self.client.submit(simulate.run, doc["test"], doc, timeout=self.cfg.timeout_s,
-                                      run_dir=str(run_dir), pure=False)
+                                      run_dir=str(run_dir), pure=False, fill_dir=str(self.fill_dir))
         if self._pool is None:
             self._pool = ThreadPoolExecutor(self.cfg.workers)
-        return self._pool.submit(simulate.run, doc["test"], doc, timeout=self.cfg.timeout_s, run_dir=run_dir)
+        return self._pool.submit(simulate.run, doc["test"], doc, timeout=self.cfg.timeout_s, run_dir=run_dir,
+                                 fill_dir=self.fill_dir)
+
+    @property
+    def fill_dir(self) -> Path:
+        """Where the study's ridges keep their fills, one per seed and document (not committed)."""
+        return self.folder / "fills"
 
     def _completed(self, futures: list):
         """The futures as they finish; a signal's stop is looked at twice a second."""

@@ -171,3 +171,30 @@ def test_the_ridge_stage_runs_three_models_and_a_sweep_on_shared_specimens(tmp_p
     assert set(rec["ridge_models"][0]) >= {"model", "seeds", "height_after_m_mean", "height_after_m_sd", "error_pct"}
     assert set(rec["ridge_sensitivity"][0]) >= {"strength_Pa", "seeds", "height_after_m_mean", "height_after_m_sd"}
 
+
+
+@pytest.mark.yade
+@yade
+def test_a_seed_fills_its_ridge_once_and_every_model_starts_from_that_fill(tmp_path):
+    """The fill kept for the other runs of a seed: the run that takes it is the run that made it, to the
+    last digit, and a model with bonds starts from it (the tiny study's 0.1 m segment, 12 s a run)."""
+    doc = simulate.build_params("ridge", "smoke", 4, overrides={"length_m": 0.1})
+    bonded = simulate.build_params("ridge", "smoke", 4, overrides={"length_m": 0.1, "bond_strength_Pa": 3e5,
+                                                                   "numerical_damping": 0.2})
+    fills = tmp_path / "fills"
+    first = simulate.run("ridge", doc, run_dir=tmp_path / "a", fill_dir=fills)
+    assert first.ok, first.reason
+    assert len(list(fills.glob("ridge-fill-*.json"))) == 1
+    again = simulate.run("ridge", doc, run_dir=tmp_path / "b", fill_dir=fills)
+    other = simulate.run("ridge", bonded, run_dir=tmp_path / "c", fill_dir=fills)
+    assert again.ok and other.ok, (again.reason, other.reason)
+    assert "the fill from" in (tmp_path / "b" / "yade.log").read_text()
+    assert "the fill from" not in (tmp_path / "a" / "yade.log").read_text()
+    assert again.metrics == first.metrics and again.steps == first.steps
+    assert (tmp_path / "b" / "result.section.csv").read_text() == (tmp_path / "a" / "result.section.csv").read_text()
+    assert other.metrics["specimen_hash"] == first.metrics["specimen_hash"] and other.metrics["bonds_made"] > 0
+    assert len(list(fills.glob("ridge-fill-*.json"))) == 1  # the bonds are not part of the fill
+    # another seed is another fill
+    third = simulate.run("ridge", {**doc, "seed": 5}, run_dir=tmp_path / "d", fill_dir=fills)
+    assert third.ok and third.metrics["specimen_hash"] != first.metrics["specimen_hash"]
+    assert len(list(fills.glob("ridge-fill-*.json"))) == 2

@@ -313,6 +313,42 @@ def fill(ns, doc):
     return clumps, O.iter, O.time, h.hexdigest()[:16], list(sc.warnings)
 
 
+FILL_DIR_ENV = "SOILSTUDY_FILL_DIR"
+
+
+def fill_key(doc) -> str:
+    """What a ridge's fill depends on: its document without the bonds (every fill is the linear law
+    without bonds at ``FILL_DAMPING``), hashed."""
+    import hashlib
+    import json
+
+    return hashlib.sha256(json.dumps({k: v for k, v in doc.items() if k != "bonds"}, sort_keys=True).encode()
+                          ).hexdigest()[:20]
+
+
+def cached_fill(ns, doc):
+    """``fill``, kept in the folder ``$SOILSTUDY_FILL_DIR`` names (when set) for the other runs of the seed:
+    the fill is deterministic, so a run that finds its fill there starts from the same aggregates."""
+    import json
+
+    folder = os.environ.get(FILL_DIR_ENV)
+    path = os.path.join(folder, f"ridge-fill-{fill_key(doc)}.json") if folder else None
+    if path and os.path.exists(path):
+        with open(path) as f:
+            d = json.load(f)
+        print(f"ridge: the fill from {path}", file=sys.stderr, flush=True)
+        return d["clumps"], d["steps"], d["sim_time_s"], d["specimen_hash"], d["warnings"]
+    clumps, steps, sim_time, specimen_hash, warnings = fill(ns, doc)
+    if path:
+        os.makedirs(folder, exist_ok=True)
+        tmp = f"{path}.{os.getpid()}.tmp"
+        with open(tmp, "w") as f:
+            json.dump({"clumps": clumps, "steps": steps, "sim_time_s": sim_time, "specimen_hash": specimen_hash,
+                       "warnings": warnings}, f)
+        os.replace(tmp, path)  # two runs of a seed that fill at once write the same aggregates
+    return clumps, steps, sim_time, specimen_hash, warnings
+
+
 def in_slot(p, rad: float, g: dict, d_max: float, x_lead: float) -> bool:
     """Whether an aggregate of radius ``rad`` at ``p`` overlaps (within half an aggregate) the blades
     placed with their leading points at ``x_lead``. Along a periodic ridge the blade reaches back
@@ -350,7 +386,7 @@ def run(ns, doc):
 
     g, c, m = doc["geometry"], doc["control"], doc["material"]
     periodic = g["periodic"]
-    clumps, fill_steps, fill_time, specimen_hash, warnings = fill(ns, doc)
+    clumps, fill_steps, fill_time, specimen_hash, warnings = cached_fill(ns, doc)
     # the model on that ridge: its own law and damping, bonded as moulded, then the mould goes
     sc = contact.Scene(ns, doc)
     O = sc.O
