@@ -29,7 +29,7 @@ from pathlib import Path
 from soilstudy import simulate
 from soilstudy.errors import SoilstudyError
 
-VALIDATION = ("params.py",)  # with every schema_<test>.py
+VALIDATION = ("params.py",)  # with every schema_<test>.py that the executed code does not import from
 # calls a progress line's condition may make: none of them changes the state of a simulation
 PURE = {"len", "abs", "int", "float", "round", "min", "max", "sum", "str", "isinstance"}
 
@@ -128,9 +128,23 @@ class Outcome:
     reason: str = ""
 
 
+def _schemas_imported(sources: dict[str, bytes]) -> set[str]:
+    """The ``schema_<test>.py`` files that the executed code imports names from (``ridge.py`` takes the
+    blade's geometry from ``schema_ridge.py``): those are executed code too, not validation alone."""
+    out = set()
+    for src in sources.values():
+        for n in ast.walk(ast.parse(src)):
+            mods = [n.module] if isinstance(n, ast.ImportFrom) and n.module else \
+                [a.name for a in n.names] if isinstance(n, ast.Import) else []
+            out |= {f"{m}.py" for m in mods if m.startswith("schema_")}
+    return out
+
+
 def _executed(test: str, scripts: Path) -> dict[str, bytes]:
-    names = [n for n in simulate.script_files(test, scripts) if n not in VALIDATION and not n.startswith("schema_")]
-    return {n: (scripts / n).read_bytes() for n in names}
+    files = simulate.script_files(test, scripts)
+    names = [n for n in files if n not in VALIDATION and not n.startswith("schema_")]
+    code = {n: (scripts / n).read_bytes() for n in names}
+    return code | {n: (scripts / n).read_bytes() for n in sorted(_schemas_imported(code)) if n in files}
 
 
 def rekey(runs_dir: Path, old_scripts: Path, dry_run: bool = False) -> list[Outcome]:

@@ -78,6 +78,25 @@ def test_a_validation_change_keeps_the_runs_and_a_script_change_does_not(tmp_pat
     assert again[moved.name].reason == "already keyed under the current scripts"
 
 
+def test_a_schema_the_script_takes_code_from_is_executed_code(tmp_path):
+    # ridge.py takes the blades' geometry from schema_ridge.py: a change to its code may change a ridge
+    old = _old_scripts(tmp_path, {"schema_ridge.py": "code:RETIRED = 1", "schema_repose.py": "code:RETIRED = 1"})
+    runs = tmp_path / "study" / "runs"
+    ridge, repose = simulate.build_params("ridge", "smoke", 3), simulate.build_params("repose", "smoke", 3)
+    d_ridge, d_repose = _stored(runs, ridge, old), _stored(runs, repose, old)
+    out = {o.run: o for o in rekey.rekey(runs, old)}
+    assert out[d_ridge.name].new is None and out[d_ridge.name].reason == "executed code changed: schema_ridge.py"
+    assert d_ridge.exists()
+    # repose.py takes nothing from its schema: the change is validation alone
+    assert out[d_repose.name].new == f"repose-{simulate.params_hash(repose)}"
+    # a comment in schema_ridge.py leaves the program as it was
+    old2 = _old_scripts(tmp_path / "2", {"schema_ridge.py": "a comment"})
+    runs2 = tmp_path / "study2" / "runs"
+    d2 = _stored(runs2, ridge, old2)
+    (o,) = rekey.rekey(runs2, old2)
+    assert o.new == f"ridge-{simulate.params_hash(ridge)}" and not d2.exists()
+
+
 def test_a_document_that_no_longer_validates_is_left(tmp_path):
     old = _old_scripts(tmp_path, {"params.py": "validation only"})
     runs = tmp_path / "study" / "runs"
