@@ -29,7 +29,9 @@ from soilstudy import simulate
 from soilstudy.errors import ConfigError
 
 STAGE = "extension (ridge models)"
-KEYS = {"seeds", "multiples", "overrides", "fidelity"}
+KEYS = {"seeds", "multiples", "overrides", "fidelity", "check"}
+CHECK_KEYS = {"fidelity", "seeds"}
+CHECK_MODELS = ("hertz_mindlin", "bonded")  # run again at the check's level: the stage's two ends
 MODELS = ("hertz_mindlin", "linear", "bonded")
 
 
@@ -39,6 +41,9 @@ class RidgeConfig:
     multiples: list[float] = field(default_factory=lambda: [0.0, 0.25, 0.5, 1.0, 2.0])
     overrides: dict = field(default_factory=dict)  # the ridge's parameters in these runs (periodic, length_m ...)
     fidelity: str | None = None  # the ridge's level in these runs (its aggregates), when not the study's
+    # {"fidelity": "standard", "seeds": 2}: Hertz-Mindlin and the bonded soil again, on the first seeds,
+    # with the aggregates of that level: whether the stage's remaining heights are converged in grain size
+    check: dict | None = None
 
 
 def parse(table, where: str) -> RidgeConfig:
@@ -59,8 +64,45 @@ def parse(table, where: str) -> RidgeConfig:
     if cfg.fidelity is not None and cfg.fidelity not in simulate.FIDELITY["ridge"]:
         raise ConfigError(f"{where} [extension] ridge.fidelity must be one of {', '.join(simulate.FIDELITY['ridge'])} "
                           f"(got {cfg.fidelity!r})")
+    if cfg.check is not None:
+        c = cfg.check
+        if not isinstance(c, dict) or set(c) != CHECK_KEYS or c["fidelity"] not in simulate.FIDELITY["ridge"] \
+                or not isinstance(c["seeds"], int) or isinstance(c["seeds"], bool) or not 2 <= c["seeds"] <= cfg.seeds:
+            raise ConfigError(f"{where} [extension] ridge.check must be {{ fidelity = one of "
+                              f"{', '.join(simulate.FIDELITY['ridge'])}, seeds = 2 to ridge.seeds }} (got {c!r})")
+        if cfg.fidelity is not None and c["fidelity"] == cfg.fidelity:
+            raise ConfigError(f"{where} [extension] ridge.check.fidelity is the stage's own level "
+                              f"({c['fidelity']}): name a finer one")
     cfg.multiples = [float(v) for v in m]
     return cfg
+
+
+def check_runs(cfg: RidgeConfig, strength_Pa: float, seeds: list[int]) -> list[dict]:
+    """The grain-size check's runs: Hertz-Mindlin and the bonded soil at the check's level, on its seeds."""
+    if not cfg.check:
+        return []
+    first = seeds[:cfg.check["seeds"]]
+    return ([{"model": "hertz_mindlin", "multiple": None, "bond_strength_Pa": 0.0, "seed": s} for s in first]
+            + [{"model": "bonded", "multiple": 1.0, "bond_strength_Pa": strength_Pa, "seed": s} for s in first])
+
+
+def convergence(main: pd.DataFrame, check: pd.DataFrame, fidelity: str, check_fidelity: str) -> list[dict]:
+    """Each model's remaining height at the stage's level and at the check's (finer aggregates): the change
+    of the mean against the stage's seed sd; converged when it is smaller."""
+    out = []
+    for m in CHECK_MODELS:
+        a = main[(main["status"] == "ok") & (main["model"] == m)]["height_after_m"]
+        b = check[(check["status"] == "ok") & (check["model"] == m)]["height_after_m"]
+        if not len(b):
+            continue
+        ma, sa, _ = _interval(a)
+        mb, sb, _ = _interval(b)
+        change = mb - ma
+        out.append({"model": m, "fidelity": fidelity, "check_fidelity": check_fidelity, "seeds": int(len(a)),
+                    "check_seeds": int(len(b)), "height_after_m_mean": ma, "height_after_m_sd": sa,
+                    "check_height_after_m_mean": mb, "check_height_after_m_sd": sb, "change_m": change,
+                    "converged": None if not math.isfinite(sa) else bool(abs(change) < sa)})
+    return out
 
 
 def runs(cfg: RidgeConfig, strength_Pa: float, linear_Pa: float, seeds: list[int]) -> list[dict]:
@@ -86,11 +128,13 @@ class RidgeModels:
     # the cross-section at the middle station: the moulded trapezoid and each model's mean profile before
     # and after the scraper, with the areas under them (``sections``); None without section series
     sections: dict | None = None
+    convergence: list[dict] | None = None  # the grain-size check (``convergence``), None when not run
 
     def record(self) -> dict:
         return {"ridge_models": self.models, "ridge_sensitivity": self.sensitivity, "ridge_shares": self.shares,
                 "ridge_same_specimens": self.same_specimens, "ridge_verdict": self.verdict,
-                "ridge_measured_m": self.measured_m, "ridge_sections": self.sections}
+                "ridge_measured_m": self.measured_m, "ridge_sections": self.sections,
+                "ridge_convergence": self.convergence}
 
 
 def moulded_profile(y, geometry: dict) -> np.ndarray:
@@ -235,12 +279,12 @@ def overrides(cfg: RidgeConfig, strength_Pa: float, damping: float, anchored_bas
 def run(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linear_Pa: float, damping: float,
         anchored_base: bool, seeds: list[int], measured_m: float) -> RidgeModels:
     """Run the models and the sweep on ``seeds`` (all at ``damping``, held as ``anchored_base`` says)."""
-    plan = runs(cfg, strength_Pa, linear_Pa, seeds)
+    plan, checks = runs(cfg, strength_Pa, linear_Pa, seeds), check_runs(cfg, strength_Pa, seeds)
     docs = [runner.doc("ridge", contact, p["seed"], extra=overrides(cfg, p["bond_strength_Pa"], damping, anchored_base),
-                       fidelity=cfg.fidelity)
-            for p in plan]
+                       fidelity=cfg.check["fidelity"] if k >= len(plan) else cfg.fidelity)
+            for k, p in enumerate(plan + checks)]
     rows, profiles = [], {}
-    for p, r in zip(plan, runner.results(STAGE, docs), strict=True):
+    for p, r in zip(plan + checks, runner.results(STAGE, docs), strict=True):
         runner.note_warnings(STAGE, f"{p['model']} ridge", "ridge", r)
         m = r.metrics if r.ok else {}
         label = os.path.relpath(r.run_dir, runner.folder) if r.run_dir else ""
@@ -249,6 +293,11 @@ def run(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linear_Pa: 
                      "specimen_hash": m.get("specimen_hash"), "bonds_made": m.get("bonds_made"),
                      "reason": "" if r.ok else r.reason, "run": label})
         section = Path(r.run_dir) / "result.section.csv" if r.ok and r.run_dir else None
-        if section is not None and section.exists():
+        if section is not None and section.exists() and len(rows) <= len(plan):
             profiles[label] = pd.read_csv(section)
-    return analyse(pd.DataFrame(rows), measured_m, strength_Pa, profiles, docs[0]["geometry"] if docs else None)
+    table = pd.DataFrame(rows)
+    res = analyse(table.iloc[:len(plan)], measured_m, strength_Pa, profiles, docs[0]["geometry"] if docs else None)
+    if checks:
+        res.convergence = convergence(table.iloc[:len(plan)], table.iloc[len(plan):], docs[0]["fidelity"],
+                                      cfg.check["fidelity"])
+    return res

@@ -58,7 +58,23 @@ def section_lines(ex: dict) -> list[str]:
           f"{_num(s['height_after_m_sd'])} | {_yes(s['consistent'])} | {_num(s['minus_calibrated_m'], '+.3f')} | "
           f"{_yes(s['told_apart'])} |" for s in ex["ridge_sensitivity"]]
     L += ["", f"Verdict: {ex['ridge_verdict']}.", ""]
-    return L + cross_section_lines(ex.get("ridge_sections"))
+    return L + cross_section_lines(ex.get("ridge_sections")) + convergence_lines(ex.get("ridge_convergence"))
+
+
+def convergence_lines(rows: list[dict] | None) -> list[str]:
+    """The grain-size check: the remaining height at the stage's level and with finer aggregates."""
+    if not rows:
+        return []
+    L = ["Converged in grain size? Hertz-Mindlin and the bonded soil again with the aggregates of the "
+         f"{rows[0]['check_fidelity']} level, on the first seeds (converged: the change of the mean is smaller than "
+         "the stage's seed sd):", "",
+         "| model | level | seeds | after the scraper (m) | seed sd (m) | finer level | seeds | after (m) | seed sd (m) "
+         "| change (m) | converged |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    L += [f"| {NAMES[r['model']]} | {r['fidelity']} | {r['seeds']} | {_num(r['height_after_m_mean'])} | "
+          f"{_num(r['height_after_m_sd'])} | {r['check_fidelity']} | {r['check_seeds']} | "
+          f"{_num(r['check_height_after_m_mean'])} | {_num(r['check_height_after_m_sd'])} | "
+          f"{_num(r['change_m'], '+.3f')} | {_yes(r['converged'])} |" for r in rows]
+    return L + [""]
 
 
 def _label(m: dict) -> str:

@@ -109,6 +109,9 @@ def test_failed_runs_are_kept_in_the_table_and_left_out_of_the_statistics():
     ({"multiples": [0.0, 2.0, 1.0]}, "ascending"),
     ({"overrides": 3}, "table of ridge parameters"),
     ({"seed": 3}, "must be a table of"),
+    ({"check": {"fidelity": "standard", "seeds": 4}}, r"ridge.check must be \{ fidelity"),
+    ({"check": {"fidelity": "fine"}}, r"ridge.check must be"),
+    ({"fidelity": "smoke", "check": {"fidelity": "smoke", "seeds": 2}}, "the stage's own level"),
 ])
 def test_config_errors_name_the_key(table, fix):
     with pytest.raises(ConfigError, match=fix):
@@ -193,3 +196,29 @@ def test_the_cross_sections_read_back_what_the_scraper_left(tmp_path):
     assert plots.ridge_model_sections(rec, tmp_path / "s.png", FIELD).stat().st_size > 10_000
     # without the runs' sections there are none to report
     assert ridge_models.analyse(table, FIELD, SIGMA).record()["ridge_sections"] is None
+
+
+def test_the_grain_size_check_says_which_models_moved_more_than_their_seed_scatter():
+    from soilstudy import ridge_report
+
+    cfg = ridge_models.parse({"fidelity": "smoke", "check": {"fidelity": "standard", "seeds": 2}}, "study.toml")
+    plan = ridge_models.check_runs(cfg, SIGMA, [7, 8, 9])
+    assert [(p["model"], p["seed"]) for p in plan] == [("hertz_mindlin", 7), ("hertz_mindlin", 8), ("bonded", 7),
+                                                        ("bonded", 8)]
+    assert {p["bond_strength_Pa"] for p in plan if p["model"] == "bonded"} == {SIGMA}
+    main = _table(_steep, noise=0.01, rng_seed=2)
+    # finer aggregates: Hertz-Mindlin 0.003 m lower (inside its scatter), the bonded ridge 0.05 m lower
+    check = pd.DataFrame([{**p, "status": "ok", "height_after_m": _steep(p["model"], p["multiple"])
+                           + (-0.003 if p["model"] == "hertz_mindlin" else -0.05)} for p in plan])
+    rows = {r["model"]: r for r in ridge_models.convergence(main, check, "smoke", "standard")}
+    hm, bonded = rows["hertz_mindlin"], rows["bonded"]
+    assert hm["seeds"] == 3 and hm["check_seeds"] == 2 and hm["check_height_after_m_sd"] == 0
+    sd = main[main["model"] == "hertz_mindlin"]["height_after_m"].std(ddof=1)
+    assert hm["height_after_m_sd"] == pytest.approx(sd) and hm["converged"] is bool(abs(hm["change_m"]) < sd)
+    assert bonded["change_m"] == pytest.approx(-0.05, abs=0.02) and bonded["converged"] is False
+    lines = "\n".join(ridge_report.convergence_lines(list(rows.values())))
+    assert "| bonded | smoke | 3 |" in lines and "| standard | 2 |" in lines and lines.rstrip().endswith("| no |")
+    # a model whose check did not run gives no row; without a check, no lines
+    assert [r["model"] for r in ridge_models.convergence(main, check[check["model"] == "bonded"], "smoke",
+                                                          "standard")] == ["bonded"]
+    assert ridge_report.convergence_lines(None) == []
