@@ -134,6 +134,11 @@ def test_the_ridge_stage_runs_three_models_and_a_sweep_on_shared_specimens(tmp_p
     assert runner.stage_runs[ridge_models.STAGE]["runs"] == 8
     assert res.same_specimens and t.groupby("seed")["specimen_hash"].nunique().eq(1).all()
     assert t["specimen_hash"].nunique() == 2  # two seeds, two ridges
+    # one fill kept per seed (the bonds are not part of the fill), and the later runs took it: all six
+    # unless, on two workers, a seed's second run started before its first had finished its fill
+    assert len(list((tmp_path / "study" / "fills").glob("ridge-fill-*.json"))) == 2
+    took = ["the fill from" in (tmp_path / "study" / r / "yade.log").read_text() for r in t["run"]]
+    assert sum(took) >= 4 and not any(took[:2]), took
     docs = [json.loads((tmp_path / "study" / r / "params.json").read_text()) for r in t["run"]]
     assert all(d["geometry"]["periodic"] and d["geometry"]["anchored_base"] and d["bonds"]["numerical_damping"] == 0.2
                for d in docs)
@@ -152,6 +157,10 @@ def test_the_ridge_stage_runs_three_models_and_a_sweep_on_shared_specimens(tmp_p
     by = {s["multiple"]: s for s in res.sensitivity}
     assert by[1.0]["height_after_m_mean"] > 0.95 * h0
     assert by[1.0]["height_after_m_mean"] > by[0.01]["height_after_m_mean"] + 0.05
+    strong = [m for m, d in zip(results, docs, strict=True) if d["bonds"]["bond_strength_Pa"] == 3e5]
+    # about two bonds an aggregate, and the blades break some of them
+    assert all(m["bonds_made"] > m["clumps"] and m["bonds_at_end"] < m["bonds_before_scraper"] <= m["bonds_made"]
+               for m in strong)
     assert t[t["model"] == "hertz_mindlin"]["height_after_m"].max() < 0.8 * h0
     # the linear law without bonds is not asserted on: on these 5-7 cm aggregates (five across the height)
     # its two seeds kept 0.334 and 0.222 m of 0.305 (the height is the highest grain top near the axis,
@@ -175,26 +184,18 @@ def test_the_ridge_stage_runs_three_models_and_a_sweep_on_shared_specimens(tmp_p
 
 @pytest.mark.yade
 @yade
-def test_a_seed_fills_its_ridge_once_and_every_model_starts_from_that_fill(tmp_path):
+def test_a_run_that_takes_its_seeds_fill_is_the_run_that_made_it(tmp_path):
     """The fill kept for the other runs of a seed: the run that takes it is the run that made it, to the
-    last digit, and a model with bonds starts from it (the tiny study's 0.1 m segment, 12 s a run)."""
+    last digit (the tiny study's 0.1 m segment, 12 s a run). The stage's test shows the other models of
+    a seed starting from it."""
     doc = simulate.build_params("ridge", "smoke", 4, overrides={"length_m": 0.1})
-    bonded = simulate.build_params("ridge", "smoke", 4, overrides={"length_m": 0.1, "bond_strength_Pa": 3e5,
-                                                                   "numerical_damping": 0.2})
     fills = tmp_path / "fills"
     first = simulate.run("ridge", doc, run_dir=tmp_path / "a", fill_dir=fills)
     assert first.ok, first.reason
     assert len(list(fills.glob("ridge-fill-*.json"))) == 1
     again = simulate.run("ridge", doc, run_dir=tmp_path / "b", fill_dir=fills)
-    other = simulate.run("ridge", bonded, run_dir=tmp_path / "c", fill_dir=fills)
-    assert again.ok and other.ok, (again.reason, other.reason)
+    assert again.ok, again.reason
     assert "the fill from" in (tmp_path / "b" / "yade.log").read_text()
     assert "the fill from" not in (tmp_path / "a" / "yade.log").read_text()
     assert again.metrics == first.metrics and again.steps == first.steps
     assert (tmp_path / "b" / "result.section.csv").read_text() == (tmp_path / "a" / "result.section.csv").read_text()
-    assert other.metrics["specimen_hash"] == first.metrics["specimen_hash"] and other.metrics["bonds_made"] > 0
-    assert len(list(fills.glob("ridge-fill-*.json"))) == 1  # the bonds are not part of the fill
-    # another seed is another fill
-    third = simulate.run("ridge", {**doc, "seed": 5}, run_dir=tmp_path / "d", fill_dir=fills)
-    assert third.ok and third.metrics["specimen_hash"] != first.metrics["specimen_hash"]
-    assert len(list(fills.glob("ridge-fill-*.json"))) == 2
