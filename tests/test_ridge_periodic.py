@@ -199,3 +199,23 @@ def test_a_run_that_takes_its_seeds_fill_is_the_run_that_made_it(tmp_path):
     assert "the fill from" not in (tmp_path / "a" / "yade.log").read_text()
     assert again.metrics == first.metrics and again.steps == first.steps
     assert (tmp_path / "b" / "result.section.csv").read_text() == (tmp_path / "a" / "result.section.csv").read_text()
+
+
+def test_a_fill_kept_by_other_code_is_not_taken(tmp_path):
+    """The fill's key holds the scripts' text as well as the document: a fill kept before a change to
+    any script is not found after it (a key of the document alone would hand back a stale ridge)."""
+    ridge = _ridge_script()
+    doc = simulate.build_params("ridge", "smoke", 4, overrides={"length_m": 0.1})
+    bonded = simulate.build_params("ridge", "smoke", 4, overrides={"length_m": 0.1, "bond_strength_Pa": 3e5})
+    other_seed = simulate.build_params("ridge", "smoke", 5, overrides={"length_m": 0.1})
+    assert ridge.fill_key(doc) == ridge.fill_key(bonded) != ridge.fill_key(other_seed)
+    key = ridge.fill_key(doc)
+    copy = tmp_path / "scripts"
+    shutil.copytree(simulate.SCRIPTS, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    (copy / "bonds.py").write_text((copy / "bonds.py").read_text() + "\nSETTLE_TOL = 0.03\n")
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("ridge_copy", copy / "ridge.py")
+    moved = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(moved)
+    assert moved.fill_key(doc) != key

@@ -318,11 +318,15 @@ FILL_DIR_ENV = "SOILSTUDY_FILL_DIR"
 
 def fill_key(doc) -> str:
     """What a ridge's fill depends on: its document without the bonds (every fill is the linear law
-    without bonds at ``FILL_DAMPING``), hashed."""
+    without bonds at ``FILL_DAMPING``) and the code that makes it (every script beside this one, so that
+    a fill kept by older code is never taken), hashed."""
+    import glob
     import hashlib
     import json
 
-    return hashlib.sha256(json.dumps({k: v for k, v in doc.items() if k != "bonds"}, sort_keys=True).encode()
+    here = os.path.dirname(os.path.abspath(__file__))
+    code = contact.script_hash(sorted(glob.glob(os.path.join(here, "*.py"))))
+    return hashlib.sha256((code + json.dumps({k: v for k, v in doc.items() if k != "bonds"}, sort_keys=True)).encode()
                           ).hexdigest()[:20]
 
 
