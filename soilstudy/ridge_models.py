@@ -70,9 +70,6 @@ def parse(table, where: str) -> RidgeConfig:
                 or not isinstance(c["seeds"], int) or isinstance(c["seeds"], bool) or not 2 <= c["seeds"] <= cfg.seeds:
             raise ConfigError(f"{where} [extension] ridge.check must be {{ fidelity = one of "
                               f"{', '.join(simulate.FIDELITY['ridge'])}, seeds = 2 to ridge.seeds }} (got {c!r})")
-        if cfg.fidelity is not None and c["fidelity"] == cfg.fidelity:
-            raise ConfigError(f"{where} [extension] ridge.check.fidelity is the stage's own level "
-                              f"({c['fidelity']}): name a finer one")
     cfg.multiples = [float(v) for v in m]
     return cfg
 

@@ -303,12 +303,18 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
             raise ConfigError(f"{path}: [overrides] {t}: {exc}") from None
     ridge = cfg.extension.ridge if cfg.extension is not None else None
     if ridge is not None:  # the ridge models' documents, checked now rather than after hours of runs
+        levels = [ridge.fidelity or fid] + ([ridge.check["fidelity"]] if ridge.check else [])
         try:
-            simulate.build_params("ridge", ridge.fidelity or fid, cfg.seed, measured_dir=mdir, overrides={
+            docs = [simulate.build_params("ridge", level, cfg.seed, measured_dir=mdir, overrides={
                 **cfg.overrides.get("ridge", {}), **ridge_models.overrides(
-                    ridge, 1e6, cfg.extension.numerical_damping, cfg.extension.anchored_base)})
+                    ridge, 1e6, cfg.extension.numerical_damping, cfg.extension.anchored_base)}) for level in levels]
         except SoilstudyError as exc:
             raise ConfigError(f"{path}: [extension] ridge: {exc}") from None
+        sizes = [d["material"]["psd_diameters_m"][-1] for d in docs]
+        if len(sizes) == 2 and not sizes[1] < sizes[0]:
+            raise ConfigError(f"{path}: [extension] ridge.check.fidelity = {levels[1]!r} gives aggregates up to "
+                              f"{sizes[1]:g} m, the stage's {levels[0]!r} up to {sizes[0]:g} m: name a level with "
+                              "finer aggregates")
     cfg.targets = measured.targets(mdir)  # loads and checks the lab data now
     for r, t in cfg.targets.items():
         lo, hi = goals[r]

@@ -111,7 +111,6 @@ def test_failed_runs_are_kept_in_the_table_and_left_out_of_the_statistics():
     ({"seed": 3}, "must be a table of"),
     ({"check": {"fidelity": "standard", "seeds": 4}}, r"ridge.check must be \{ fidelity"),
     ({"check": {"fidelity": "fine"}}, r"ridge.check must be"),
-    ({"fidelity": "smoke", "check": {"fidelity": "smoke", "seeds": 2}}, "the stage's own level"),
 ])
 def test_config_errors_name_the_key(table, fix):
     with pytest.raises(ConfigError, match=fix):
@@ -206,19 +205,44 @@ def test_the_grain_size_check_says_which_models_moved_more_than_their_seed_scatt
     assert [(p["model"], p["seed"]) for p in plan] == [("hertz_mindlin", 7), ("hertz_mindlin", 8), ("bonded", 7),
                                                         ("bonded", 8)]
     assert {p["bond_strength_Pa"] for p in plan if p["model"] == "bonded"} == {SIGMA}
-    main = _table(_steep, noise=0.01, rng_seed=2)
-    # finer aggregates: Hertz-Mindlin 0.003 m lower (inside its scatter), the bonded ridge 0.05 m lower
-    check = pd.DataFrame([{**p, "status": "ok", "height_after_m": _steep(p["model"], p["multiple"])
-                           + (-0.003 if p["model"] == "hertz_mindlin" else -0.05)} for p in plan])
+    # the stage: Hertz-Mindlin 0.19, 0.20, 0.21 m (sd 0.01), bonded 0.55, 0.57, 0.59 m (sd 0.02); finer
+    # aggregates: Hertz-Mindlin 0.197 m (0.003 lower, inside its scatter), the bonded ridge 0.52 m (0.05 lower)
+    main = pd.DataFrame([{"model": m, "seed": s, "status": "ok", "height_after_m": h}
+                         for m, hs in (("hertz_mindlin", (0.19, 0.20, 0.21)), ("bonded", (0.55, 0.57, 0.59)),
+                                       ("linear", (0.3, 0.3, 0.3)))
+                         for s, h in zip((7, 8, 9), hs, strict=True)])
+    check = pd.DataFrame([{**p, "status": "ok", "height_after_m": 0.197 if p["model"] == "hertz_mindlin" else 0.52}
+                          for p in plan])
     rows = {r["model"]: r for r in ridge_models.convergence(main, check, "smoke", "standard")}
     hm, bonded = rows["hertz_mindlin"], rows["bonded"]
     assert hm["seeds"] == 3 and hm["check_seeds"] == 2 and hm["check_height_after_m_sd"] == 0
-    sd = main[main["model"] == "hertz_mindlin"]["height_after_m"].std(ddof=1)
-    assert hm["height_after_m_sd"] == pytest.approx(sd) and hm["converged"] is bool(abs(hm["change_m"]) < sd)
-    assert bonded["change_m"] == pytest.approx(-0.05, abs=0.02) and bonded["converged"] is False
+    assert hm["height_after_m_sd"] == pytest.approx(0.01) and hm["change_m"] == pytest.approx(-0.003)
+    assert hm["converged"] is True
+    assert bonded["height_after_m_sd"] == pytest.approx(0.02) and bonded["change_m"] == pytest.approx(-0.05)
+    assert bonded["converged"] is False
     lines = "\n".join(ridge_report.convergence_lines(list(rows.values())))
-    assert "| bonded | smoke | 3 |" in lines and "| standard | 2 |" in lines and lines.rstrip().endswith("| no |")
+    assert "| bonded | smoke | 3 | 0.570 | 0.020 | standard | 2 | 0.520 | 0.000 | -0.050 | no |" in lines
     # a model whose check did not run gives no row; without a check, no lines
     assert [r["model"] for r in ridge_models.convergence(main, check[check["model"] == "bonded"], "smoke",
                                                           "standard")] == ["bonded"]
     assert ridge_report.convergence_lines(None) == []
+
+
+def test_a_check_level_without_finer_aggregates_is_refused_when_the_study_loads(tmp_path):
+    from soilstudy import study
+
+    root = Path(__file__).parent.parent
+    text = (root / "study.toml").read_text().replace('measured_dir = "data/measured"',
+                                                    f'measured_dir = "{(root / "data" / "measured").as_posix()}"')
+    assert 'check = { fidelity = "standard", seeds = 2 }' in text
+    (tmp_path / "ok.toml").write_text(text)
+    assert study.load_config(tmp_path / "ok.toml").extension.ridge.check["fidelity"] == "standard"
+    # the stage's own aggregates, and, on a stage at the standard level, the fine level's (the ridge's fine
+    # level has the standard aggregates): the check would rerun the same ridges under another name
+    same = text.replace('check = { fidelity = "standard"', 'check = { fidelity = "smoke"')
+    fine = text.replace('fidelity = "smoke", overrides', 'fidelity = "standard", overrides').replace(
+        'check = { fidelity = "standard"', 'check = { fidelity = "fine"')
+    for level, variant in (("smoke", same), ("fine", fine)):
+        (tmp_path / "same.toml").write_text(variant)
+        with pytest.raises(ConfigError, match=f"ridge.check.fidelity = '{level}' gives aggregates up to"):
+            study.load_config(tmp_path / "same.toml")

@@ -69,13 +69,13 @@ from yade import utils
 sc = contact.Scene(ns, doc)
 O, g = sc.O, doc["geometry"]
 ridge._world(sc, doc, 0.07)
-rad, n = 0.03, 0
+rad = 0.03
 for i in range(int(g["length_m"] / (2.2 * rad))):
     for j in range(int(0.5 * g["bottom_width_m"] / (2.2 * rad))):
         c = (-g["length_m"] / 2 + (i + 0.5) * 2.2 * rad, -0.25 * g["bottom_width_m"] + (j + 0.5) * 2.2 * rad, 0.7 * rad)
         O.bodies.appendClumped([utils.sphere((c[0] + 0.3 * rad, c[1], c[2]), 0.7 * rad, material=sc.soil),
                                 utils.sphere((c[0] - 0.3 * rad, c[1], c[2]), 0.7 * rad, material=sc.soil)])
-        n += 1
+made = sum(1 for b in O.bodies if b is not None and b.isClump)
 ridge._engines(sc, True)
 if axis >= 0:
     next(e for e in O.engines if type(e).__name__ == "InsertionSortCollider").sortAxis = axis
@@ -86,7 +86,7 @@ try:
     message = ""
 except RuntimeError as exc:
     message = str(exc)
-print(json.dumps({"aggregates": n, "fell": fell, "message": message}))
+print(json.dumps({"aggregates": made, "fell": fell, "message": message}))
 """
 
 
@@ -106,7 +106,9 @@ def test_no_aggregate_resting_on_the_periodic_ground_goes_through_it(tmp_path):
         return json.loads(r.stdout.strip().splitlines()[-1])
 
     ours, default = probe(-1), probe(0)
-    assert ours["aggregates"] > 100 and ours["fell"] == 0 and ours["message"] == ""
+    # 18 along the 1.2 m period, 4 across the middle half of the 0.6 m foot
+    assert ours["aggregates"] == default["aggregates"] == 72
+    assert ours["fell"] == 0 and ours["message"] == ""
     # the collider's default sort axis misses some of them, and the script's check says so
     assert default["fell"] > 0 and "went through the ground" in default["message"], default
 
@@ -199,17 +201,34 @@ def test_a_run_that_takes_its_seeds_fill_is_the_run_that_made_it(tmp_path):
     assert "the fill from" not in (tmp_path / "a" / "yade.log").read_text()
     assert again.metrics == first.metrics and again.steps == first.steps
     assert (tmp_path / "b" / "result.section.csv").read_text() == (tmp_path / "a" / "result.section.csv").read_text()
+    # the specimen's hash is of the aggregates read: one moved by a millimetre is another specimen
+    (kept,) = fills.glob("ridge-fill-*.json")
+    fill = json.loads(kept.read_text())
+    fill["clumps"][0][0][0][2] += 1e-3
+    kept.write_text(json.dumps(fill))
+    moved = simulate.run("ridge", doc, run_dir=tmp_path / "c", fill_dir=fills)
+    assert moved.ok and moved.metrics["specimen_hash"] != first.metrics["specimen_hash"]
+    # a kept fill cut short is filled again, and the new fill kept
+    kept.write_text(kept.read_text()[:1000])
+    refilled = simulate.run("ridge", doc, run_dir=tmp_path / "d", fill_dir=fills)
+    assert refilled.ok and "unreadable" in (tmp_path / "d" / "yade.log").read_text()
+    assert refilled.metrics == first.metrics  # the fill made again is the first one
+    z = json.loads(kept.read_text())["clumps"][0][0][0][2]
+    assert z == pytest.approx(fill["clumps"][0][0][0][2] - 1e-3, abs=1e-12)
 
 
 def test_a_fill_kept_by_other_code_is_not_taken(tmp_path):
-    """The fill's key holds the scripts' text as well as the document: a fill kept before a change to
-    any script is not found after it (a key of the document alone would hand back a stale ridge)."""
+    """The fill's key holds the scripts' text and the YADE build as well as the document: a fill kept
+    before a change to any script is not found after it (a key of the document alone would hand back a
+    stale ridge)."""
     ridge = _ridge_script()
     doc = simulate.build_params("ridge", "smoke", 4, overrides={"length_m": 0.1})
     bonded = simulate.build_params("ridge", "smoke", 4, overrides={"length_m": 0.1, "bond_strength_Pa": 3e5})
     other_seed = simulate.build_params("ridge", "smoke", 5, overrides={"length_m": 0.1})
-    assert ridge.fill_key(doc) == ridge.fill_key(bonded) != ridge.fill_key(other_seed)
-    key = ridge.fill_key(doc)
+    v = "2023.02a"
+    assert ridge.fill_key(doc, v) == ridge.fill_key(bonded, v) != ridge.fill_key(other_seed, v)
+    key = ridge.fill_key(doc, v)
+    assert ridge.fill_key(doc, "2024.1") != key  # another YADE build
     copy = tmp_path / "scripts"
     shutil.copytree(simulate.SCRIPTS, copy, ignore=shutil.ignore_patterns("__pycache__"))
     (copy / "bonds.py").write_text((copy / "bonds.py").read_text() + "\nSETTLE_TOL = 0.03\n")
@@ -218,4 +237,4 @@ def test_a_fill_kept_by_other_code_is_not_taken(tmp_path):
     spec = importlib.util.spec_from_file_location("ridge_copy", copy / "ridge.py")
     moved = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(moved)
-    assert moved.fill_key(doc) != key
+    assert moved.fill_key(doc, v) != key

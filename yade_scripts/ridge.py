@@ -148,7 +148,7 @@ def _fastest(O, stage: str) -> float:
 
 def _above_ground(O, stage: str) -> None:
     """Fail if an aggregate's centre lies below the ground's top: it went through the ground (the
-    periodic collider once missed the ground's contacts with a tenth of the grains; docs/findings.md)."""
+    periodic collider once missed the ground's contacts with some of the grains; docs/findings.md)."""
     below = [b.state.pos for b in O.bodies if b is not None and b.isClump and b.state.pos[2] < 0]
     if below:
         p = min(below, key=lambda q: q[2])
@@ -246,7 +246,6 @@ def fill(ns, doc):
     carved to the trapezoid. Returns the aggregates (their two spheres' centres and radius), the
     steps and simulated time it took, and its hash."""
     import copy
-    import hashlib
 
     from yade import utils
 
@@ -308,24 +307,30 @@ def fill(ns, doc):
         if _inside_trapezoid(b.state.pos[1], b.state.pos[2], top, bottom, height, 0.5 * _aggregate_radius(O, b)):
             clumps.append([(tuple(O.bodies[mid].state.pos), O.bodies[mid].shape.radius)
                            for mid in b.shape.members.keys()])
-    h = hashlib.sha256(repr([[(tuple(round(x, 9) for x in p), round(r, 9)) for p, r in cl]
-                             for cl in clumps]).encode())
-    return clumps, O.iter, O.time, h.hexdigest()[:16], list(sc.warnings)
+    return clumps, O.iter, O.time, specimen_hash(clumps), list(sc.warnings)
+
+
+def specimen_hash(clumps) -> str:
+    """The hash of a moulded ridge: its aggregates' spheres (centres and radii, to 1e-9 m)."""
+    import hashlib
+
+    return hashlib.sha256(repr([[(tuple(round(x, 9) for x in p), round(r, 9)) for p, r in cl]
+                                for cl in clumps]).encode()).hexdigest()[:16]
 
 
 FILL_DIR_ENV = "SOILSTUDY_FILL_DIR"
 
 
-def fill_key(doc) -> str:
+def fill_key(doc, yade_version: str) -> str:
     """What a ridge's fill depends on: its document without the bonds (every fill is the linear law
-    without bonds at ``FILL_DAMPING``) and the code that makes it (every script beside this one, so that
-    a fill kept by older code is never taken), hashed."""
+    without bonds at ``FILL_DAMPING``) and the code that makes it (every script beside this one and the
+    YADE build, so that a fill kept by other code is never taken), hashed."""
     import glob
     import hashlib
     import json
 
     here = os.path.dirname(os.path.abspath(__file__))
-    code = contact.script_hash(sorted(glob.glob(os.path.join(here, "*.py"))))
+    code = contact.script_hash(sorted(glob.glob(os.path.join(here, "*.py")))) + yade_version
     return hashlib.sha256((code + json.dumps({k: v for k, v in doc.items() if k != "bonds"}, sort_keys=True)).encode()
                           ).hexdigest()[:20]
 
@@ -335,22 +340,31 @@ def cached_fill(ns, doc):
     the fill is deterministic, so a run that finds its fill there starts from the same aggregates."""
     import json
 
+    import yade.config
+
     folder = os.environ.get(FILL_DIR_ENV)
-    path = os.path.join(folder, f"ridge-fill-{fill_key(doc)}.json") if folder else None
+    path = os.path.join(folder, f"ridge-fill-{fill_key(doc, yade.config.version)}.json") if folder else None
     if path and os.path.exists(path):
-        with open(path) as f:
-            d = json.load(f)
-        print(f"ridge: the fill from {path}", file=sys.stderr, flush=True)
-        return d["clumps"], d["steps"], d["sim_time_s"], d["specimen_hash"], d["warnings"]
-    clumps, steps, sim_time, specimen_hash, warnings = fill(ns, doc)
+        try:
+            with open(path) as f:
+                d = json.load(f)
+            kept = d["clumps"], d["steps"], d["sim_time_s"], d["warnings"]
+        except (OSError, ValueError, KeyError) as exc:  # a file cut short: fill again, and keep the new fill
+            print(f"ridge: the kept fill {path} is unreadable ({exc}); filling again", file=sys.stderr, flush=True)
+        else:
+            print(f"ridge: the fill from {path}", file=sys.stderr, flush=True)
+            # the specimen's hash from the aggregates read, not the one stored: a wrong fill shows
+            return kept[0], kept[1], kept[2], specimen_hash(kept[0]), kept[3]
+    clumps, steps, sim_time, h, warnings = fill(ns, doc)
     if path:
         os.makedirs(folder, exist_ok=True)
         tmp = f"{path}.{os.getpid()}.tmp"
         with open(tmp, "w") as f:
-            json.dump({"clumps": clumps, "steps": steps, "sim_time_s": sim_time, "specimen_hash": specimen_hash,
-                       "warnings": warnings}, f)
+            json.dump({"clumps": clumps, "steps": steps, "sim_time_s": sim_time, "warnings": warnings}, f)
+            f.flush()
+            os.fsync(f.fileno())
         os.replace(tmp, path)  # two runs of a seed that fill at once write the same aggregates
-    return clumps, steps, sim_time, specimen_hash, warnings
+    return clumps, steps, sim_time, h, warnings
 
 
 def in_slot(p, rad: float, g: dict, d_max: float, x_lead: float) -> bool:
@@ -458,7 +472,12 @@ def run(ns, doc):
     before = _heights(O, ns, stations, band, g)
     bonds_before = bonds.intact(O) if bonded else 0
     mid = stations[len(stations) // 2]
-    sec_before = _section(O, ns, mid, band, bottom, g)
+    # the section across the blades' whole reach, in bins of a twentieth of the foot whose edges fall on
+    # the foot's edges: the spoil slides out along the blades beyond the foot
+    bin_w = bottom / 20
+    half = bottom / 2 + math.ceil((g["scraper_length_m"] + g["scraper_radius_m"]) / bin_w) * bin_w
+    bins = int(round(2 * half / bin_w))
+    sec_before = _section(O, ns, mid, band, half, g, bins)
     blade_ids = []
     for side in (1, -1):
         blade_ids += sc.add_wall_bodies(O.bodies.append(_blade_facets(utils, side, g, sc.steel, x_start)))
@@ -474,10 +493,10 @@ def run(ns, doc):
     for i in blade_ids:
         O.bodies[i].state.vel = (0, 0, 0)
     t_cut = O.time - t0
-    _above_ground(O, "the cut")
     contact.advance(O, int(0.2 / sc.dt))
     after = _heights(O, ns, stations, band, g)
-    sec_after = _section(O, ns, mid, band, bottom, g)
+    _above_ground(O, "after the cut")
+    sec_after = _section(O, ns, mid, band, half, g, bins)
     warnings = list(dict.fromkeys(warnings + sc.warnings))  # the fill's scene and the model's give the same ones
     mean_before = sum(before) / len(before)
     mean_after = sum(after) / len(after)
