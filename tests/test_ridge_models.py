@@ -139,12 +139,17 @@ def test_the_report_gives_the_models_the_sweep_and_the_verdict():
     assert ridge_report.section_lines({}) == [] and ridge_report.answer_lines({}) == []
 
 
+def _standard_study_text() -> str:
+    """study.toml, its lab data found from anywhere."""
+    root = Path(__file__).parent.parent
+    return (root / "study.toml").read_text().replace('measured_dir = "data/measured"',
+                                                     f'measured_dir = "{(root / "data" / "measured").as_posix()}"')
+
+
 def test_a_ridge_stage_that_could_not_run_is_refused_when_the_study_loads(tmp_path):
     from soilstudy import study
 
-    root = Path(__file__).parent.parent
-    text = (root / "study.toml").read_text().replace('measured_dir = "data/measured"',
-                                                    f'measured_dir = "{(root / "data" / "measured").as_posix()}"')
+    text = _standard_study_text()
     # the standard study runs the stage on a 1.2 m period
     assert "overrides = { periodic = true, length_m = 1.2 }" in text
     (tmp_path / "ok.toml").write_text(text)
@@ -231,9 +236,7 @@ def test_the_grain_size_check_says_which_models_moved_more_than_their_seed_scatt
 def test_a_check_level_without_finer_aggregates_is_refused_when_the_study_loads(tmp_path):
     from soilstudy import study
 
-    root = Path(__file__).parent.parent
-    text = (root / "study.toml").read_text().replace('measured_dir = "data/measured"',
-                                                    f'measured_dir = "{(root / "data" / "measured").as_posix()}"')
+    text = _standard_study_text()
     assert 'check = { fidelity = "standard", seeds = 2 }' in text
     (tmp_path / "ok.toml").write_text(text)
     assert study.load_config(tmp_path / "ok.toml").extension.ridge.check["fidelity"] == "standard"
