@@ -108,8 +108,8 @@ def test_the_summary_names_the_line_estimate_so_that_it_is_not_taken_for_the_str
     assert report.summary_extension({}) == {}
 
 
-def test_section_7_bolds_no_strength(tmp_path):
-    # the rejected line's estimate used to be the first bold sigma_b of the report
+def _bonded_extension():
+    """Planted bonded shear runs on two seeds whose line the lack of fit rejects, and the extension's record."""
     rows = [{"model": m, "bond_strength_Pa": s, "seed": seed, "cohesion_kPa": c}
             for seed in (1, 2) for (m, s), c in zip(
                 [("hertz_mindlin", 0.0), ("linear", extension.LINEAR_BASELINE_Pa), ("bonded", 1e5), ("bonded", 3e5),
@@ -117,10 +117,16 @@ def test_section_7_bolds_no_strength(tmp_path):
     table = pd.DataFrame(rows)
     on_line = extension.line_points(table)
     cal = extension.calibrate(on_line["strength_Pa"], on_line["cohesion_kPa"], 32.31, 1.13)
-    assert cal.chosen_by == "broken line"  # the line is rejected: the two estimates differ
     ex = {"numerical_damping": 0.2, "seeds": [1, 2], "linear_baseline_Pa": extension.LINEAR_BASELINE_Pa,
           "target_cohesion_kPa": 32.31, "target_cohesion_se_kPa": 1.13, "shares": extension.shares(table),
           "calibration": cal.__dict__, "anchored_base": True, "anchored_ends": True}
+    return table, cal, ex
+
+
+def test_section_7_bolds_no_strength(tmp_path):
+    # the rejected line's estimate used to be the first bold sigma_b of the report
+    table, cal, ex = _bonded_extension()
+    assert cal.chosen_by == "broken line"  # the line is rejected: the two estimates differ
     (tmp_path / "figures").mkdir()
     text = "\n".join(report._extension_block(SimpleNamespace(extension=ex, tables={"extension_shear": table}, ridge={}),
                                               tmp_path, tmp_path / "figures"))
@@ -305,3 +311,40 @@ def test_the_bonded_funnel_says_what_each_run_gave_without_an_empty_column():
     text = "\n".join(report.bonded_repose_lines(two))
     assert "seeds 38, 39: angle of repose 30.50° on 1 of 2 runs" in text
     assert "| 39 | 30.50 |  |" in text and "None" not in text
+
+
+def test_section_7_gives_the_ridge_models_sections_and_grain_size_check(tmp_path):
+    """The ridge stage's record (planted runs, sections and a grain-size check) in section 7, with its figure,
+    and in a summary that JSON can hold."""
+    import json
+
+    import numpy as np
+
+    from soilstudy import ridge_models
+
+    rows, profiles = [], {}
+    y = -1.2 + 0.03 * (np.arange(80) + 0.5)
+    g = {"top_width_m": 0.8, "bottom_width_m": 1.2, "height_m": 0.6}
+    moulded = ridge_models.moulded_profile(y, g)
+    for p in ridge_models.runs(ridge_models.RidgeConfig(), 1e6, 1e-6, [1, 2, 3]):
+        h = 0.2 if p["model"] == "hertz_mindlin" else 0.3 + 0.25 * min(p["multiple"], 1.2)
+        run = f"runs/r{len(rows)}"
+        rows.append({**p, "status": "ok", "height_after_m": h + 0.01 * p["seed"], "specimen_hash": f"s{p['seed']}",
+                     "run": run})
+        profiles[run] = pd.DataFrame({"y_m": y, "z_before_m": moulded, "z_after_m": np.minimum(moulded, h)})
+    table = pd.DataFrame(rows)
+    res = ridge_models.analyse(table, 0.5695, 1e6, profiles, g)
+    check = table[table["model"].isin(["hertz_mindlin", "bonded"]) & (table["seed"] < 3)].assign(
+        height_after_m=lambda t: t["height_after_m"] - 0.002)
+    res.convergence = ridge_models.convergence(table, check, "smoke", "standard")
+    shear, _, ex = _bonded_extension()
+    ex |= res.record()
+    json.dumps(report.summary_extension(ex))  # the summary keeps it
+    (tmp_path / "figures").mkdir()
+    text = "\n".join(report._extension_block(SimpleNamespace(extension=ex, tables={"extension_shear": shear},
+                                                             ridge={}), tmp_path, tmp_path / "figures"))
+    assert "### The ridge that could fail" in text and "against the moulded trapezoid's 0.6003 m²" in text
+    assert "| Hertz-Mindlin | 3 | 0.60" in text and "Converged in grain size?" in text
+    assert "| Hertz-Mindlin | smoke | 3 | 0.220 | 0.010 | standard | 2 | 0.213 |" in text
+    assert "![the ridge models' cross-sections](figures/ridge_model_sections.png)" in text
+    assert (tmp_path / "figures" / "ridge_model_sections.png").stat().st_size > 10_000
