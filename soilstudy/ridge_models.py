@@ -157,17 +157,15 @@ def sections(table: pd.DataFrame, profiles: dict, geometry: dict) -> dict | None
         return None
     y = np.asarray(profiles[ok["run"].iloc[0]]["y_m"], float)
     foot = np.abs(y) <= geometry["bottom_width_m"] / 2  # the moulded ridge's footprint; beyond it, the spoil
-    a0 = area(y, moulded_profile(y, geometry))
-    out = {"y_m": y.tolist(), "moulded_m": moulded_profile(y, geometry).tolist(), "moulded_area_m2": a0,
-           "models": []}
-    keys = [("hertz_mindlin", None)] + [("bonded" if k == 1 else "linear" if k == 0 else "sweep", k)
-                                        for k in sorted(ok["multiple"].dropna().unique())]
-    for model, k in keys:
-        rows = ok[(ok["model"] == model) & (ok["multiple"].isna() if k is None else ok["multiple"] == k)]
-        if not len(rows):
-            continue
+    moulded = moulded_profile(y, geometry)
+    a0 = area(y, moulded)
+    out = {"y_m": y.tolist(), "moulded_m": moulded.tolist(), "moulded_area_m2": a0, "models": []}
+    # Hertz-Mindlin (no multiple) first, then the multiples of the strength in order
+    groups = sorted(ok.groupby(["model", "multiple"], dropna=False, sort=False),
+                    key=lambda kv: -1.0 if pd.isna(kv[0][1]) else kv[0][1])
+    for (model, k), rows in groups:
         prof = [profiles[r] for r in rows["run"]]
-        entry = {"model": model, "multiple": None if k is None else float(k), "seeds": len(prof)}
+        entry = {"model": model, "multiple": None if pd.isna(k) else float(k), "seeds": len(prof)}
         for when in ("before", "after"):
             z = np.array([np.asarray(f[f"z_{when}_m"], float) for f in prof])
             # the area under the profile within the footprint (the ridge that is left), and beside it (the
