@@ -49,7 +49,10 @@ def test_bad_simple_shear_documents_fail_before_yade(tmp_path, edit, msg):
 @pytest.mark.yade
 @needs_yade
 def test_periodic_cell_holds_its_load_and_its_width_and_sees_the_friction_and_the_adhesion(tmp_path):
-    rough, smooth = _pair(tmp_path, {"name": "rough", "friction_soil": 0.8}, {"name": "smooth", "friction_soil": 0.1})
+    # the smooth grains also have the screening's low soil-steel restitution, which sets a smaller time step
+    rough, smooth = _pair(tmp_path, {"name": "rough", "friction_soil": 0.8},
+                          {"name": "smooth", "friction_soil": 0.1, "restitution_steel": 0.25})
+    assert smooth.params["contact"]["restitution_steel"] == 0.25
     assert rough.metrics["specimen_hash"] == smooth.metrics["specimen_hash"]  # the same specimen
     for res in (rough, smooth):
         m = res.metrics

@@ -85,9 +85,13 @@ def slope(xs, ys):
 
 
 # the law the specimen is prepared with, whatever the contact parameters under test: every design
-# point and bond strength of a seed then starts from the same grains at the same places
+# point and bond strength of a seed then starts from the same grains at the same places. The steel's
+# too: the cell has no steel, but the time step follows the most damped contact of the scene's
+# materials, and with the screening's soil-steel restitution of 0.25 the specimen of seed 1 was
+# another one (its steps smaller, its compaction faster in time) than at 0.6
 REFERENCE_CONTACT = {"restitution_soil": 0.5, "restitution_soil_tangential": 0.5, "friction_soil": 0.0,
-                     "rolling_soil": 0.0, "surface_energy_J_m2": 0.0, "adhesion": False}
+                     "rolling_soil": 0.0, "surface_energy_J_m2": 0.0, "adhesion": False,
+                     "restitution_steel": 0.5, "friction_steel": 0.0, "rolling_steel": 0.0}
 
 
 def stress(utils):
