@@ -30,7 +30,8 @@ from soilstudy.errors import ConfigError
 
 STAGE = "extension (ridge models)"
 KEYS = {"seeds", "multiples", "overrides", "fidelity", "check"}
-CHECK_KEYS = {"fidelity", "seeds"}
+CHECK_KEYS = {"fidelity", "seeds"}  # and, optional, "modulus_factor"
+GRAIN_SIZE = "grain size"
 CHECK_MODELS = ("hertz_mindlin", "bonded")  # run again at the check's level: the stage's two ends
 MODELS = ("hertz_mindlin", "linear", "bonded")
 
@@ -42,7 +43,8 @@ class RidgeConfig:
     overrides: dict = field(default_factory=dict)  # the ridge's parameters in these runs (periodic, length_m ...)
     fidelity: str | None = None  # the ridge's level in these runs (its aggregates), when not the study's
     # {"fidelity": "standard", "seeds": 2}: Hertz-Mindlin and the bonded soil again, on the first seeds,
-    # with the aggregates of that level: whether the stage's remaining heights are converged in grain size
+    # with the aggregates of that level: whether the stage's remaining heights are converged in grain size;
+    # with "modulus_factor" = 10 also at the stage's level with that many times its shear modulus
     check: dict | None = None
 
 
@@ -66,36 +68,51 @@ def parse(table, where: str) -> RidgeConfig:
                           f"(got {cfg.fidelity!r})")
     if cfg.check is not None:
         c = cfg.check
-        if not isinstance(c, dict) or set(c) != CHECK_KEYS or c["fidelity"] not in simulate.FIDELITY["ridge"] \
+        if not isinstance(c, dict) or not CHECK_KEYS <= set(c) <= CHECK_KEYS | {"modulus_factor"} \
+                or c["fidelity"] not in simulate.FIDELITY["ridge"] \
                 or not isinstance(c["seeds"], int) or isinstance(c["seeds"], bool) or not 2 <= c["seeds"] <= cfg.seeds:
             raise ConfigError(f"{where} [extension] ridge.check must be {{ fidelity = one of "
-                              f"{', '.join(simulate.FIDELITY['ridge'])}, seeds = 2 to ridge.seeds }} (got {c!r})")
+                              f"{', '.join(simulate.FIDELITY['ridge'])}, seeds = 2 to ridge.seeds }}, and may have "
+                              f"modulus_factor (got {c!r})")
+        f = c.get("modulus_factor", 10.0)  # absent: no modulus runs
+        if isinstance(f, bool) or not isinstance(f, int | float) or not 1 < f <= 1000:
+            raise ConfigError(f"{where} [extension] ridge.check.modulus_factor must be a number above 1 and at most "
+                              f"1000, the stage's shear modulus times it (got {f!r})")
     cfg.multiples = [float(v) for v in m]
     return cfg
 
 
 def check_runs(cfg: RidgeConfig, strength_Pa: float, seeds: list[int]) -> list[dict]:
-    """The grain-size check's runs: Hertz-Mindlin and the bonded soil at the check's level, on its seeds."""
+    """The check's runs: Hertz-Mindlin and the bonded soil on its seeds, at the check's level (``variant``
+    "grain size") and, with a ``modulus_factor``, at the stage's level with that many times its modulus."""
     if not cfg.check:
         return []
     first = seeds[:cfg.check["seeds"]]
-    return ([{"model": "hertz_mindlin", "multiple": None, "bond_strength_Pa": 0.0, "seed": s} for s in first]
-            + [{"model": "bonded", "multiple": 1.0, "bond_strength_Pa": strength_Pa, "seed": s} for s in first])
+    factors = [(GRAIN_SIZE, 1.0)] + ([(f"{cfg.check['modulus_factor']:g} G", float(cfg.check["modulus_factor"]))]
+                                     if "modulus_factor" in cfg.check else [])
+    return [{"model": m, "multiple": k, "bond_strength_Pa": sigma, "seed": s, "variant": v, "modulus_factor": f}
+            for v, f in factors
+            for m, k, sigma in (("hertz_mindlin", None, 0.0), ("bonded", 1.0, strength_Pa)) for s in first]
 
 
 def convergence(main: pd.DataFrame, check: pd.DataFrame, fidelity: str, check_fidelity: str) -> list[dict]:
-    """Each model's remaining height at the stage's level and at the check's (finer aggregates): the change
-    of the mean against the stage's seed sd; converged when it is smaller."""
+    """Each model's remaining height at the stage's level and in each of the check's variants (finer
+    aggregates; a stiffer modulus): the change of the mean against the stage's seed sd; converged when
+    it is smaller."""
     out = []
-    for m in CHECK_MODELS:
+    variants = list(dict.fromkeys(check["variant"])) if len(check) else []
+    for v, m in ((v, m) for v in variants for m in CHECK_MODELS):
         a = main[(main["status"] == "ok") & (main["model"] == m)]["height_after_m"]
-        b = check[(check["status"] == "ok") & (check["model"] == m)]["height_after_m"]
+        b = check[(check["status"] == "ok") & (check["model"] == m) & (check["variant"] == v)]["height_after_m"]
         if not len(b):
             continue
         ma, sa, _ = _interval(a)
         mb, sb, _ = _interval(b)
         change = mb - ma
-        out.append({"model": m, "fidelity": fidelity, "check_fidelity": check_fidelity, "seeds": int(len(a)),
+        out.append({"model": m, "variant": v, "fidelity": fidelity,
+                    "check_fidelity": check_fidelity if v == GRAIN_SIZE else fidelity,
+                    "modulus_factor": float(check[check["variant"] == v]["modulus_factor"].iloc[0]),
+                    "seeds": int(len(a)),
                     "check_seeds": int(len(b)), "height_after_m_mean": ma, "height_after_m_sd": sa,
                     "check_height_after_m_mean": mb, "check_height_after_m_sd": sb, "change_m": change,
                     "converged": None if not math.isfinite(sa) else bool(abs(change) < sa)})
@@ -271,13 +288,26 @@ def overrides(cfg: RidgeConfig, strength_Pa: float, damping: float, anchored_bas
             "bond_strength_Pa": strength_Pa}
 
 
+def documents(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linear_Pa: float, damping: float,
+              anchored_base: bool, seeds: list[int]) -> tuple[list[dict], list[dict], list[dict]]:
+    """The stage's runs, the check's runs and the documents of both, in that order: the check's grain-size
+    runs at its level, its modulus runs at the stage's level with its shear modulus times their factor."""
+    plan, checks = runs(cfg, strength_Pa, linear_Pa, seeds), check_runs(cfg, strength_Pa, seeds)
+    docs = [runner.doc("ridge", contact, p["seed"], extra=overrides(cfg, p["bond_strength_Pa"], damping, anchored_base),
+                       fidelity=cfg.fidelity) for p in plan]
+    g = docs[0]["material"]["shear_modulus_Pa"] if docs else None
+    for p in checks:
+        stiffer = {"material.shear_modulus_Pa": g * p["modulus_factor"]} if p["variant"] != GRAIN_SIZE else {}
+        docs.append(runner.doc("ridge", contact, p["seed"],
+                               extra={**overrides(cfg, p["bond_strength_Pa"], damping, anchored_base), **stiffer},
+                               fidelity=cfg.check["fidelity"] if p["variant"] == GRAIN_SIZE else cfg.fidelity))
+    return plan, checks, docs
+
+
 def run(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linear_Pa: float, damping: float,
         anchored_base: bool, seeds: list[int], measured_m: float) -> RidgeModels:
     """Run the models and the sweep on ``seeds`` (all at ``damping``, held as ``anchored_base`` says)."""
-    plan, checks = runs(cfg, strength_Pa, linear_Pa, seeds), check_runs(cfg, strength_Pa, seeds)
-    docs = [runner.doc("ridge", contact, p["seed"], extra=overrides(cfg, p["bond_strength_Pa"], damping, anchored_base),
-                       fidelity=cfg.check["fidelity"] if k >= len(plan) else cfg.fidelity)
-            for k, p in enumerate(plan + checks)]
+    plan, checks, docs = documents(cfg, runner, contact, strength_Pa, linear_Pa, damping, anchored_base, seeds)
     rows, profiles = [], {}
     for p, r in zip(plan + checks, runner.results(STAGE, docs), strict=True):
         runner.note_warnings(STAGE, f"{p['model']} ridge", "ridge", r)

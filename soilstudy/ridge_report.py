@@ -62,17 +62,17 @@ def section_lines(ex: dict) -> list[str]:
 
 
 def convergence_lines(rows: list[dict] | None) -> list[str]:
-    """The grain-size check: the remaining height at the stage's level and with finer aggregates."""
+    """The check: the remaining height at the stage's level, with finer aggregates and with a stiffer modulus."""
     if not rows:
         return []
-    L = ["Converged in grain size? Hertz-Mindlin and the bonded soil again with the aggregates of the "
-         f"{rows[0]['check_fidelity']} level, on the first seeds (converged: the change of the mean is smaller than "
-         "the stage's seed sd):", "",
-         "| model | level | seeds | after the scraper (m) | seed sd (m) | finer level | seeds | after (m) | seed sd (m) "
-         "| change (m) | converged |", "|---|---|---|---|---|---|---|---|---|---|---|"]
-    L += [f"| {NAMES[r['model']]} | {r['fidelity']} | {r['seeds']} | {_num(r['height_after_m_mean'])} | "
-          f"{_num(r['height_after_m_sd'])} | {r['check_fidelity']} | {r['check_seeds']} | "
-          f"{_num(r['check_height_after_m_mean'])} | {_num(r['check_height_after_m_sd'])} | "
+    L = ["Converged in grain size and modulus? Hertz-Mindlin and the bonded soil again on the first seeds: with "
+         f"the aggregates of the {rows[0]['check_fidelity']} level, and where a row says so with the stage's "
+         "modulus times its factor (converged: the change of the mean is smaller than the stage's seed sd):", "",
+         "| model | variant | level | seeds | after the scraper (m) | seed sd (m) | checked at | seeds | after (m) "
+         "| seed sd (m) | change (m) | converged |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    L += [f"| {NAMES[r['model']]} | {r.get('variant', 'grain size')} | {r['fidelity']} | {r['seeds']} | "
+          f"{_num(r['height_after_m_mean'])} | {_num(r['height_after_m_sd'])} | {r['check_fidelity']} | "
+          f"{r['check_seeds']} | {_num(r['check_height_after_m_mean'])} | {_num(r['check_height_after_m_sd'])} | "
           f"{_num(r['change_m'], '+.3f')} | {_yes(r['converged'])} |" for r in rows]
     return L + [""]
 

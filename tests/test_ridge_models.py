@@ -111,6 +111,9 @@ def test_failed_runs_are_kept_in_the_table_and_left_out_of_the_statistics():
     ({"seed": 3}, "must be a table of"),
     ({"check": {"fidelity": "standard", "seeds": 4}}, r"ridge.check must be \{ fidelity"),
     ({"check": {"fidelity": "fine"}}, r"ridge.check must be"),
+    ({"check": {"fidelity": "standard", "seeds": 2, "grain": 1}}, r"may have modulus_factor"),
+    ({"check": {"fidelity": "standard", "seeds": 2, "modulus_factor": 1.0}}, r"modulus_factor must be a number above 1"),
+    ({"check": {"fidelity": "standard", "seeds": 2, "modulus_factor": "10"}}, r"modulus_factor must be a number"),
 ])
 def test_config_errors_name_the_key(table, fix):
     with pytest.raises(ConfigError, match=fix):
@@ -226,7 +229,7 @@ def test_the_grain_size_check_says_which_models_moved_more_than_their_seed_scatt
     assert bonded["height_after_m_sd"] == pytest.approx(0.02) and bonded["change_m"] == pytest.approx(-0.05)
     assert bonded["converged"] is False
     lines = "\n".join(ridge_report.convergence_lines(list(rows.values())))
-    assert "| bonded | smoke | 3 | 0.570 | 0.020 | standard | 2 | 0.520 | 0.000 | -0.050 | no |" in lines
+    assert "| bonded | grain size | smoke | 3 | 0.570 | 0.020 | standard | 2 | 0.520 | 0.000 | -0.050 | no |" in lines
     # a model whose check did not run gives no row; without a check, no lines
     assert [r["model"] for r in ridge_models.convergence(main, check[check["model"] == "bonded"], "smoke",
                                                           "standard")] == ["bonded"]
@@ -237,9 +240,10 @@ def test_a_check_level_without_finer_aggregates_is_refused_when_the_study_loads(
     from soilstudy import study
 
     text = _standard_study_text()
-    assert 'check = { fidelity = "standard", seeds = 2 }' in text
+    assert 'check = { fidelity = "standard", seeds = 2, modulus_factor = 10 }' in text
     (tmp_path / "ok.toml").write_text(text)
-    assert study.load_config(tmp_path / "ok.toml").extension.ridge.check["fidelity"] == "standard"
+    assert study.load_config(tmp_path / "ok.toml").extension.ridge.check == {"fidelity": "standard", "seeds": 2,
+                                                                             "modulus_factor": 10}
     # the stage's own aggregates, and, on a stage at the standard level, the fine level's (the ridge's fine
     # level has the standard aggregates): the check would rerun the same ridges under another name
     same = text.replace('check = { fidelity = "standard"', 'check = { fidelity = "smoke"')
@@ -249,3 +253,43 @@ def test_a_check_level_without_finer_aggregates_is_refused_when_the_study_loads(
         (tmp_path / "same.toml").write_text(variant)
         with pytest.raises(ConfigError, match=f"ridge.check.fidelity = '{level}' gives aggregates up to"):
             study.load_config(tmp_path / "same.toml")
+
+
+def test_the_modulus_check_runs_the_stage_level_ten_times_stiffer_and_says_what_moved(tmp_path):
+    from soilstudy import ridge_report, simulate, study
+
+    here = Path(__file__).parent
+    text = (here / "data" / "tiny_study.toml").read_text().replace(
+        'measured_dir = "../../data/measured"', f'measured_dir = "{(here.parent / "data" / "measured").as_posix()}"')
+    (tmp_path / "cfg.toml").write_text(text)
+    runner = study.Runner(study.load_config(tmp_path / "cfg.toml"), tmp_path / "study")
+    cfg = ridge_models.parse({"seeds": 3, "multiples": [0, 1], "fidelity": "smoke",
+                              "check": {"fidelity": "standard", "seeds": 2, "modulus_factor": 10}}, "study.toml")
+    plan, checks, docs = ridge_models.documents(cfg, runner, dict(simulate.PAPER_CONTACT), SIGMA, 1e4, 0.2, True,
+                                                [7, 8, 9])
+    assert len(plan) == 9 and len(checks) == 8 and len(docs) == 17
+    assert [(p["variant"], p["model"], p["seed"]) for p in checks[4:]] == [
+        ("10 G", "hertz_mindlin", 7), ("10 G", "hertz_mindlin", 8), ("10 G", "bonded", 7), ("10 G", "bonded", 8)]
+    g = docs[0]["material"]["shear_modulus_Pa"]
+    assert all(d["material"]["shear_modulus_Pa"] == g and d["fidelity"] == "smoke" for d in docs[:9])
+    # the grain-size runs: the standard aggregates at the standard level's modulus rule; the modulus runs:
+    # the stage's smoke aggregates, ten times its modulus, the bonds and the damping of the stage
+    assert all(d["fidelity"] == "standard" for d in docs[9:13])
+    stiff = docs[13:]
+    assert all(d["fidelity"] == "smoke" and d["material"]["shear_modulus_Pa"] == pytest.approx(10 * g) for d in stiff)
+    assert [d["bonds"]["bond_strength_Pa"] for d in stiff] == [0.0, 0.0, SIGMA, SIGMA]
+    assert all(d["bonds"]["numerical_damping"] == 0.2 for d in stiff)
+    # Hertz-Mindlin 0.19-0.21 m at G, 0.235 m at 10 G: it moved by more than its seed sd; the bonded soil
+    # 0.55-0.59 m and 0.575 m: it did not
+    main = pd.DataFrame([{"model": m, "seed": s, "status": "ok", "height_after_m": h}
+                         for m, hs in (("hertz_mindlin", (0.19, 0.20, 0.21)), ("bonded", (0.55, 0.57, 0.59)))
+                         for s, h in zip((7, 8, 9), hs, strict=True)])
+    heights = {("grain size", "hertz_mindlin"): 0.2, ("grain size", "bonded"): 0.57,
+               ("10 G", "hertz_mindlin"): 0.235, ("10 G", "bonded"): 0.575}
+    check = pd.DataFrame([{**p, "status": "ok", "height_after_m": heights[p["variant"], p["model"]]} for p in checks])
+    rows = {(r["variant"], r["model"]): r for r in ridge_models.convergence(main, check, "smoke", "standard")}
+    assert rows["10 G", "hertz_mindlin"]["converged"] is False and rows["10 G", "bonded"]["converged"] is True
+    assert rows["10 G", "hertz_mindlin"]["check_fidelity"] == "smoke" and rows["10 G", "bonded"]["modulus_factor"] == 10
+    assert rows["grain size", "hertz_mindlin"]["converged"] is True
+    lines = "\n".join(ridge_report.convergence_lines(list(rows.values())))
+    assert "| Hertz-Mindlin | 10 G | smoke | 3 | 0.200 | 0.010 | smoke | 2 | 0.235 | 0.000 | +0.035 | no |" in lines
