@@ -100,6 +100,9 @@ def convergence(main: pd.DataFrame, check: pd.DataFrame, fidelity: str, check_fi
     aggregates; a stiffer modulus): the change of the mean against the stage's seed sd; converged when
     it is smaller."""
     out = []
+    for k, default in (("variant", GRAIN_SIZE), ("modulus_factor", 1.0)):  # runs listed before the modulus check
+        if k not in check:
+            check = check.assign(**{k: default})
     variants = list(dict.fromkeys(check["variant"])) if len(check) else []
     for v, m in ((v, m) for v in variants for m in CHECK_MODELS):
         a = main[(main["status"] == "ok") & (main["model"] == m)]["height_after_m"]

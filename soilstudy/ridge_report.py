@@ -65,9 +65,11 @@ def convergence_lines(rows: list[dict] | None) -> list[str]:
     """The check: the remaining height at the stage's level, with finer aggregates and with a stiffer modulus."""
     if not rows:
         return []
-    L = ["Converged in grain size and modulus? Hertz-Mindlin and the bonded soil again on the first seeds: with "
-         f"the aggregates of the {rows[0]['check_fidelity']} level, and where a row says so with the stage's "
-         "modulus times its factor (converged: the change of the mean is smaller than the stage's seed sd):", "",
+    stiffer = any(r.get("variant", "grain size") != "grain size" for r in rows)
+    L = [f"Converged in grain size{' and modulus' if stiffer else ''}? Hertz-Mindlin and the bonded soil again on "
+         f"the first seeds: with the aggregates of the {rows[0]['check_fidelity']} level"
+         + (", and where a row says so with the stage's modulus times its factor" if stiffer else "")
+         + " (converged: the change of the mean is smaller than the stage's seed sd):", "",
          "| model | variant | level | seeds | after the scraper (m) | seed sd (m) | checked at | seeds | after (m) "
          "| seed sd (m) | change (m) | converged |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     L += [f"| {NAMES[r['model']]} | {r.get('variant', 'grain size')} | {r['fidelity']} | {r['seeds']} | "

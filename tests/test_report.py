@@ -345,6 +345,6 @@ def test_section_7_gives_the_ridge_models_sections_and_grain_size_check(tmp_path
                                                              ridge={}), tmp_path, tmp_path / "figures"))
     assert "### The ridge that could fail" in text and "against the moulded trapezoid's 0.6003 m²" in text
     assert "| Hertz-Mindlin | 3 | 0.60" in text and "Converged in grain size?" in text
-    assert "| Hertz-Mindlin | smoke | 3 | 0.220 | 0.010 | standard | 2 | 0.213 |" in text
+    assert "| Hertz-Mindlin | grain size | smoke | 3 | 0.220 | 0.010 | standard | 2 | 0.213 |" in text
     assert "![the ridge models' cross-sections](figures/ridge_model_sections.png)" in text
     assert (tmp_path / "figures" / "ridge_model_sections.png").stat().st_size > 10_000
