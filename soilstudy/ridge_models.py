@@ -97,28 +97,32 @@ def check_runs(cfg: RidgeConfig, strength_Pa: float, seeds: list[int]) -> list[d
 
 def convergence(main: pd.DataFrame, check: pd.DataFrame, fidelity: str, check_fidelity: str) -> list[dict]:
     """Each model's remaining height at the stage's level and in each of the check's variants (finer
-    aggregates; a stiffer modulus): the change of the mean against the stage's seed sd; converged when
-    it is smaller."""
+    aggregates; a stiffer modulus): the change, the mean over the check's seeds of each seed's check
+    height less its stage height, against the stage's seed sd; converged when it is smaller."""
     out = []
     for k, default in (("variant", GRAIN_SIZE), ("modulus_factor", 1.0)):  # runs listed before the modulus check
         if k not in check:
             check = check.assign(**{k: default})
     variants = list(dict.fromkeys(check["variant"])) if len(check) else []
     for v, m in ((v, m) for v in variants for m in CHECK_MODELS):
-        a = main[(main["status"] == "ok") & (main["model"] == m)]["height_after_m"]
-        b = check[(check["status"] == "ok") & (check["model"] == m) & (check["variant"] == v)]["height_after_m"]
+        stage = main[(main["status"] == "ok") & (main["model"] == m)]
+        runs = check[(check["status"] == "ok") & (check["model"] == m) & (check["variant"] == v)]
+        a, b = stage["height_after_m"], runs["height_after_m"]
         if not len(b):
             continue
         ma, sa, _ = _interval(a)
         mb, sb, _ = _interval(b)
-        change = mb - ma
+        # paired on the seeds both ran: the stage's other seeds' scatter is not part of the change
+        pairs = runs.merge(stage[["seed", "height_after_m"]], on="seed", suffixes=("", "_stage"))
+        change = float((pairs["height_after_m"] - pairs["height_after_m_stage"]).mean()) if len(pairs) else math.nan
         out.append({"model": m, "variant": v, "fidelity": fidelity,
                     "check_fidelity": check_fidelity if v == GRAIN_SIZE else fidelity,
                     "modulus_factor": float(check[check["variant"] == v]["modulus_factor"].iloc[0]),
                     "seeds": int(len(a)),
                     "check_seeds": int(len(b)), "height_after_m_mean": ma, "height_after_m_sd": sa,
                     "check_height_after_m_mean": mb, "check_height_after_m_sd": sb, "change_m": change,
-                    "converged": None if not math.isfinite(sa) else bool(abs(change) < sa)})
+                    "paired_seeds": int(len(pairs)),
+                    "converged": None if not (math.isfinite(sa) and math.isfinite(change)) else bool(abs(change) < sa)})
     return out
 
 

@@ -214,7 +214,8 @@ def test_the_grain_size_check_says_which_models_moved_more_than_their_seed_scatt
                                                         ("bonded", 8)]
     assert {p["bond_strength_Pa"] for p in plan if p["model"] == "bonded"} == {SIGMA}
     # the stage: Hertz-Mindlin 0.19, 0.20, 0.21 m (sd 0.01), bonded 0.55, 0.57, 0.59 m (sd 0.02); finer
-    # aggregates: Hertz-Mindlin 0.197 m (0.003 lower, inside its scatter), the bonded ridge 0.52 m (0.05 lower)
+    # aggregates on seeds 7 and 8: Hertz-Mindlin 0.197 m (0.002 above those seeds' 0.195, inside its
+    # scatter; 0.003 below the three seeds' mean), the bonded ridge 0.52 m (0.04 below their 0.56)
     main = pd.DataFrame([{"model": m, "seed": s, "status": "ok", "height_after_m": h}
                          for m, hs in (("hertz_mindlin", (0.19, 0.20, 0.21)), ("bonded", (0.55, 0.57, 0.59)),
                                        ("linear", (0.3, 0.3, 0.3)))
@@ -224,12 +225,13 @@ def test_the_grain_size_check_says_which_models_moved_more_than_their_seed_scatt
     rows = {r["model"]: r for r in ridge_models.convergence(main, check, "smoke", "standard")}
     hm, bonded = rows["hertz_mindlin"], rows["bonded"]
     assert hm["seeds"] == 3 and hm["check_seeds"] == 2 and hm["check_height_after_m_sd"] == 0
-    assert hm["height_after_m_sd"] == pytest.approx(0.01) and hm["change_m"] == pytest.approx(-0.003)
+    assert hm["height_after_m_sd"] == pytest.approx(0.01) and hm["change_m"] == pytest.approx(0.002)
+    assert hm["paired_seeds"] == 2
     assert hm["converged"] is True
-    assert bonded["height_after_m_sd"] == pytest.approx(0.02) and bonded["change_m"] == pytest.approx(-0.05)
+    assert bonded["height_after_m_sd"] == pytest.approx(0.02) and bonded["change_m"] == pytest.approx(-0.04)
     assert bonded["converged"] is False
     lines = "\n".join(ridge_report.convergence_lines(list(rows.values())))
-    assert "| bonded | grain size | smoke | 3 | 0.570 | 0.020 | standard | 2 | 0.520 | 0.000 | -0.050 | no |" in lines
+    assert "| bonded | grain size | smoke | 3 | 0.570 | 0.020 | standard | 2 | 0.520 | 0.000 | -0.040 | no |" in lines
     # a model whose check did not run gives no row; without a check, no lines
     assert [r["model"] for r in ridge_models.convergence(main, check[check["model"] == "bonded"], "smoke",
                                                           "standard")] == ["bonded"]
@@ -279,8 +281,8 @@ def test_the_modulus_check_runs_the_stage_level_ten_times_stiffer_and_says_what_
     assert all(d["fidelity"] == "smoke" and d["material"]["shear_modulus_Pa"] == pytest.approx(10 * g) for d in stiff)
     assert [d["bonds"]["bond_strength_Pa"] for d in stiff] == [0.0, 0.0, SIGMA, SIGMA]
     assert all(d["bonds"]["numerical_damping"] == 0.2 for d in stiff)
-    # Hertz-Mindlin 0.19-0.21 m at G, 0.235 m at 10 G: it moved by more than its seed sd; the bonded soil
-    # 0.55-0.59 m and 0.575 m: it did not
+    # Hertz-Mindlin 0.19-0.21 m at G, 0.235 m at 10 G on seeds 7 and 8 (0.040 above their 0.195): it moved by
+    # more than its seed sd; the bonded soil 0.55-0.59 m and 0.575 m (0.015 above their 0.56): it did not
     main = pd.DataFrame([{"model": m, "seed": s, "status": "ok", "height_after_m": h}
                          for m, hs in (("hertz_mindlin", (0.19, 0.20, 0.21)), ("bonded", (0.55, 0.57, 0.59)))
                          for s, h in zip((7, 8, 9), hs, strict=True)])
@@ -292,4 +294,9 @@ def test_the_modulus_check_runs_the_stage_level_ten_times_stiffer_and_says_what_
     assert rows["10 G", "hertz_mindlin"]["check_fidelity"] == "smoke" and rows["10 G", "bonded"]["modulus_factor"] == 10
     assert rows["grain size", "hertz_mindlin"]["converged"] is True
     lines = "\n".join(ridge_report.convergence_lines(list(rows.values())))
-    assert "| Hertz-Mindlin | 10 G | smoke | 3 | 0.200 | 0.010 | smoke | 2 | 0.235 | 0.000 | +0.035 | no |" in lines
+    assert "| Hertz-Mindlin | 10 G | smoke | 3 | 0.200 | 0.010 | smoke | 2 | 0.235 | 0.000 | +0.040 | no |" in lines
+    # a check seed the stage lacks is not paired: seed 8's stage run failed
+    failed = main.assign(status=np.where((main["seed"] == 8) & (main["model"] == "bonded"), "failed", "ok"))
+    row = next(r for r in ridge_models.convergence(failed, check, "smoke", "standard")
+               if r["variant"] == "10 G" and r["model"] == "bonded")
+    assert row["paired_seeds"] == 1 and row["change_m"] == pytest.approx(0.575 - 0.55)
