@@ -6,6 +6,7 @@ mean and seed sd of the strength next to what the lab's envelope asks: its apex 
 the isotropic tension at which a Mohr-Coulomb soil of the lab's c and phi fails.
 
 Usage: .venv/bin/python bench/capillary_tension.py [--fidelity standard] [--seeds 3] [--out DIR]
+       [--multiples 0 1 10 100 1000] [--inertial-number 0.01]
 """
 
 import argparse
@@ -24,20 +25,24 @@ def main() -> None:
     ap.add_argument("--fidelity", default="standard")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--out", default="results/capillary-tension")
+    ap.add_argument("--multiples", type=float, nargs="+", default=list(MULTIPLES))
+    ap.add_argument("--inertial-number", type=float, default=1e-2, help="the stretching rate's (the script's)")
     a = ap.parse_args()
     out = Path(a.out)
     shear = measured.load_direct_shear(measured.DEFAULT_DIR / "direct_shear.csv")
     lab = mohr_coulomb.fit(shear.normal_stress_kPa, shear.shear_stress_kPa)
     apex = lab.cohesion_kPa * 1e3 / lab.slope
     rows = []
-    for k in MULTIPLES:
+    for k in a.multiples:
+        k = int(k) if k == int(k) else k
         gamma = k * capillary.WATER_SURFACE_TENSION
         runs = []
         for seed in range(1, a.seeds + 1):
-            name = f"{a.fidelity}-x{k}-seed{seed}"
+            name = f"{a.fidelity}-x{k}-seed{seed}" + ("" if a.inertial_number == 1e-2 else f"-I{a.inertial_number:g}")
             done = out / f"{name}.json"
             res = json.loads(done.read_text()) if done.exists() else \
-                capillary.tension(capillary.document(gamma, seed, a.fidelity), out, name)[1]
+                capillary.tension(capillary.document(gamma, seed, a.fidelity, inertial_number=a.inertial_number),
+                                  out, name)[1]
             if res["status"] != "ok":
                 print(f"x{k} seed {seed}: failed: {res['reason']}")
                 continue

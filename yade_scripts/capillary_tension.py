@@ -1,4 +1,4 @@
-"""Uniaxial tension of a moist soil in a periodic cell: the strength its liquid bridges give it.
+"""Isotropic tension of a moist soil in a periodic cell: the strength its liquid bridges give it.
 
 The lab's cohesion (32.3 kPa, an intercept of shear strengths at 100-400 kPa) is what a
 moist soil's capillary bridges would have to carry if they were its source. The bridges'
@@ -66,7 +66,8 @@ def check(cap) -> str | None:
 
 
 def stretch(O, utils, n_steps, grains):
-    """Stretch the cell along z; per sample the strain, the tensile stress, the bridges' share."""
+    """Stretch the cell isotropically; per sample the strain (a third of the volumetric), the mean
+    tensile stress, the bridges' share of it and the bridges per grain."""
     every = max(1, n_steps // SAMPLES)
     i0, v0 = O.iter, O.cell.volume
     out = {"strain": [], "tensile_stress_Pa": [], "bridge_stress_Pa": [], "bridges_per_grain": []}
