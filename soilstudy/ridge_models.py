@@ -74,8 +74,8 @@ def parse(table, where: str) -> RidgeConfig:
             raise ConfigError(f"{where} [extension] ridge.check must be {{ fidelity = one of "
                               f"{', '.join(simulate.FIDELITY['ridge'])}, seeds = 2 to ridge.seeds }}, and may have "
                               f"modulus_factor (got {c!r})")
-        f = c.get("modulus_factor", 10.0)  # absent: no modulus runs
-        if isinstance(f, bool) or not isinstance(f, int | float) or not 1 < f <= 1000:
+        f = c.get("modulus_factor")  # absent: no modulus runs
+        if f is not None and (isinstance(f, bool) or not isinstance(f, int | float) or not 1 < f <= 1000):
             raise ConfigError(f"{where} [extension] ridge.check.modulus_factor must be a number above 1 and at most "
                               f"1000, the stage's shear modulus times it (got {f!r})")
     cfg.multiples = [float(v) for v in m]
@@ -117,7 +117,7 @@ def convergence(main: pd.DataFrame, check: pd.DataFrame, fidelity: str, check_fi
         change = float((pairs["height_after_m"] - pairs["height_after_m_stage"]).mean()) if len(pairs) else math.nan
         out.append({"model": m, "variant": v, "fidelity": fidelity,
                     "check_fidelity": check_fidelity if v == GRAIN_SIZE else fidelity,
-                    "modulus_factor": float(check[check["variant"] == v]["modulus_factor"].iloc[0]),
+                    "modulus_factor": float(runs["modulus_factor"].iloc[0]),
                     "seeds": int(len(a)),
                     "check_seeds": int(len(b)), "height_after_m_mean": ma, "height_after_m_sd": sa,
                     "check_height_after_m_mean": mb, "check_height_after_m_sd": sb, "change_m": change,
