@@ -1,3 +1,4 @@
+import re
 from pathlib import Path
 
 import pytest
@@ -57,6 +58,15 @@ def pytest_collection_modifyitems(config, items):
 @pytest.fixture
 def root() -> Path:
     return ROOT
+
+
+def config_text(name: str = "tests/data/tiny_study.toml") -> str:
+    """The text of a study config of the repository (``study.toml``, or a test's under tests/data), its
+    ``measured_dir`` made absolute so that a copy anywhere finds the lab data."""
+    path = ROOT / name
+    text = path.read_text(encoding="utf-8")
+    line = re.compile(r'^measured_dir = "([^"]+)"', re.M)
+    return line.sub(lambda m: f'measured_dir = "{(path.parent / m.group(1)).resolve().as_posix()}"', text, count=1)
 
 
 def write(tmp_path: Path, name: str, text: str) -> Path:

@@ -14,6 +14,7 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import config_text
 
 from soilstudy import cli
 
@@ -324,8 +325,7 @@ def test_a_misspelt_name_gets_the_nearest_one_suggested(capsys, tmp_path):
     err = one_error(capsys, "simulate", "repose", "--set", "frcition=0.3")
     assert err.startswith("soilstudy: ") and "unknown parameter 'frcition' (did you mean 'friction'?)" in err
     assert "did you mean" not in one_error(capsys, "simulate", "repose", "--set", "zzz=1")  # nothing is close
-    text = (ROOT / "study.toml").read_text().replace(
-        'measured_dir = "data/measured"', f'measured_dir = "{(ROOT / "data" / "measured").as_posix()}"')
+    text = config_text("study.toml")
     for old, new, hint in (("centre_points", "center_points", "(did you mean 'centre_points'?)"),
                            ("[convergence]", "[convergnce]", "(did you mean 'convergence'?)"),
                            ("[extension]\n", "[extension]\nseed = 3\n", "(did you mean 'seeds'?)")):

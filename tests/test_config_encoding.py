@@ -3,7 +3,7 @@
 import codecs
 
 import pytest
-from conftest import ROOT
+from conftest import config_text
 
 from soilstudy import study
 from soilstudy.errors import ConfigError
@@ -11,8 +11,7 @@ from soilstudy.errors import ConfigError
 
 def _config_text() -> str:
     # the standard config, its lab data found from anywhere
-    return (ROOT / "study.toml").read_text(encoding="utf-8").replace(
-        'measured_dir = "data/measured"', f'measured_dir = "{(ROOT / "data" / "measured").as_posix()}"')
+    return config_text("study.toml")
 
 
 def test_a_config_with_a_byte_order_mark_reads_as_without_one(tmp_path):

@@ -2,12 +2,11 @@
 fidelity only: the first look runs fewer seeds and leaves out the checks of the standard runs."""
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, config_text
 
 from soilstudy import study
 from soilstudy.errors import ConfigError
 
-TINY = ROOT / "tests" / "data" / "tiny_study.toml"
 EXTRA = """
 [shear_bias]
 points = 3
@@ -19,7 +18,7 @@ seeds = 2
 
 
 def _config(tmp_path, table: str):
-    text = TINY.read_text().replace("../../data/measured", str(ROOT / "data" / "measured")) + EXTRA + table
+    text = config_text() + EXTRA + table
     p = tmp_path / "study.toml"
     p.write_text(text)
     return p

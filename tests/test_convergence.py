@@ -8,12 +8,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import ROOT
+from conftest import config_text
 
 from soilstudy import convergence, simulate, study
 from soilstudy.errors import ConfigError
 
-TINY = ROOT / "tests" / "data" / "tiny_study.toml"
 TESTS = ("repose", "shear", "simple-shear", "ridge")
 
 
@@ -73,9 +72,8 @@ def test_bad_convergence_settings_are_refused(raw, msg):
 @pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
                     reason="Debian's yade package is not installed (make test installs it)")
 def test_the_variants_run_stiffer_finer_and_slower_on_the_same_seeds(tmp_path):
-    text = TINY.read_text().replace("../../data/measured", str(ROOT / "data" / "measured"))
     # the smoke cell as the tiny study runs it: 100 grains to a shear strain of 0.05
-    (tmp_path / "study.toml").write_text(text)
+    (tmp_path / "study.toml").write_text(config_text())
     cfg = study.load_config(tmp_path / "study.toml")
     runner = study.Runner(cfg, tmp_path / "s")
     conv_cfg = convergence.parse({"seeds": 2, "tests": ["simple-shear"], "rate_factor": 0.5}, "test", TESTS)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import config_text
 from scipy import stats
 
 from soilstudy import extension, simulate, study
@@ -281,8 +282,7 @@ def test_the_line_puts_the_linear_law_at_zero_and_leaves_hertz_mindlin_off_it():
 @pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
                     reason="Debian's yade package is not installed (make test installs it)")
 def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
-    text = (HERE / "data" / "tiny_study.toml").read_text().replace(
-        'measured_dir = "../../data/measured"', f'measured_dir = "{(HERE.parent / "data" / "measured").as_posix()}"')
+    text = config_text()
     # three times the smoke cell's 100 grains: on one seed of 100 the bonds' share of the cohesion was
     # lost in the scatter (-5.3 kPa; the smoke study's five seeds: sd 14 kPa at 1 MPa)
     # (sheared to the smoke strain, 0.1, where the tiny study's other tests stop at 0.05)

@@ -1,11 +1,11 @@
 """The extension's ridge verification (soilstudy/ridge_models.py): planted heights that the analysis
 must read back, and the config's errors."""
 
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import config_text
 
 from soilstudy import ridge_models
 from soilstudy.errors import ConfigError
@@ -144,9 +144,7 @@ def test_the_report_gives_the_models_the_sweep_and_the_verdict():
 
 def _standard_study_text() -> str:
     """study.toml, its lab data found from anywhere."""
-    root = Path(__file__).parent.parent
-    return (root / "study.toml").read_text().replace('measured_dir = "data/measured"',
-                                                     f'measured_dir = "{(root / "data" / "measured").as_posix()}"')
+    return config_text("study.toml")
 
 
 def test_a_ridge_stage_that_could_not_run_is_refused_when_the_study_loads(tmp_path):
@@ -260,10 +258,7 @@ def test_a_check_level_without_finer_aggregates_is_refused_when_the_study_loads(
 def test_the_modulus_check_runs_the_stage_level_ten_times_stiffer_and_says_what_moved(tmp_path):
     from soilstudy import ridge_report, simulate, study
 
-    here = Path(__file__).parent
-    text = (here / "data" / "tiny_study.toml").read_text().replace(
-        'measured_dir = "../../data/measured"', f'measured_dir = "{(here.parent / "data" / "measured").as_posix()}"')
-    (tmp_path / "cfg.toml").write_text(text)
+    (tmp_path / "cfg.toml").write_text(config_text())
     runner = study.Runner(study.load_config(tmp_path / "cfg.toml"), tmp_path / "study")
     cfg = ridge_models.parse({"seeds": 3, "multiples": [0, 1], "fidelity": "smoke",
                               "check": {"fidelity": "standard", "seeds": 2, "modulus_factor": 10}}, "study.toml")

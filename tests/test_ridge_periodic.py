@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+from conftest import config_text
 
 from soilstudy import extension, simulate
 
@@ -118,10 +119,7 @@ def test_no_aggregate_resting_on_the_periodic_ground_goes_through_it(tmp_path):
 def test_the_ridge_stage_runs_three_models_and_a_sweep_on_shared_specimens(tmp_path):
     from soilstudy import ridge_models, study
 
-    here = Path(__file__).parent
-    text = (here / "data" / "tiny_study.toml").read_text().replace(
-        'measured_dir = "../../data/measured"', f'measured_dir = "{(here.parent / "data" / "measured").as_posix()}"')
-    (tmp_path / "cfg.toml").write_text(text)
+    (tmp_path / "cfg.toml").write_text(config_text())
     cfg = study.load_config(tmp_path / "cfg.toml")
     runner = study.Runner(cfg, tmp_path / "study")
     geometry = {k: v for k, v in HALF.items() if k not in ("numerical_damping", "anchored_base")}

@@ -14,12 +14,12 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import config_text
 
 from soilstudy import simulate, study
 from soilstudy.errors import ConfigError, SoilstudyError
 
 HERE = Path(__file__).resolve().parent
-TINY = HERE / "data" / "tiny_study.toml"
 _no_yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
                               reason="Debian's yade package is not installed (make test installs it)")
 
@@ -30,8 +30,7 @@ def yade(test):
 
 
 def _variant(tmp_path, edit, name="cfg.toml"):
-    text = TINY.read_text().replace('measured_dir = "../../data/measured"',
-                                    f'measured_dir = "{(HERE.parent / "data" / "measured").as_posix()}"')
+    text = config_text()
     text = edit(text)
     p = tmp_path / name
     p.write_text(text)

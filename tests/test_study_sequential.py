@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import config_text
 
 from soilstudy import study
 
@@ -52,8 +53,7 @@ def test_the_sequential_route_runs_resumes_and_reports(tmp_path, monkeypatch):
 
 
 def test_a_bad_calibration_section_names_the_key(tmp_path):
-    base = TINY.read_text().replace('measured_dir = "../../data/measured"',
-                                    f'measured_dir = "{(TINY.parent / "../../data/measured").resolve()}"')
+    base = config_text("tests/data/tiny_sequential.toml")
     for bad, words in (('method = "sequential"', 'method = "bayes"'), ('factors = ["friction_soil"]', 'factors = ["mu"]'),
                        ("replicates = 2", "replicates = 1"), ("budget = 6", "budget = -3")):
         assert bad in base, bad  # the case must change the config
