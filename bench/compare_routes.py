@@ -9,6 +9,7 @@ with ``route``, ``runs`` (design points; a point is a funnel and a shear run), `
 on the planted soil, ``truth_error`` (the estimate's distance from the planted truth, in prior sds).
 
 Usage: python bench/compare_routes.py [--simulator planted|yade] [--fidelity smoke] [--out DIR]
+       [--reuse results/default]
 The planted soil (bench/planted_soil.py) runs in seconds; the YADE simulator runs the study's tests.
 """
 
@@ -41,7 +42,7 @@ def doe(cfg, runner, confirm_seed: int) -> dict:
     su = doe_route.surface(cfg, runner, seeds, contact_of, space)
     runs = len(sc.table) + len(pa.table) + len(su.table)
     post = su.posterior["Every target"]
-    return {"route": "doe", "runs": runs, "yade_h": runner.yade_seconds / 3600, "estimate": su.optimum.natural,
+    return {"route": "doe", "runs": runs, "yade_h": rc.yade_h(runner), "estimate": su.optimum.natural,
             "posterior_sd": post.posterior_sd, "posterior_prior": "the surface's box",
             "carried_forward": sc.significant,
             "confirmation": rc.confirm(runner, cfg, su.optimum.natural, first=confirm_seed)}
@@ -51,7 +52,7 @@ def sequential(cfg, runner, confirm_seed: int) -> dict:
     route = sequential_route.run(runner, cfg.space, cfg.sequential, cfg.targets, cfg.tolerance, rc.study.RESPONSES,
                                  lambda nat: rc.contact_of(cfg, nat), Seeds(cfg.seed + 300_000), 0, cfg.seed)
     cal = route.calibration
-    return {"route": "sequential", "runs": cal.n_runs, "yade_h": runner.yade_seconds / 3600, "estimate": route.optimum,
+    return {"route": "sequential", "runs": cal.n_runs, "yade_h": rc.yade_h(runner), "estimate": route.optimum,
             "posterior_sd": cal.posterior.posterior_sd, "posterior_prior": "the factors' ranges",
             "stopped": cal.stopped, "confirmation": rc.confirm(runner, cfg, route.optimum, first=confirm_seed)}
 
@@ -103,6 +104,8 @@ def main():
     ap.add_argument("--routes", default="doe,sequential,grainlearning")
     ap.add_argument("--replicates", type=int, default=1, help="each route this many times, on other seeds")
     ap.add_argument("--budget", type=int, help="the sequential route's budget (default: [calibration] budget)")
+    ap.add_argument("--reuse", help="a study folder (results/default) whose finished runs the routes read instead of "
+                                    "running them again: the paper's route of that study costs only its confirmation")
     args = ap.parse_args()
     cfg = rc.load(args.config, args.fidelity)
     if args.budget:
@@ -118,7 +121,7 @@ def main():
             if name == "grainlearning":
                 row = grainlearning(args, 700_000 + 1000 * rep, confirm_seed)
             else:
-                runner = rc.runner_for(args.simulator, cfg, out / name)
+                runner = rc.runner_for(args.simulator, cfg, out / name, args.reuse)
                 row = {"doe": doe, "sequential": sequential}[name](cfg, runner, confirm_seed)
             row["replicate"] = rep
             if "confirmation" in row:

@@ -75,7 +75,7 @@ def main():
     sd = np.sqrt(w @ (x - mean) ** 2)
     estimate = dict(zip(names, map(float, mean), strict=True))
     out = {"route": "grainlearning", "runs": count[0], "iterations": len(calib.inference.param_data_list) - 1,
-           "yade_h": runner.yade_seconds / 3600, "estimate": estimate,
+           "yade_h": rc.yade_h(runner), "estimate": estimate,
            "posterior_sd": dict(zip(names, map(float, sd), strict=True)), "wall_s": time.time() - t0}
     out["confirmation"] = rc.confirm(runner, cfg, estimate, first=args.confirm_seed)
     print(json.dumps(out))

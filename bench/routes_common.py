@@ -4,6 +4,7 @@ calibrated point against the lab's targets on new seeds."""
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -22,12 +23,27 @@ def load(config: str, fidelity: str | None):
     return study.load_config(config, fidelity=fidelity)
 
 
-def runner_for(simulator: str, cfg, folder: Path):
-    """The planted soil's runner, or the study's (YADE, cached in ``folder``/runs)."""
+def runner_for(simulator: str, cfg, folder: Path, reuse: Path | None = None):
+    """The planted soil's runner, or the study's (YADE, cached in ``folder``/runs). With ``reuse``, a
+    study folder, its finished runs are linked into ``folder``/runs first, so that a route's documents
+    that study already ran are read, not run again (their YADE time still counts in the route's)."""
     if simulator == "planted":
         return planted_soil.PlantedRunner()
-    folder.mkdir(parents=True, exist_ok=True)
+    runs = folder / "runs"
+    runs.mkdir(parents=True, exist_ok=True)
+    for r in sorted((Path(reuse) / "runs").glob("*/result.json")) if reuse else ():
+        link = runs / r.parent.name
+        if not link.exists() and json.loads(r.read_text()).get("status") == "ok":  # a failed run is retried here
+            link.symlink_to(r.parent.resolve(), target_is_directory=True)
     return study.Runner(cfg, folder)
+
+
+def yade_h(runner) -> float:
+    """The hours of YADE time of every run a route used, those reused from an earlier start too (their
+    CPU time); the planted soil's runs cost none."""
+    if isinstance(runner, planted_soil.PlantedRunner):
+        return 0.0
+    return runner.accounts()["used_yade_s"] / 3600
 
 
 def contact_of(cfg, natural: dict) -> dict:

@@ -309,15 +309,23 @@ def convergence_lines(conv) -> list[str]:
     return L + ["", "Every run: `convergence_runs.csv`; the table: `convergence.csv`.", ""]
 
 
+def used_yade_s(rs: dict) -> float:
+    """The YADE time of every run a study used (its runner's ``used_yade_s``; the stages' sum in older summaries)."""
+    return rs.get("used_yade_s", sum(v.get("yade_s", 0.0) for v in rs.get("stage_runs", {}).values()))
+
+
 def _accounting_block(res) -> list[str]:
     """The end of the report: which runs were simulated and which reused, and the time of each stage and start."""
     rs = res.runner_stats
     sr = rs.get("stage_runs", {})
     L = ["## Runs and time", "",
-         f"Simulations: {rs['executed']} run, {rs['reused']} reused from earlier starts; YADE time "
-         f"{rs['yade_wall_s'] / 60:.1f} min, study wall time {rs['study_wall_s'] / 60:.1f} min." + _near_words(rs), "",
-         "YADE time: the process time of the runs each stage used, whichever start of the study "
-         "ran them; wall time: this start's. The runs at the optimum (the extension's, the ridge's, the "
+         f"Simulations: {rs['executed'] + rs['reused']} used, {rs['executed']} of them run by this start and "
+         f"{rs['reused']} reused from earlier starts; YADE time {used_yade_s(rs) / 60:.1f} min, of which this "
+         f"start's runs {rs.get('yade_s', rs['yade_wall_s']) / 60:.1f} min; study wall time "
+         f"{rs['study_wall_s'] / 60:.1f} min." + _near_words(rs), "",
+         "YADE time: the CPU time of the runs each stage used (one thread each), whichever start of the study "
+         "ran them; a run that waited for the machine, or was stopped and resumed, counts the time it "
+         "computed. Wall time: this start's. The runs at the optimum (the extension's, the ridge's, the "
          "confirmation's) are started together, so that no worker waits at the end of a stage: from the extension "
          "on, a stage's wall time is how long the pipeline waited for its last run, not what the stage cost.", "",
          "| stage | runs | YADE time (min) | wall time, this start (min) |", "|---|---|---|---|"] + \
@@ -325,17 +333,20 @@ def _accounting_block(res) -> list[str]:
          for k, v in res.timings.items()]
     starts = rs.get("starts", [])
     if len(starts) > 1:
+        walled = [s for s in starts if "yade_wall_s" not in s]  # starts before the CPU time was counted
         L += ["", f"The study was started {len(starts)} times in this folder (each start reuses the runs finished "
-              f"before it): {sum(s['wall_s'] for s in starts) / 60:.1f} min of wall time and "
-              f"{sum(s['yade_s'] for s in starts) / 60:.1f} min of YADE time over all starts, "
+              f"before it): {sum(s['wall_s'] for s in starts) / 60:.1f} min of wall time, "
               f"{sum(s['executed'] for s in starts)} runs executed (interrupted runs are not counted).", "",
-              "| start | wall time (min) | runs executed | YADE time (min) |", "|---|---|---|---|"] + \
-             [f"| {s['started']} | {s['wall_s'] / 60:.1f} | {s['executed']} | {s['yade_s'] / 60:.1f} |" for s in starts]
+              "| start | wall time (min) | runs executed | YADE time of its runs (min) |", "|---|---|---|---|"] + \
+             [f"| {s['started']} | {s['wall_s'] / 60:.1f} | {s['executed']} | {s['yade_s'] / 60:.1f}"
+              f"{'' if 'yade_wall_s' in s else ' (wall)'} |" for s in starts]
+        if walled:
+            L += ["", f"(wall): {len(walled)} start(s) counted their runs' wall time, not their CPU time."]
     if rs.get("parallel_speedup"):
-        L += ["", f"Simulations were in flight for {rs['simulating_wall_s'] / 60:.1f} min of wall time and used "
-              f"{rs['yade_wall_s'] / 60:.1f} min of YADE process time (speed-up {rs['parallel_speedup']:.2f} with "
+        L += ["", f"Simulations were in flight for {rs['simulating_wall_s'] / 60:.1f} min of wall time; their processes "
+              f"ran for {rs['yade_wall_s'] / 60:.1f} min of wall time in all (speed-up {rs['parallel_speedup']:.2f} with "
               f"{res.cfg.workers} workers); the pipeline's own work (designs, cache, analysis, figures, report) took "
-              f"{rs['pipeline_s']:.1f} s, {100 * rs['pipeline_s'] / max(rs['yade_wall_s'], 1e-9):.1f} % of the YADE time."]
+              f"{rs['pipeline_s']:.1f} s, {100 * rs['pipeline_s'] / max(rs['yade_wall_s'], 1e-9):.1f} % of that time."]
     return L + [""]
 
 

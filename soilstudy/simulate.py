@@ -333,6 +333,13 @@ class SimResult:
     def ok(self) -> bool:
         return self.status == "ok"
 
+    @property
+    def yade_s(self) -> float:
+        """The run's YADE time: its process's CPU time (one thread), or its wall time where that was not
+        measured. A run slowed by other work on the machine, or stopped and resumed, keeps its CPU time;
+        its wall time grows (a standard funnel of the rerun: 9025 s of wall time, 1201 s of CPU)."""
+        return self.cpu_s if self.cpu_s is not None else self.wall_time_s
+
     def to_dict(self) -> dict:
         return dict(self.__dict__)
 

@@ -376,7 +376,8 @@ class Runner:
         self.progress = Progress(folder, cfg.workers)
         self.reused = 0
         self.executed = 0
-        self.yade_seconds = 0.0
+        self.yade_seconds = 0.0  # YADE time of the runs this start executed (their CPU time: SimResult.yade_s)
+        self.process_seconds = 0.0  # and their processes' wall time, which the speed-up is counted in
         self.execute_seconds = 0.0  # wall time with simulations in flight (the rest is the pipeline's own)
         self.stage_runs: dict[str, dict] = {}  # stage -> runs used and their YADE time, whichever start ran them
         self.warnings: list[dict] = []  # one row per warning of a run the analysis used
@@ -390,11 +391,12 @@ class Runner:
             self.starts = []
         self.t0 = time.time()
         self.starts.append({"started": time.strftime("%Y-%m-%d %H:%M:%S %z", time.localtime(self.t0)),
-                            "wall_s": 0.0, "executed": 0, "yade_s": 0.0})
+                            "wall_s": 0.0, "executed": 0, "yade_s": 0.0, "yade_wall_s": 0.0})
         self.save_starts()
 
     def save_starts(self):
-        self.starts[-1].update(wall_s=time.time() - self.t0, executed=self.executed, yade_s=self.yade_seconds)
+        self.starts[-1].update(wall_s=time.time() - self.t0, executed=self.executed, yade_s=self.yade_seconds,
+                               yade_wall_s=self.process_seconds)
         tmp = self.starts_file.with_suffix(".tmp")
         tmp.write_text(json.dumps(self.starts, indent=1))
         os.replace(tmp, self.starts_file)
@@ -427,7 +429,7 @@ class Runner:
             self.execute_seconds += time.time() - t0
         used = self.stage_runs.setdefault(stage, {"runs": 0, "yade_s": 0.0})
         used["runs"] += len(out)
-        used["yade_s"] += sum(r.wall_time_s for r in out)
+        used["yade_s"] += sum(r.yade_s for r in out)
         return out
 
     def ahead(self, docs: list[dict]):
@@ -516,9 +518,21 @@ class Runner:
             self._pool.shutdown()
             self._pool = None
 
+    def accounts(self) -> dict:
+        """What this start ran and reused, and the time: ``yade_s`` the CPU time of the runs it executed,
+        ``used_yade_s`` that of every run the stages used (whichever start ran it: the study's cost),
+        ``parallel_speedup`` the runs' process wall time over the time runs were in flight (how many
+        ran at once; None when nothing ran)."""
+        return {"reused": self.reused, "executed": self.executed, "yade_s": self.yade_seconds,
+                "yade_wall_s": self.process_seconds, "simulating_wall_s": self.execute_seconds,
+                "used_yade_s": sum(v["yade_s"] for v in self.stage_runs.values()),
+                "parallel_speedup": self.process_seconds / self.execute_seconds
+                if self.executed and self.execute_seconds > 0 else None, "stage_runs": self.stage_runs}
+
     def _account(self, res):
         self.executed += 1
-        self.yade_seconds += res.wall_time_s
+        self.yade_seconds += res.yade_s
+        self.process_seconds += res.wall_time_s
         self.progress.tick(res.wall_time_s, res.ok)
         self.save_starts()
 
@@ -780,8 +794,7 @@ def _run_sequential(cfg: StudyConfig, folder: Path, runner: Runner) -> Sequentia
     route = sequential_route.run(runner, cfg.space, cfg.sequential, cfg.targets, cfg.tolerance, RESPONSES,
                                  lambda natural: _contact(cfg, natural), Seeds(cfg.seed), cfg.confirm_seeds, cfg.seed)
     wall = time.time() - t0
-    stats = {"reused": runner.reused, "executed": runner.executed, "yade_wall_s": runner.yade_seconds,
-             "study_wall_s": wall, "simulating_wall_s": runner.execute_seconds, "stage_runs": runner.stage_runs}
+    stats = {**runner.accounts(), "study_wall_s": wall}
     runner.save_starts()
     from soilstudy import sequential_report
 
@@ -796,12 +809,7 @@ def _finish(res: StudyResult, runner: Runner) -> StudyResult:
     res.timings = {n: (res.timings[names[i + 1]] if i + 1 < len(names) else t_end) - res.timings[n]
                    for i, n in enumerate(names)}
     wall = sum(res.timings.values())
-    res.runner_stats = {"reused": runner.reused, "executed": runner.executed, "yade_wall_s": runner.yade_seconds,
-                        "study_wall_s": wall, "simulating_wall_s": runner.execute_seconds,
-                        "pipeline_s": wall - runner.execute_seconds,
-                        "parallel_speedup": runner.yade_seconds / runner.execute_seconds
-                        if runner.executed and runner.execute_seconds > 0 else None,  # none when nothing ran
-                        "stage_runs": runner.stage_runs,
+    res.runner_stats = {**runner.accounts(), "study_wall_s": wall, "pipeline_s": wall - runner.execute_seconds,
                         # stored runs reused for documents that differ in their last digits (runstore)
                         "reused_near": len(runner.store.near),
                         "reused_near_max_rel": max(runner.store.near.values(), default=0.0)}

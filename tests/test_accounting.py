@@ -1,0 +1,88 @@
+"""The study's YADE time is what its runs computed: a run that waits (stopped, or beside other work)
+counts its CPU time, not its wall time."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from conftest import config_text
+
+from soilstudy import report, simulate, study
+
+STOP_S = 3.0
+
+
+def _stop_while_it_runs(folder: Path, seconds: float):
+    """SIGSTOP the YADE process whose command line names ``folder`` as soon as it appears, for
+    ``seconds``; returns whether one was stopped."""
+    t_end = time.time() + 60
+    while time.time() < t_end:
+        out = subprocess.run(["pgrep", "-f", f"{folder}/"], capture_output=True, text=True).stdout.split()
+        pids = [int(p) for p in out if int(p) != os.getpid()]
+        if pids:
+            for p in pids:
+                os.kill(p, signal.SIGSTOP)
+            time.sleep(seconds)
+            for p in pids:
+                os.kill(p, signal.SIGCONT)
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.yade
+@pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
+                    reason="Debian's yade package is not installed (make test installs it)")
+def test_a_run_stopped_for_three_seconds_costs_its_cpu_time_not_its_wall_time(tmp_path):
+    (tmp_path / "cfg.toml").write_text(config_text())
+    runner = study.Runner(study.load_config(tmp_path / "cfg.toml"), tmp_path / "s")
+    doc = runner.doc("contact", {}, seed=1)
+    stopped = []
+    t = threading.Thread(target=lambda: stopped.append(_stop_while_it_runs(runner.runs_dir, STOP_S)))
+    t.start()
+    (res,) = runner.results("accounting", [doc])
+    t.join()
+    runner.close()
+    assert stopped == [True] and res.ok, res.reason
+    assert res.cpu_s is not None and res.yade_s == res.cpu_s
+    assert res.wall_time_s - res.cpu_s > STOP_S - 0.5  # the stop is in its wall time, not in its CPU time
+    acc = runner.accounts()
+    assert acc["executed"] == 1 and acc["yade_s"] == pytest.approx(res.cpu_s)
+    assert acc["yade_wall_s"] == pytest.approx(res.wall_time_s)
+    assert acc["used_yade_s"] == pytest.approx(res.cpu_s) == runner.stage_runs["accounting"]["yade_s"]
+    start = json.loads((tmp_path / "s" / "starts.json").read_text())[-1]
+    assert start["yade_s"] == pytest.approx(res.cpu_s) and start["yade_wall_s"] == pytest.approx(res.wall_time_s)
+    # read again from its folder by a new start: the stored CPU time, not the wall time
+    again = study.Runner(runner.cfg, tmp_path / "s")
+    (hit,) = again.results("accounting", [doc])
+    assert again.accounts()["executed"] == 0 and again.accounts()["used_yade_s"] == pytest.approx(res.cpu_s)
+    assert hit.yade_s == pytest.approx(res.cpu_s)
+    again.close()
+
+
+def test_a_run_stored_without_its_cpu_time_counts_its_wall_time():
+    old = simulate.SimResult("ok", "", {}, [], {}, 12.5)
+    assert old.cpu_s is None and old.yade_s == 12.5
+    assert simulate.SimResult("ok", "", {}, [], {}, 12.5, cpu_s=3.0).yade_s == 3.0
+
+
+def test_the_report_marks_the_starts_that_counted_wall_time():
+    class Res:  # the fields of a StudyResult the block reads
+        cfg = type("Cfg", (), {"workers": 2})()
+        timings = {"screening": 600.0}
+        runner_stats = {"executed": 2, "reused": 3, "yade_s": 100.0, "yade_wall_s": 400.0, "study_wall_s": 700.0,
+                        "simulating_wall_s": 300.0, "pipeline_s": 5.0, "parallel_speedup": 400.0 / 300.0,
+                        "used_yade_s": 250.0, "stage_runs": {"screening": {"runs": 5, "yade_s": 250.0}},
+                        "starts": [{"started": "a", "wall_s": 60.0, "executed": 3, "yade_s": 900.0},
+                                   {"started": "b", "wall_s": 700.0, "executed": 2, "yade_s": 100.0,
+                                    "yade_wall_s": 400.0}]}
+    text = "\n".join(report._accounting_block(Res()))
+    assert "YADE time 4.2 min, of which this start's runs 1.7 min" in text
+    assert "| a | 1.0 | 3 | 15.0 (wall) |" in text and "| b | 11.7 | 2 | 1.7 |" in text
+    assert "(wall): 1 start(s) counted their runs' wall time" in text
