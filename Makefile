@@ -57,6 +57,8 @@ $(GLVENV)/.installed-stamp: pyproject.toml
 	$(GLVENV)/bin/python -m pip install -q "numpy<2" "pandas<3" "scipy<1.15"
 	touch $@
 
-# make compare [COMPARE_ARGS="--simulator yade --fidelity smoke"]: three calibration routes side by side
+# make compare [COMPARE_ARGS="--simulator yade --fidelity smoke"]: three calibration routes side by side;
+# by default the planted soil over 10 replicates, as results/compare-planted holds them
+COMPARE_ARGS ?= --replicates 10
 compare: $(STAMP) $(GLVENV)/.installed-stamp
 	$(BIN)/python bench/compare_routes.py $(COMPARE_ARGS)
