@@ -306,6 +306,11 @@ def convergence_lines(conv) -> list[str]:
                  f"{conv_txt} | {num(r['steps'], '.0f')} | {num(r['cpu_s'], '.0f')} |")
     L += [""] + ([f"- Not converged, or no verdict: {n}." for n in conv.not_converged]
                  or ["- Every response is converged."])
+    if (conv.table["response"] == "critical_friction_angle_deg").any():
+        L += ["- `critical_friction_angle_deg` is the envelope of the stress ratio over the last 40 % of the "
+              "shear. Where the runs warn \"no critical state\", it is the end of the shear, not a critical "
+              "state: sheared to a strain of 1 instead of 0.25, the cell at the optimum fell a further 3.3° "
+              "(docs/findings.md, \"The screening on the periodic cell\")."]
     return L + ["", "Every run: `convergence_runs.csv`; the table: `convergence.csv`.", ""]
 
 

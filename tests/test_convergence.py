@@ -127,6 +127,7 @@ def test_the_variants_run_stiffer_finer_and_slower_on_the_same_seeds(tmp_path):
     text = "\n".join(report.convergence_lines(out))
     assert "## 10. Converged in the modulus, the grain size and the rate?" in text
     assert text.count("| simple-shear | 10 G |") == 3  # friction angle, cohesion, critical-state angle
+    assert "it is the end of the shear, not a critical state" in text  # the cell's end-of-shear angle, named
     assert json.dumps(out.to_dict(), allow_nan=False)  # summary.json takes it as it is
 
 
@@ -141,3 +142,4 @@ def test_the_report_names_what_is_not_converged():
     assert "| repose | 10 G |" in text and "**no**" in text
     assert "Not converged, or no verdict: repose repose_angle_deg, 10 G: moves it by +2" in text
     assert "nan" not in text
+    assert "not a critical state" not in text  # the funnel alone has no critical-state angle to explain
