@@ -309,8 +309,8 @@ def convergence_lines(conv) -> list[str]:
     if (conv.table["response"] == "critical_friction_angle_deg").any():
         L += ["- `critical_friction_angle_deg` is the envelope of the stress ratio over the last 40 % of the "
               "shear. Where the runs warn \"no critical state\", it is the end of the shear, not a critical "
-              "state: sheared to a strain of 1 instead of 0.25, the cell at the optimum fell a further 3.3° "
-              "(docs/findings.md, \"The screening on the periodic cell\")."]
+              "state: sheared to a strain of 1 instead of 0.25, the cell at the optimum fell a further 4.5 ± 1.7° "
+              "on 3 seeds (docs/findings.md, \"The screening on the periodic cell\")."]
     return L + ["", "Every run: `convergence_runs.csv`; the table: `convergence.csv`.", ""]
 
 
