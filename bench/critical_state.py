@@ -27,14 +27,15 @@ LOADS = [100, 400]
 WINDOWS = {"0.15-0.25": (0.15, 0.25), "0.6-1.0": (0.6, 1.0)}
 
 
-def document(seed: int, strain: float) -> dict:
-    doc = simulate.build_params("simple-shear", "standard", seed, contact=OPT)
-    doc["geometry"].update(normal_stresses_kPa=LOADS, shear_strain=strain)
+def document(seed: int, contact: dict = OPT, **geometry) -> dict:
+    """The standard cell's document at ``contact`` on ``seed``, its geometry changed by ``geometry``."""
+    doc = simulate.build_params("simple-shear", "standard", seed, contact=contact)
+    doc["geometry"].update(geometry)
     return simulate.validate(doc)
 
 
-def run(seed: int, strain: float, folder: Path) -> simulate.SimResult:
-    doc = document(seed, strain)
+def run(doc: dict, folder: Path) -> simulate.SimResult:
+    """The run of ``doc`` in ``folder``: read when the folder holds the same document's result."""
     if (folder / "result.json").exists() and json.loads((folder / "params.json").read_text()) == doc:
         return simulate.load_result(folder, doc)
     return simulate.run("simple-shear", doc, run_dir=folder, timeout=7200)
@@ -65,7 +66,7 @@ def main() -> None:
     out = Path(a.out)
     rows = []
     for seed in range(1, a.seeds + 1):
-        res = run(seed, a.strain, out / f"seed-{seed}")
+        res = run(document(seed, normal_stresses_kPa=LOADS, shear_strain=a.strain), out / f"seed-{seed}")
         if not res.ok:
             rows.append({"seed": seed, "status": res.status, "reason": res.reason})
             continue

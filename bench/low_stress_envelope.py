@@ -15,7 +15,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from critical_state import OPT
+from critical_state import OPT, document, run
 
 from soilstudy import simulate
 
@@ -24,19 +24,6 @@ LOADS = [25, 50, 100, 200, 400]
 ROUGH = {"restitution_soil": 0.75, "restitution_soil_tangential": 0.75, "friction_soil": 0.9, "rolling_soil": 0.2,
          "surface_energy_J_m2": 0.0, "adhesion": False, "restitution_steel": 0.25, "friction_steel": 0.3,
          "rolling_steel": 0.4}
-
-
-def document(contact: dict, seed: int) -> dict:
-    doc = simulate.build_params("simple-shear", "standard", seed, contact=contact)
-    doc["geometry"]["normal_stresses_kPa"] = LOADS
-    return simulate.validate(doc)
-
-
-def run(contact: dict, seed: int, folder: Path) -> simulate.SimResult:
-    doc = document(contact, seed)
-    if (folder / "result.json").exists() and json.loads((folder / "params.json").read_text()) == doc:
-        return simulate.load_result(folder, doc)
-    return simulate.run("simple-shear", doc, run_dir=folder, timeout=7200)
 
 
 def envelope(res: simulate.SimResult) -> dict:
@@ -59,7 +46,8 @@ def main() -> None:
     cases = [("optimum", OPT, s) for s in range(1, a.seeds + 1)] + [("friction 0.9, rolling 0.2", ROUGH, 4)]
     rows = []
     for name, contact, seed in cases:
-        res = run(contact, seed, out / f"{'optimum' if contact is OPT else 'rough'}-seed-{seed}")
+        res = run(document(seed, contact, normal_stresses_kPa=LOADS),
+                  out / f"{'optimum' if contact is OPT else 'rough'}-seed-{seed}")
         row = {"point": name, "seed": seed, "status": res.status, "reason": res.reason, "cpu_s": res.cpu_s}
         if res.ok:
             row.update(envelope(res))
