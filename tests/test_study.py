@@ -284,7 +284,8 @@ def test_rerun_reuses_every_finished_point(chain):
     starts = json.loads((folder / "starts.json").read_text())
     assert [s["executed"] for s in starts[1:]] == [first.runner_stats["executed"], 0]
     assert starts[0]["executed"] <= len(chain.finished)
-    killed_yade_s = sum(json.loads(p.read_text())["cpu_s"] for p in chain.finished)  # CPU time
+    # their CPU time; a run whose study was killed before it reaped the process has only its wall time
+    killed_yade_s = sum(simulate.load_result(p.parent).yade_s for p in chain.finished)
     assert starts[1]["yade_s"] + killed_yade_s == pytest.approx(
         sum(s["yade_s"] for s in res.runner_stats["stage_runs"].values()))
     assert res.runner_stats["used_yade_s"] == pytest.approx(starts[1]["yade_s"] + killed_yade_s)
