@@ -314,19 +314,14 @@ def convergence_lines(conv) -> list[str]:
     return L + ["", "Every run: `convergence_runs.csv`; the table: `convergence.csv`.", ""]
 
 
-def used_yade_s(rs: dict) -> float:
-    """The YADE time of every run a study used (its runner's ``used_yade_s``; the stages' sum in older summaries)."""
-    return rs.get("used_yade_s", sum(v.get("yade_s", 0.0) for v in rs.get("stage_runs", {}).values()))
-
-
 def _accounting_block(res) -> list[str]:
     """The end of the report: which runs were simulated and which reused, and the time of each stage and start."""
     rs = res.runner_stats
     sr = rs.get("stage_runs", {})
     L = ["## Runs and time", "",
          f"Simulations: {rs['executed'] + rs['reused']} used, {rs['executed']} of them run by this start and "
-         f"{rs['reused']} reused from earlier starts; YADE time {used_yade_s(rs) / 60:.1f} min, of which this "
-         f"start's runs {rs.get('yade_s', rs['yade_wall_s']) / 60:.1f} min; study wall time "
+         f"{rs['reused']} reused from earlier starts; YADE time {rs['used_yade_s'] / 60:.1f} min, of which this "
+         f"start's runs {rs['yade_s'] / 60:.1f} min; study wall time "
          f"{rs['study_wall_s'] / 60:.1f} min." + _near_words(rs), "",
          "YADE time: the CPU time of the runs each stage used (one thread each), whichever start of the study "
          "ran them; a run that waited for the machine, or was stopped and resumed, counts the time it "

@@ -24,7 +24,7 @@ def summary(study) -> dict:
             "errors_pct": errors, "stopped": cal.stopped, "history": cal.history, "noise_sd": cal.noise_sd,
             "posterior": posterior_report.summary({"Every target": cal.posterior}),
             "posterior_sd": cal.posterior.posterior_sd,
-            "runs": {**rs, "calibration_runs": cal.n_runs, "yade_h": report.used_yade_s(rs) / 3600}}
+            "runs": {**rs, "calibration_runs": cal.n_runs, "yade_h": rs["used_yade_s"] / 3600}}
 
 
 def write(study) -> Path:
@@ -42,7 +42,7 @@ def write(study) -> Path:
          f"The route {'met every tolerance' if cal.stopped == 'tolerance' else 'reached its budget'} after "
          f"{cal.n_runs} design points ({len(cal.history)} fits of the surrogate); with the confirmation's "
          f"{len(route.confirmation_table)}, the study used {rs['executed'] + rs['reused']} simulations and "
-         f"{report.used_yade_s(rs) / 3600:.2f} h of YADE time.", "",
+         f"{rs['used_yade_s'] / 3600:.2f} h of YADE time.", "",
          "| factor | calibrated (posterior median) | 95 % credible | identified by the targets |", "|---|---|---|---|"]
     for n in post.names:
         lo, hi = post.credible[n]
@@ -68,7 +68,7 @@ def write(study) -> Path:
     L += [f"| {h['iteration']} | {h['runs']} | {h['worst_miss']:.2f} |" for h in cal.history]
     L += [""] + report._warnings_block(study)
     L += ["## Runs and time", "", f"Simulations: {rs['executed']} run, {rs['reused']} reused from earlier starts; "
-          f"YADE time {report.used_yade_s(rs) / 60:.1f} min (the CPU time of every run used), study wall time "
+          f"YADE time {rs['used_yade_s'] / 60:.1f} min (the CPU time of every run used), study wall time "
           f"{rs['study_wall_s'] / 60:.1f} min.", ""]
     text = "\n".join(L) + "\n"
     (out / "report.md").write_text(text, encoding="utf-8")

@@ -25,8 +25,7 @@ def test_only_the_finished_runs_of_the_study_are_linked_and_its_own_are_kept(tmp
     cfg = study.load_config(tmp_path / "cfg.toml")
     done = _stored(tmp_path / "study", "repose-aaaa", "ok", 100.0)
     _stored(tmp_path / "study", "repose-bbbb", "failed", 5.0)
-    own = _stored(tmp_path / "route", "repose-aaaa", "ok", 7.0)  # the route ran it first: its run stays
-    (own.parent / "repose-cccc").mkdir()
+    _stored(tmp_path / "route", "repose-aaaa", "ok", 7.0)  # the route ran it first: its run stays
     rc.runner_for("yade", cfg, tmp_path / "route", tmp_path / "study")
     runs = tmp_path / "route" / "runs"
     assert not (runs / "repose-bbbb").exists()  # a failed run is run again by the route, not read
