@@ -10,6 +10,7 @@ import pytest
 from conftest import config_text
 
 from soilstudy import study
+from soilstudy.errors import ConfigError
 
 TINY = Path(__file__).parent / "data" / "tiny_sequential.toml"
 
@@ -59,5 +60,5 @@ def test_a_bad_calibration_section_names_the_key(tmp_path):
         assert bad in base, bad  # the case must change the config
         p = tmp_path / "bad.toml"
         p.write_text(base.replace(bad, words))
-        with pytest.raises(study.ConfigError, match=r"\[calibration\]"):
+        with pytest.raises(ConfigError, match=r"\[calibration\]"):
             study.load_config(p)
