@@ -416,6 +416,12 @@ def cmd_material(args) -> int:
             err = "-" if k["error_pct"] is None else f"{k['error_pct']:+.1f} %"
             print(f"  {k['check']:<24} {k['model']:<14} lab {k['lab']:.4g}, simulated {k['simulated_mean']:.4g} "
                   f"({k['seeds']} seed{'s' * (k['seeds'] != 1)}): {err}")
+        cs = card.get("critical_state")
+        if cs and cs["friction_angle_deg"][0] is not None:
+            m, sd, n = cs["friction_angle_deg"]
+            print(f"  critical state           periodic cell to gamma {cs['shear_strain']:g}: phi {m:.4g}"
+                  + ("" if sd is None else f" ± {sd:.2g}") + f" deg ({n} seeds)"
+                  + ("" if cs["reached"] else "; not reached: the end of the shear, not a critical state"))
         for d in card["not_one_material"]:
             print(f"  not one material: {d}")
     return 0

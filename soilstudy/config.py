@@ -7,7 +7,16 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from soilstudy import convergence, doe, extension, measured, ridge_models, shear_bias, simulate
+from soilstudy import (
+    convergence,
+    critical_state,
+    doe,
+    extension,
+    measured,
+    ridge_models,
+    shear_bias,
+    simulate,
+)
 from soilstudy.doe_route import LIMITS, RESPONSES
 from soilstudy.errors import ConfigError, SoilstudyError, did_you_mean
 
@@ -29,11 +38,12 @@ SECTIONS = {
     "extension": None,  # optional: the bonded soil (soilstudy.extension), checked there
     "shear_bias": None,  # optional: the split ring against the periodic cell (soilstudy.shear_bias)
     "convergence": None,  # optional: each test at 10 G and with smaller grains (soilstudy.convergence)
+    "critical_state": None,  # optional: the cell at the optimum sheared on to its critical state
     # optional: the route (the paper's designs, or soilstudy.sequential), and how close the posterior
     # predictive must come to each target
     "calibration": {"method", "tolerance", "factors", "budget", "batch", "replicates", "start"},
 }
-OPTIONAL = {"overrides", "extension", "shear_bias", "calibration", "convergence"}
+OPTIONAL = {"overrides", "extension", "shear_bias", "calibration", "convergence", "critical_state"}
 METHODS = ("doe", "sequential")
 # the default tolerances: about the lab's own 95 % half-widths of the angles (0.4 deg) and the cohesion
 # (2.5 kPa), widened to what an engineer reads off a heap or an envelope
@@ -72,6 +82,7 @@ class StudyConfig:
     shear_test: str = "shear"
     shear_bias: shear_bias.BiasConfig | None = None
     convergence: convergence.ConvergenceConfig | None = None
+    critical_state: critical_state.CriticalConfig | None = None
     at_fidelity: dict = field(default_factory=dict)  # the sections the fidelity's own table changed
     # how close a calibration's simulated mean response must come to each target (soilstudy.posterior)
     tolerance: dict = field(default_factory=lambda: dict(TOLERANCE))
@@ -233,6 +244,8 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
         conv = dict(raw["convergence"])
         conv.setdefault("tests", ["repose", cfg.shear_test])
         cfg.convergence = convergence.parse(conv, str(path), ("repose", "shear", "simple-shear", "ridge"))
+    if "critical_state" in raw:
+        cfg.critical_state = critical_state.parse(raw["critical_state"], str(path), cfg.shear_test)
     cal = raw.get("calibration", {})
     for r, v in cal.get("tolerance", {}).items():
         if r not in RESPONSES:
@@ -264,6 +277,12 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
             simulate.build_params(t, fid, cfg.seed, overrides=ov, measured_dir=mdir)
         except SoilstudyError as exc:
             raise ConfigError(f"{path}: [overrides] {t}: {exc}") from None
+    if cfg.critical_state is not None:  # its document, checked now rather than at the study's end
+        try:
+            simulate.build_params(critical_state.TEST, fid, cfg.seed, measured_dir=mdir, overrides={
+                **cfg.overrides.get(critical_state.TEST, {}), **critical_state.extra(cfg.critical_state)})
+        except SoilstudyError as exc:
+            raise ConfigError(f"{path}: [critical_state]: {exc}") from None
     ridge = cfg.extension.ridge if cfg.extension is not None else None
     if ridge is not None:  # the ridge models' documents, checked now rather than after hours of runs
         levels = [ridge.fidelity or fid] + ([ridge.check["fidelity"]] if ridge.check else [])

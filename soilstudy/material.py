@@ -116,7 +116,19 @@ def card(summary: dict, measured_dir: Path, constants=engine_constants) -> dict:
         "steel": {k: v for k, v in next(iter(mat["by_test"].values())).items() if k.startswith("steel_")},
         "calibrated": mat.get("calibrated", {}), "fixed": mat.get("fixed", {}),
         "tests": tests, "bonds": bonds, "checks": checks(summary), "not_one_material": differences(tests, bonds),
+        "critical_state": critical_state(summary),
     }
+
+
+def critical_state(summary: dict) -> dict | None:
+    """The soil's critical-state envelope at the optimum (the study's critical-state stage), [mean, sd, seeds];
+    ``reached`` False where a load still dilated at the end: then it is the end of the shear, not a critical state."""
+    cs = summary.get("critical_state")
+    if not cs:
+        return None
+    return {"test": "simple-shear", "shear_strain": cs["shear_strain"], "reached": cs["reached"],
+            "steady_loads": [cs["steady_loads"], cs["loads"]],
+            "friction_angle_deg": cs["critical_friction_angle_deg"], "cohesion_kPa": cs["critical_cohesion_kPa"]}
 
 
 def checks(summary: dict) -> list[dict]:

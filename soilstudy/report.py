@@ -11,7 +11,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from soilstudy import desirability, paths, plots, posterior_report, ridge_models, ridge_report, rsm
+from soilstudy import (
+    critical_state,
+    desirability,
+    paths,
+    plots,
+    posterior_report,
+    ridge_models,
+    ridge_report,
+    rsm,
+)
 from soilstudy.desirability import GOAL_SET_D, GOAL_SET_N
 from soilstudy.extension import LACK_OF_FIT_ALPHA, REFERENCE_RIDGE, RIDGE_STAGE, interval_text
 from soilstudy.paper import BBD_LETTERS, RESPONSE_LABEL, RESPONSES, PaperAnalysis
@@ -229,7 +238,7 @@ def study_report(res) -> Path:
     tg = {k: v.value for k, v in cfg.targets.items()}
     L = [f"# Calibration study `{cfg.name}` ({cfg.fidelity} fidelity)", "",
          f"Config `{cfg.path.name}`, measured data `{paths.shown(cfg.measured_dir)}`. The answer first; then each stage's "
-         "design, responses, ANOVA and figures (sections 1 to 7), the split ring against the periodic cell where it ran (8) and what the targets identify (9); then the warnings of every run used; the "
+         "design, responses, ANOVA and figures (sections 1 to 7), the split ring against the periodic cell where it ran (8), what the targets identify (9), the convergence checks (10) and the critical state (11) where they ran; then the warnings of every run used; the "
          "accounting of the runs and their time last.", ""]
     if cfg.at_fidelity:
         L += [f"At {cfg.fidelity} fidelity the config's `[{cfg.fidelity}]` table changed: "
@@ -252,6 +261,7 @@ def study_report(res) -> Path:
     L += shear_bias_lines(res)
     L += posterior_report.lines(getattr(res, "posterior", {}), out, fig)
     L += convergence_lines(getattr(res, "convergence", None))
+    L += critical_state.lines(getattr(res, "critical_state", None))
     L += _warnings_block(res)
     L += _accounting_block(res)
     return _write_study(res, out, L)
@@ -1155,6 +1165,7 @@ def _write_study(res, out: Path, L: list[str]) -> Path:
         "shear_bias": {"seeds": res.shear_bias["seeds"], "comparison": res.shear_bias["comparison"].to_dict("records")}
         if res.shear_bias else None,
         "convergence": res.convergence.to_dict() if getattr(res, "convergence", None) is not None else None,
+        "critical_state": res.critical_state.to_dict() if getattr(res, "critical_state", None) is not None else None,
         "posterior": posterior_report.summary(getattr(res, "posterior", {})) or None,
         "missing": res.missing, "notes": res.notes, "timings_s": res.timings, "runs": res.runner_stats,
     }

@@ -32,6 +32,7 @@ import pandas as pd
 from soilstudy import (
     confirmation,
     convergence,
+    critical_state,
     desirability,
     doe,
     doe_route,
@@ -79,6 +80,7 @@ class StudyResult:
     extension: dict = field(default_factory=dict)
     shear_bias: dict = field(default_factory=dict)
     convergence: object = None  # soilstudy.convergence.Convergence
+    critical_state: object = None  # soilstudy.critical_state.CriticalState
     # the posterior over the surface's factors from its fitted surfaces (soilstudy.posterior), by goal set
     posterior: dict = field(default_factory=dict)
     missing: list = field(default_factory=list)
@@ -221,6 +223,16 @@ def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
                               [next_seed() for _ in range(cfg.extension.ridge.seeds)], ridge_data["remaining_height"])
         res.extension.update(rm.record())
         res.tables["extension_ridges"] = rm.runs
+    # 11. the cell at the optimum sheared on to its critical state, which the calibration's shear does not
+    # reach (soilstudy.critical_state; seeds drawn last, as above)
+    if cfg.critical_state is not None:
+        stage(critical_state.STAGE)
+        res.critical_state = critical_state.run(runner, opt_contact, cfg.critical_state,
+                                                [next_seed() for _ in range(cfg.critical_state.seeds)])
+        res.tables["critical_state"] = res.critical_state.envelopes
+        res.tables["critical_state_loads"] = res.critical_state.loads
+        if res.critical_state.shortfall:
+            res.notes.append(f"critical state not claimed: {res.critical_state.shortfall}")
     for rec in (res.ridge, res.extension.get("ridge", {}), res.extension.get(extension.REFERENCE_RIDGE, {})):
         if rec.get("run_dir"):  # the folder can move
             rec["run_dir"] = os.path.relpath(rec["run_dir"], folder)

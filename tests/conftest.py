@@ -1,9 +1,10 @@
 import re
+import shutil
 from pathlib import Path
 
 import pytest
 
-from soilstudy import paths
+from soilstudy import paths, simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 # the last finished standard study: results/default once the standard study has finished, the
@@ -67,6 +68,22 @@ def config_text(name: str = "tests/data/tiny_study.toml") -> str:
     text = path.read_text(encoding="utf-8")
     line = re.compile(r'^measured_dir = "([^"]+)"', re.M)
     return line.sub(lambda m: f'measured_dir = "{(path.parent / m.group(1)).resolve().as_posix()}"', text, count=1)
+
+
+def needs_yade(test):
+    """A test that runs YADE: marked ``yade``, and skipped where Debian's yade package is missing."""
+    skip = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
+                              reason="Debian's yade package is not installed (make test installs it)")
+    return pytest.mark.yade(skip(test))
+
+
+def tiny_runner(tmp_path: Path):
+    """The tiny study's config (``tests/data/tiny_study.toml``) and a runner storing its runs under tmp_path."""
+    from soilstudy import study
+
+    (tmp_path / "study.toml").write_text(config_text())
+    cfg = study.load_config(tmp_path / "study.toml")
+    return cfg, study.Runner(cfg, tmp_path / "s")
 
 
 def write(tmp_path: Path, name: str, text: str) -> Path:

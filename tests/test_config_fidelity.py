@@ -37,10 +37,11 @@ def test_the_table_of_the_studys_fidelity_changes_its_sections_and_no_other_does
     assert plain.extension.seeds == 1 and plain.shear_bias is not None and plain.at_fidelity == {}
 
 
-def test_the_standard_study_keeps_every_check_and_its_first_look_leaves_two_out():
+def test_the_standard_study_keeps_every_check_and_its_first_look_leaves_three_out():
     standard, smoke = (study.load_config(ROOT / "study.toml", fidelity=f) for f in ("standard", "smoke"))
     assert standard.shear_bias is not None and standard.convergence is not None and standard.at_fidelity == {}
-    assert smoke.shear_bias is None and smoke.convergence is None
+    assert standard.critical_state is not None and standard.critical_state.shear_strain == 1.0
+    assert smoke.shear_bias is None and smoke.convergence is None and smoke.critical_state is None
     assert smoke.extension.seeds < standard.extension.seeds
 
 

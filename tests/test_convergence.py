@@ -2,15 +2,13 @@
 
 import json
 import math
-import shutil
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import config_text
+from conftest import needs_yade, tiny_runner
 
-from soilstudy import convergence, simulate, study
+from soilstudy import convergence, study
 from soilstudy.errors import ConfigError
 
 TESTS = ("repose", "shear", "simple-shear", "ridge")
@@ -68,14 +66,10 @@ def test_bad_convergence_settings_are_refused(raw, msg):
         convergence.parse(raw, "study.toml", TESTS)
 
 
-@pytest.mark.yade
-@pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                    reason="Debian's yade package is not installed (make test installs it)")
+@needs_yade
 def test_the_variants_run_stiffer_finer_and_slower_on_the_same_seeds(tmp_path):
     # the smoke cell as the tiny study runs it: 100 grains to a shear strain of 0.05
-    (tmp_path / "study.toml").write_text(config_text())
-    cfg = study.load_config(tmp_path / "study.toml")
-    runner = study.Runner(cfg, tmp_path / "s")
+    cfg, runner = tiny_runner(tmp_path)
     conv_cfg = convergence.parse({"seeds": 2, "tests": ["simple-shear"], "rate_factor": 0.5}, "test", TESTS)
     try:
         out = convergence.run(runner, study._contact(cfg, {"friction_soil": 0.5}), conv_cfg, [7, 8])

@@ -110,7 +110,7 @@ def test_progress_estimate_ignores_reused_runs(tmp_path):
 def test_cli_bad_config_exits_2(tmp_path):
     p = _variant(tmp_path, lambda t: t.replace("[path]\n", "[path]\ncolour = 1\n"))
     r = subprocess.run([sys.executable, "-m", "soilstudy", "study", "--config", str(p), "--out", str(tmp_path / "s")],
-                       capture_output=True, text=True, timeout=60)
+                       capture_output=True, text=True, timeout=300)  # a guard against a hang (loaded, it took over 60 s)
     assert r.returncode == 2 and "unknown key" in r.stderr and "Traceback" not in r.stderr
 
 
@@ -141,7 +141,8 @@ def chain(tmp_path_factory):
     """The whole chain on the small study, started as `soilstudy study` and killed after four finished
     runs (like a power cut: the study and its YADE processes die at once), then started again here."""
     folder = tmp_path_factory.mktemp("chain")
-    cfg_path = _variant(folder, lambda t: t)
+    # the cell at the optimum sheared on, to a strain other than the tiny study's 0.05 (the last stage)
+    cfg_path = _variant(folder, lambda t: t + "\n[critical_state]\nseeds = 2\nshear_strain = 0.08\n")
     out = folder / "study"
     finished, status, orphans = _kill_after_four_runs(cfg_path, out)
     res = study.run_study(study.load_config(cfg_path), out)
@@ -187,8 +188,23 @@ def test_whole_chain_at_smoke(chain):
         assert "The bonded soil in the funnel at sigma_b" in (folder / "report.md").read_text()
     text = (folder / "report.md").read_text()
     for heading in ("Plackett-Burman", "Path", "Response surfaces", "Optimum", "Confirmation", "ridge",
-                    "Extension: a bonded soil"):
+                    "Extension: a bonded soil", "11. The critical state at the optimum"):
         assert heading in text
+    # the critical state: the optimum's contact, sheared to 0.08 on two seeds no other stage used
+    cs = s["critical_state"]
+    cs_runs = set(res.tables["critical_state"]["run"])
+    assert cs["shear_strain"] == 0.08 and len(cs["seeds"]) == 2 == len(cs_runs)
+    assert cs["critical_friction_angle_deg"][2] == 2
+    others = {json.loads((d / "params.json").read_text())["seed"] for d in (folder / "runs").iterdir()
+              if f"runs/{d.name}" not in cs_runs}
+    assert not set(cs["seeds"]) & others
+    for run in cs_runs:
+        doc = json.loads((folder / run / "params.json").read_text())
+        assert doc["test"] == "simple-shear" and doc["geometry"]["shear_strain"] == 0.08
+        for name, v in s["optimum"].items():
+            assert doc["contact"][study.CONTACT_KEY[name]] == pytest.approx(v)
+    card = json.loads((folder / "material.json").read_text())["critical_state"]
+    assert card["friction_angle_deg"] == cs["critical_friction_angle_deg"] and card["reached"] == cs["reached"]
 
 
 @yade
