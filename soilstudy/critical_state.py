@@ -167,6 +167,18 @@ def extra(cfg: CriticalConfig) -> dict:
     return {"geometry.shear_strain": float(cfg.shear_strain)}
 
 
+def answer_line(cs: CriticalState) -> str:
+    """The critical state in a sentence, for the report's answer: the envelope, or why there is none."""
+    d = cs.to_dict()
+    m, s, n = d["critical_friction_angle_deg"]
+    head = f"**Critical state** (the cell at the optimum sheared to γ = {cs.config.shear_strain:g}, section 11): "
+    if m is None:
+        return head + f"none measured ({cs.shortfall})."
+    c = d["critical_cohesion_kPa"][0]
+    env = f"φ = {m:.1f}" + ("" if s is None else f" ± {s:.1f}") + f"°, c = {c:.1f} kPa on {n} seed{'s' * (n != 1)}"
+    return head + (env + "." if cs.reached else f"{env}, but not a critical state: {cs.shortfall}.")
+
+
 def lines(cs: CriticalState | None) -> list[str]:
     """The report's section: the critical-state envelope at the optimum, and whether it is one."""
     if cs is None:

@@ -827,6 +827,8 @@ def answer_section(res, out: Path, fig: Path) -> list[str]:
     L += _material_lines(res, out)
     if "confirmation" in res.tables:
         L += _confirmation_lines(res, out, fig)
+    if getattr(res, "critical_state", None) is not None:
+        L += [critical_state.answer_line(res.critical_state), ""]
     stages = {"confirmation": "the confirmation", "ridge": "the ridge",
               RIDGE_STAGE: "the extension's ridges", ridge_models.STAGE: "the ridge models"}
     if "confirmation" in res.tables or res.ridge:

@@ -66,10 +66,13 @@ def test_a_critical_state_is_claimed_only_where_every_run_finished_and_every_loa
     assert env.loc[1, "cohesion_kPa"] == pytest.approx(10.0)
     assert env.loc[2, "critical_friction_angle_deg"] == pytest.approx(math.degrees(math.atan(0.45)))
     assert "is the soil's critical state" in "\n".join(critical_state.lines(steady))
+    assert critical_state.answer_line(steady).endswith(f"φ = {math.degrees(math.atan(0.45)):.1f} ± 0.0°, "
+                                                       "c = 0.0 kPa on 2 seeds.")
     # one load still contracting is enough to withhold the claim
     contracting = _stage([(1, _run(1, [0.05, -0.08, 0.0])), (2, _run(2, [0.01, 0.0, 0.02]))])
     assert not contracting.reached and contracting.steady == (5, 6)
     assert "**1 of 6 loads still dilate or contract**" in "\n".join(critical_state.lines(contracting))
+    assert "but not a critical state: 1 of 6 loads still dilate" in critical_state.answer_line(contracting)
     # a failed run keeps its row and its reason, and leaves too few seeds to claim anything
     failed = _stage([(1, _run(1, [0.05, -0.03, 0.0])), (2, _run(2, [0.01, 0.0, 0.02])), (3, _run(3, reason="jammed"))])
     assert not failed.reached and failed.shortfall == "only 2 of 3 runs finished"
@@ -83,6 +86,7 @@ def test_a_critical_state_is_claimed_only_where_every_run_finished_and_every_loa
     none = _stage([(1, _run(1, reason="timeout")), (2, _run(2, reason="timeout"))])
     assert none.shortfall == "no run finished" and "**No run finished** (2 runs)" in "\n".join(critical_state.lines(none))
     assert json.dumps(none.to_dict(), allow_nan=False)
+    assert critical_state.answer_line(none).endswith("none measured (no run finished).")
 
 
 @needs_yade

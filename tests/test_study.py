@@ -203,6 +203,7 @@ def test_whole_chain_at_smoke(chain):
         assert doc["test"] == "simple-shear" and doc["geometry"]["shear_strain"] == 0.08
         for name, v in s["optimum"].items():
             assert doc["contact"][study.CONTACT_KEY[name]] == pytest.approx(v)
+    assert "**Critical state** (the cell at the optimum sheared to γ = 0.08, section 11): φ = " in text
     card = json.loads((folder / "material.json").read_text())["critical_state"]
     assert card["friction_angle_deg"] == cs["critical_friction_angle_deg"] and card["reached"] == cs["reached"]
 
