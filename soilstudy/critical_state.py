@@ -6,10 +6,12 @@ sheared to 1 its stress ratio fell a further 4.5 ± 1.7° (docs/findings.md). A 
 material away for a flow (a tillage tool, a hopper, a ridge cut) needs that one. This stage runs
 the calibration's shear test at the optimum, on seeds of its own, sheared to ``shear_strain``
 (1 by default) with everything else as the study ran it. Per seed: the Mohr-Coulomb envelope of
-the peaks and of the critical state (the script's: the stress ratio from ``critical_state_from`` of the shear
-on, the last 40 % by default); per load: the dilatancy there, and whether it is steady,
-|dε_v/dγ| ≤ ``STEADY_DILATANCY``, the bound by which ``yade_scripts/simple_shear.py`` flags a
-load as "no critical state". A critical state is claimed only where every load is steady.
+the peaks and of the critical state (the script's: the stress ratio from ``critical_state_from``
+of the shear on, the last 40 % by default); per load: the dilatancy there, and whether it is
+steady, |dε_v/dγ| ≤ ``STEADY_DILATANCY``, the bound by which ``yade_scripts/simple_shear.py``
+flags a load as "no critical state". A critical state is claimed only where every run finished
+with an envelope, on two seeds at least, and every load is steady (``CriticalState.shortfall``
+says which of these failed).
 """
 
 from __future__ import annotations

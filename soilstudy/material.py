@@ -122,7 +122,8 @@ def card(summary: dict, measured_dir: Path, constants=engine_constants) -> dict:
 
 def critical_state(summary: dict) -> dict | None:
     """The soil's critical-state envelope at the optimum (the study's critical-state stage), [mean, sd, seeds];
-    ``reached`` False where a load still dilated at the end: then it is the end of the shear, not a critical state."""
+    ``reached`` False where the stage claimed none (a load still dilating at the end, a failed run, a single
+    seed): then it is the end of the shear, not a critical state."""
     cs = summary.get("critical_state")
     if not cs:
         return None
