@@ -70,11 +70,15 @@ def config_text(name: str = "tests/data/tiny_study.toml") -> str:
     return line.sub(lambda m: f'measured_dir = "{(path.parent / m.group(1)).resolve().as_posix()}"', text, count=1)
 
 
+# skips a test where Debian's yade package is missing (a module's `pytestmark` takes it as it is)
+YADE_MISSING = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
+                                  reason="Debian's yade package is not installed (make test installs it)")
+
+
 def needs_yade(test):
-    """A test that runs YADE: marked ``yade``, and skipped where Debian's yade package is missing."""
-    skip = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                              reason="Debian's yade package is not installed (make test installs it)")
-    return pytest.mark.yade(skip(test))
+    """A test that runs YADE: marked ``yade`` (`-m "not yade"` leaves it out), and skipped where Debian's
+    yade package is missing."""
+    return pytest.mark.yade(YADE_MISSING(test))
 
 
 def tiny_runner(tmp_path: Path):

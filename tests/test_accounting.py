@@ -3,7 +3,6 @@ counts its CPU time, not its wall time."""
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import threading
@@ -11,7 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import config_text
+from conftest import config_text, needs_yade
 
 from soilstudy import report, simulate, study
 
@@ -36,9 +35,7 @@ def _stop_while_it_runs(folder: Path, seconds: float):
     return False
 
 
-@pytest.mark.yade
-@pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                    reason="Debian's yade package is not installed (make test installs it)")
+@needs_yade
 def test_a_run_stopped_for_three_seconds_costs_its_cpu_time_not_its_wall_time(tmp_path):
     (tmp_path / "cfg.toml").write_text(config_text())
     runner = study.Runner(study.load_config(tmp_path / "cfg.toml"), tmp_path / "s")

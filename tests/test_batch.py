@@ -2,13 +2,13 @@
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import needs_yade
 
 from soilstudy import batch, simulate
 from soilstudy.errors import ParameterError
@@ -46,9 +46,7 @@ def test_cli_batch_table_missing_design_exits_2(tmp_path):
     assert r.returncode == 2 and "no such design file" in r.stderr and "Traceback" not in r.stderr
 
 
-@pytest.mark.yade
-@pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                    reason="Debian's yade package is not installed (make test installs it)")
+@needs_yade
 def test_job_script_runs_one_row_as_yade_batch_would(tmp_path):
     design = pd.DataFrame({"restitution_steel": [0.4, 0.8], "description": ["soft", "lively"]})
     table = batch.write_table("contact", design, tmp_path)

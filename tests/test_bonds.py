@@ -1,15 +1,13 @@
 """Bonded soil (yade_scripts/bonds.py): the extension that gives the model a cohesion with a reach."""
 
-import shutil
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
+from conftest import needs_yade
 
 from soilstudy import extension, mohr_coulomb, simulate
 
-yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                          reason="Debian's yade package is not installed (make test installs it)")
 BONDED = {"bond_strength_Pa": 1e5, "numerical_damping": 0.2}
 # the tests' small split ring: the narrowest the shear script accepts (6 of the largest grains across,
 # about 240 grains), sheared 1.2 mm
@@ -40,8 +38,7 @@ def test_the_funnel_the_shear_tests_and_the_ridge_have_bonds_and_none_by_default
         simulate.validate(doc)
 
 
-@pytest.mark.yade
-@yade
+@needs_yade
 def test_bonds_hold_up_the_ridge_that_hertz_mindlin_lets_slump(tmp_path):
     short = {"length_m": 0.15}  # half the smoke segment, at under half the cost
     free, bonded = _pair("ridge", {**BONDED, "anchored_base": True, **short}, tmp_path, first=short)
@@ -55,8 +52,7 @@ def test_bonds_hold_up_the_ridge_that_hertz_mindlin_lets_slump(tmp_path):
     assert m["bonds_at_end"] < m["bonds_before_scraper"] <= m["bonds_made"]  # the blades break bonds
 
 
-@pytest.mark.yade
-@yade
+@needs_yade
 def test_bonds_give_the_shear_specimen_a_cohesion(tmp_path):
     # against the same linear contact law with bonds that hold nothing (extension.LINEAR_BASELINE_Pa),
     # so that the rise is the bonds' and not the change from Hertz-Mindlin contacts
@@ -78,8 +74,7 @@ def test_bonds_give_the_shear_specimen_a_cohesion(tmp_path):
     assert all(ld["bonds_at_end"] < 0.05 * n["bonds_made"] for ld in n["loads"])  # bonds of nothing: all but gone
 
 
-@pytest.mark.yade
-@yade
+@needs_yade
 def test_a_bonded_charge_flows_from_the_funnel_only_when_its_bonds_are_weaker_than_its_weight(tmp_path):
     # a bond holds sigma_b r^2: 1e2 Pa on a 2 mm radius is 4e-4 N, half a grain's weight (8.7e-4 N);
     # 1e5 Pa is a thousand times that

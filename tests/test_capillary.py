@@ -1,15 +1,10 @@
 """Liquid bridges between the model's grains (``yade_scripts/capillary.py``), measured by the
 isotropic tension of the periodic shear test's specimen (``yade_scripts/capillary_tension.py``)."""
 
-import shutil
-from pathlib import Path
 
-import pytest
+from conftest import needs_yade
 
-from soilstudy import capillary, simulate
-
-yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                          reason="Debian's yade package is not installed (make test installs it)")
+from soilstudy import capillary
 
 WATER = capillary.WATER_SURFACE_TENSION
 
@@ -18,8 +13,7 @@ def tension(tmp_path, surface_tension, seed=1, **cap):
     return capillary.tension(capillary.document(surface_tension, seed, **cap), tmp_path, f"g{surface_tension}-{seed}")
 
 
-@pytest.mark.yade
-@yade
+@needs_yade
 def test_water_bridges_give_the_grains_a_tensile_strength_below_rumpfs_and_dry_grains_none(tmp_path):
     assert capillary.document(WATER)["capillary"]["moisture"] == 0.0929  # the lab's 9.29 %
     _, dry = tension(tmp_path, 0.0)

@@ -1,15 +1,14 @@
 """The bonded soil's calibration on the cohesion (soilstudy.extension)."""
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import config_text
+from conftest import config_text, needs_yade
 from scipy import stats
 
-from soilstudy import extension, simulate, study
+from soilstudy import extension, study
 from soilstudy.measured import Target
 
 HERE = Path(__file__).resolve().parent
@@ -278,9 +277,7 @@ def test_the_line_puts_the_linear_law_at_zero_and_leaves_hertz_mindlin_off_it():
     assert list(table.columns) == ["model", "bond_strength_Pa", "cohesion_kPa"]  # the table itself is not changed
 
 
-@pytest.mark.yade
-@pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                    reason="Debian's yade package is not installed (make test installs it)")
+@needs_yade
 def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
     text = config_text()
     # three times the smoke cell's 100 grains: on one seed of 100 the bonds' share of the cohesion was

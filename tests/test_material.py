@@ -1,19 +1,15 @@
 """The material card: written from a finished study, and a YADE scene built from its snippet."""
 
 import json
-import shutil
 import subprocess
-from pathlib import Path
 
 import pytest
-from conftest import RECORD, ROOT
+from conftest import RECORD, ROOT, needs_yade
 
 from soilstudy import material, simulate
 from soilstudy.errors import DataError
 
 needs_study = pytest.mark.skipif(not (RECORD / "summary.json").exists(), reason="no finished standard study")
-needs_yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                                reason="Debian's yade package is not installed (make test installs it)")
 
 # two soil spheres meet head on, and a soil sphere hits a steel wall, at 1 m/s, each at four phases of
 # a time step; the rebound speed over the impact speed is the restitution coefficient
@@ -124,7 +120,6 @@ def _impacts(tmp_path, *args) -> dict:
 
 @needs_study
 @needs_yade
-@pytest.mark.yade
 def test_a_scene_built_from_the_snippet_is_the_soil_the_study_simulated(tmp_path):
     summary = json.loads((RECORD / "summary.json").read_text())
     c = material.card(summary, ROOT / "data" / "measured")

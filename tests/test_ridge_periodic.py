@@ -7,12 +7,9 @@ import shutil
 from pathlib import Path
 
 import pytest
-from conftest import config_text
+from conftest import config_text, needs_yade
 
 from soilstudy import extension, simulate
-
-yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                          reason="Debian's yade package is not installed (make test installs it)")
 
 # half the field's ridge and scraper (0.3 m high, 0.6 m foot, a 0.7 m blade) on a 0.7 m period, with the
 # smoke aggregates (5-7 cm): 655 aggregates, about 30 s of YADE a run
@@ -91,8 +88,7 @@ print(json.dumps({"aggregates": made, "fell": fell, "message": message}))
 """
 
 
-@pytest.mark.yade
-@yade
+@needs_yade
 def test_no_aggregate_resting_on_the_periodic_ground_goes_through_it(tmp_path):
     import subprocess
 
@@ -114,8 +110,7 @@ def test_no_aggregate_resting_on_the_periodic_ground_goes_through_it(tmp_path):
     assert default["fell"] > 0 and "went through the ground" in default["message"], default
 
 
-@pytest.mark.yade
-@yade
+@needs_yade
 def test_the_ridge_stage_runs_three_models_and_a_sweep_on_shared_specimens(tmp_path):
     from soilstudy import ridge_models, study
 
@@ -182,8 +177,7 @@ def test_the_ridge_stage_runs_three_models_and_a_sweep_on_shared_specimens(tmp_p
 
 
 
-@pytest.mark.yade
-@yade
+@needs_yade
 def test_a_run_that_takes_its_seeds_fill_is_the_run_that_made_it(tmp_path):
     """The fill kept for the other runs of a seed: the run that takes it is the run that made it, to the
     last digit (the tiny study's 0.1 m segment, 12 s a run). The stage's test shows the other models of

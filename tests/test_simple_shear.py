@@ -1,18 +1,16 @@
 """The periodic simple-shear test (yade_scripts/simple_shear.py): real YADE runs in a small cell."""
 
 import re
-import shutil
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
+from conftest import needs_yade
 
 from soilstudy import mohr_coulomb, simulate
 from soilstudy.errors import ParameterError
 
-needs_yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                                reason="Debian's yade package is not installed (make test installs it)")
 # a small cell: 150 grains, the smoke level's three loads and stiffness, sheared to gamma = 0.15
 SMALL = {"n_particles": 150, "shear_strain": 0.15}
 
@@ -46,7 +44,6 @@ def test_bad_simple_shear_documents_fail_before_yade(tmp_path, edit, msg):
     assert time.time() - t0 < 2
 
 
-@pytest.mark.yade
 @needs_yade
 def test_periodic_cell_holds_its_load_and_its_width_and_sees_the_friction_and_the_adhesion(tmp_path):
     # the smooth grains also have the screening's low soil-steel restitution, which sets a smaller time step
@@ -87,7 +84,6 @@ def test_periodic_cell_holds_its_load_and_its_width_and_sees_the_friction_and_th
     assert dil["rough"] > dil["smooth"] + 0.05
 
 
-@pytest.mark.yade
 @needs_yade
 def test_bonds_give_the_periodic_soil_a_cohesion_that_the_unbonded_soil_lacks(tmp_path):
     free, bonded = _pair(tmp_path, {"name": "free", "bonds.numerical_damping": 0.2},
@@ -118,7 +114,6 @@ class _Recorder:
         pass
 
 
-@pytest.mark.yade
 @needs_yade
 def test_a_run_relays_its_progress_while_it_runs(tmp_path):
     echo = _Recorder()

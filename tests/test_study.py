@@ -14,21 +14,12 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import config_text
+from conftest import config_text, needs_yade
 
 from soilstudy import simulate, study
 from soilstudy.errors import ConfigError, SoilstudyError
 
 HERE = Path(__file__).resolve().parent
-_no_yade = pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                              reason="Debian's yade package is not installed (make test installs it)")
-
-
-def yade(test):
-    """Real YADE runs: marked `yade`, skipped where the package is missing."""
-    return pytest.mark.yade(_no_yade(test))
-
-
 def _variant(tmp_path, edit, name="cfg.toml"):
     text = config_text()
     text = edit(text)
@@ -149,7 +140,7 @@ def chain(tmp_path_factory):
     return Chain(cfg_path, out, res, finished, status, orphans)
 
 
-@yade
+@needs_yade
 def test_whole_chain_at_smoke(chain):
     folder, res = chain.folder, chain.res
     s = json.loads((folder / "summary.json").read_text())
@@ -208,7 +199,7 @@ def test_whole_chain_at_smoke(chain):
     assert card["friction_angle_deg"] == cs["critical_friction_angle_deg"] and card["reached"] == cs["reached"]
 
 
-@yade
+@needs_yade
 def test_the_runs_at_the_optimum_keep_both_workers_busy(chain):
     # the ridge (and the bonded ridge) used to run alone, one worker idle; now the runs at the optimum
     # start together, so another run is in flight for most of a ridge's time (params.json is written
@@ -225,7 +216,7 @@ def test_the_runs_at_the_optimum_keep_both_workers_busy(chain):
         assert sum(beside) > 0.5 * (b - a), f"{name} ran alone for more than half its time"
 
 
-@yade
+@needs_yade
 def test_every_warning_of_the_runs_used_is_in_the_report(chain):
     import csv
 
@@ -260,7 +251,7 @@ def test_warning_kinds_hide_the_numbers_only():
     assert warning_kind("heap 5 mm high") != warning_kind("heap 5 mm wide")
 
 
-@yade
+@needs_yade
 def test_cli_stop_after_reports_the_stages_done_from_the_stored_runs(chain, tmp_path):
     cfg_path, folder = chain.cfg_path, chain.folder
     copy = tmp_path / "copy"
@@ -277,7 +268,7 @@ def test_cli_stop_after_reports_the_stages_done_from_the_stored_runs(chain, tmp_
     assert bad.returncode == 2 and "--stop-after" in bad.stderr and "Traceback" not in bad.stderr
 
 
-@yade
+@needs_yade
 def test_study_notebook_redoes_the_figures_from_the_folder(chain):
     from conftest import execute_notebook
 
@@ -285,7 +276,7 @@ def test_study_notebook_redoes_the_figures_from_the_folder(chain):
     assert execute_notebook("study.ipynb", SOILSTUDY_STUDY=str(folder)) == 4
 
 
-@yade
+@needs_yade
 def test_rerun_reuses_every_finished_point(chain):
     cfg_path, folder, first = chain.cfg_path, chain.folder, chain.res
     before = {p: p.stat().st_mtime for p in (folder / "runs").glob("*/result.json")}
@@ -349,7 +340,7 @@ def _kill_after_four_runs(cfg, folder):
     return finished, {p: json.loads(p.read_text())["status"] for p in finished}, orphans
 
 
-@yade
+@needs_yade
 def test_interrupted_study_resumes_without_rerunning(chain):
     # the chain's first start was killed in the screening (16 runs) after four finished runs
     finished, status, res = chain.finished, chain.status, chain.res
@@ -374,7 +365,7 @@ def _screening_of_the_chain(tmp_path, chain):
     return cfg, copy
 
 
-@yade
+@needs_yade
 def test_cli_study_that_stops_after_the_screening(chain, tmp_path):
     cfg, copy = _screening_of_the_chain(tmp_path, chain)  # every run is in the folder: nothing is simulated
     out = subprocess.run([sys.executable, "-m", "soilstudy", "study", "--config", str(tmp_path / "screen.toml"),
@@ -384,7 +375,7 @@ def test_cli_study_that_stops_after_the_screening(chain, tmp_path):
     assert json.loads((copy / "summary.json").read_text())["runs"]["executed"] == 0
 
 
-@yade
+@needs_yade
 def test_dask_gives_the_same_results_as_local(tmp_path, chain):
     """Two of the chain's screening runs (a funnel and a shear cell, one on each Dask worker), removed
     from a copy of its folder, are run again on a Dask cluster: each comes back with the same status,
@@ -438,7 +429,7 @@ def _ignore_sigint():
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # as nohup, or a shell's background job, starts a command
 
 
-@yade
+@needs_yade
 @pytest.mark.parametrize("parent", ["default", "ignores SIGINT"])
 def test_ctrl_c_ends_the_study_and_its_simulations(tmp_path, parent):
     cfg = _screening_cfg(tmp_path, "ctrlc.toml")
@@ -463,7 +454,7 @@ def test_ctrl_c_ends_the_study_and_its_simulations(tmp_path, parent):
         assert json.loads(p.read_text())["status"] in ("ok", "failed")
 
 
-@yade
+@needs_yade
 def test_failed_point_is_retried_recorded_and_reported(tmp_path):
     # a surface energy this large glues the grains into a lump with no flank: a real failure of the run
     cfg = _variant(tmp_path, lambda t: _screening_only(t)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import config_text
+from conftest import config_text, needs_yade
 
 from soilstudy import study
 from soilstudy.errors import ConfigError
@@ -15,7 +15,7 @@ from soilstudy.errors import ConfigError
 TINY = Path(__file__).parent / "data" / "tiny_sequential.toml"
 
 
-@pytest.mark.yade
+@needs_yade
 @pytest.mark.xdist_group("tiny-sequential")
 def test_the_sequential_route_runs_resumes_and_reports(tmp_path, monkeypatch):
     cfg = study.load_config(TINY)

@@ -1,12 +1,11 @@
 """The study's shear test is chosen in its config: the split ring or the periodic cell."""
 
-import shutil
 from pathlib import Path
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, needs_yade
 
-from soilstudy import simulate, study
+from soilstudy import study
 from soilstudy.errors import ConfigError
 
 TINY = ROOT / "tests" / "data" / "tiny_study.toml"
@@ -32,9 +31,7 @@ def test_the_ring_is_the_default_and_an_unknown_shear_test_is_refused(tmp_path):
         study.load_config(_config(tmp_path, 'shear_test = "ring"'))
 
 
-@pytest.mark.yade
-@pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                    reason="Debian's yade package is not installed (make test installs it)")
+@needs_yade
 def test_a_study_on_the_periodic_cell_takes_its_friction_angle_and_cohesion_from_it(tmp_path):
     cfg = study.load_config(_config(tmp_path, 'shear_test = "simple-shear"',
                                     'simple-shear = { n_particles = 150, shear_strain = 0.1 }'))
@@ -68,9 +65,7 @@ def test_the_comparison_leans_on_the_factor_the_friction_angle_model_weighs_most
     assert shear_bias.leaning_factor(fit) == "X3"
 
 
-@pytest.mark.yade
-@pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                    reason="Debian's yade package is not installed (make test installs it)")
+@needs_yade
 def test_the_ring_and_the_periodic_cell_run_on_the_same_parameters_and_seeds(tmp_path):
     from soilstudy import shear_bias
 

@@ -2,7 +2,6 @@
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -12,13 +11,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import YADE_MISSING
 
 from soilstudy import mohr_coulomb, simulate
 from soilstudy.errors import ParameterError
 
-pytestmark = [pytest.mark.yade,
-              pytest.mark.skipif(not Path(simulate.YADE_PYTHON).exists() or shutil.which("yade") is None,
-                                 reason="Debian's yade package is not installed (make test installs it)")]
+pytestmark = [pytest.mark.yade, YADE_MISSING]
 
 
 def _run(test, seed=1, contact=None, overrides=None, tmp=None, fidelity="smoke"):
