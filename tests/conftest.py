@@ -1,4 +1,5 @@
 import re
+import resource
 import shutil
 from pathlib import Path
 
@@ -54,6 +55,41 @@ def pytest_collection_modifyitems(config, items):
     # a group's tests stay together and in their order (a module's fixture is set up once)
     order = {item.nodeid: (best[unit[item.nodeid]], first[unit[item.nodeid]], k) for k, item in enumerate(items)}
     items.sort(key=lambda item: order[item.nodeid])
+
+
+# CPU time per test (its process and the YADE processes it waited for), summed on the pytest-xdist
+# workers and printed after the durations: the suite's cost, which wall times on a shared machine hide.
+_CPU: dict[str, float] = {}
+
+
+def _cpu_s() -> float:
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    t = _cpu_s()
+    yield
+    _CPU[item.nodeid] = _CPU.get(item.nodeid, 0.0) + _cpu_s() - t
+
+
+def pytest_sessionfinish(session):
+    if hasattr(session.config, "workeroutput"):  # a pytest-xdist worker: hand them to the controller
+        session.config.workeroutput["cpu_s"] = dict(_CPU)
+
+
+def pytest_testnodedown(node, error):
+    _CPU.update(getattr(node, "workeroutput", {}).get("cpu_s", {}))
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not _CPU:
+        return
+    top = sorted(_CPU.items(), key=lambda kv: -kv[1])[:15]
+    terminalreporter.section(f"CPU time: {sum(_CPU.values()) / 60:.1f} min over {len(_CPU)} tests; the 15 largest")
+    for nodeid, s in top:
+        terminalreporter.write_line(f"{s:8.1f}s  {nodeid}")
 
 
 @pytest.fixture
