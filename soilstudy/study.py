@@ -1,9 +1,9 @@
 """The calibration study: targets -> screening -> path -> surface -> optimum -> confirmation
--> verification -> extension, in that order. This module orders the stages and owns the runner;
-each stage is a function of another module that takes what it needs and returns its result
-(soilstudy.doe_route, confirmation, extension, shear_bias, convergence, ridge_models, or
-sequential_route for the sequential route). The config is read in soilstudy.config, the runs are
-run and stored in soilstudy.runner.
+-> verification -> extension, in that order. This module orders the stages (``ROUTE``) and owns
+the runner; each stage calls a function of another module that takes what it needs and returns its
+result (soilstudy.doe_route, confirmation, extension, shear_bias, convergence, ridge_models,
+critical_state, or sequential_route for the sequential route). The config is read in
+soilstudy.config, the runs are run and stored in soilstudy.runner.
 
 Each design point is two simulations (the funnel and the shear cell); its responses are
 the repose angle and the friction angle and cohesion of the Mohr-Coulomb fit across
@@ -111,128 +111,190 @@ def run_study(cfg: StudyConfig, folder: str | Path | None = None, scheduler: str
         lock.close()
 
 
-def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
-    res = StudyResult(cfg, folder)
-    next_seed = Seeds(cfg.seed)
+@dataclass
+class _Route:
+    """What the stages of a study share: its config, its runner, its seeds (drawn in the order of the
+    stages) and the result they fill in; and what a stage leaves for the ones after it."""
+    cfg: StudyConfig
+    runner: Runner
+    next_seed: Seeds
+    res: StudyResult
+    screened: doe_route.Screening | None = None
+    path: doe_route.PathResult | None = None
+    surface: doe_route.Surface | None = None
+    opt_contact: dict | None = None  # the contact parameters at the optimum
+    bonded: dict | None = None  # the extension's bonded shear document at its calibrated strength, if any
+    ridge_data: dict | None = None  # the field's ridge (measured.load_ridge)
 
-    def stage(name):
-        res.timings[name] = time.time()
+    def stage(self, name: str) -> None:
+        self.res.timings[name] = time.time()
 
-    def contact_of(natural):
-        return _contact(cfg, natural)
+    def contact(self, natural: dict) -> dict:
+        return _contact(self.cfg, natural)
 
-    # 2-5. the paper's route (soilstudy.doe_route): each stage returns its result, kept in ``res``
-    stage("screening")
-    sc = doe_route.screen(cfg, runner, next_seed, contact_of)
-    res.tables["plackett_burman"], res.screening, res.significant = sc.table, sc.screens, sc.significant
-    res.notes += sc.notes
-    res.missing += sc.missing
-    if cfg.stop_after == "screening":
-        return _finish(res, runner)
-    stage("path")
-    pa = doe_route.path(cfg, runner, next_seed, contact_of, sc)
-    res.tables["path"], res.path_choice = pa.table, pa.choice
-    res.notes += pa.notes
-    if cfg.stop_after == "path":
-        return _finish(res, runner)
-    sspace2 = doe_route.surface_space(sc.space, sc.significant, pa.centre, cfg.path_step)
-    res.surface_space = sspace2
-    stage("surface")
-    su = doe_route.surface(cfg, runner, next_seed, contact_of, sspace2)
+    def seeds(self, n: int) -> list[int]:
+        return [self.next_seed() for _ in range(n)]
+
+
+def _screening(r: _Route) -> bool:
+    r.stage("screening")
+    sc = r.screened = doe_route.screen(r.cfg, r.runner, r.next_seed, r.contact)
+    r.res.tables["plackett_burman"], r.res.screening, r.res.significant = sc.table, sc.screens, sc.significant
+    r.res.notes += sc.notes
+    r.res.missing += sc.missing
+    return r.cfg.stop_after != "screening"
+
+
+def _path(r: _Route) -> bool:
+    r.stage("path")
+    pa = r.path = doe_route.path(r.cfg, r.runner, r.next_seed, r.contact, r.screened)
+    r.res.tables["path"], r.res.path_choice = pa.table, pa.choice
+    r.res.notes += pa.notes
+    return r.cfg.stop_after != "path"
+
+
+def _surface(r: _Route) -> bool:
+    res = r.res
+    res.surface_space = doe_route.surface_space(r.screened.space, r.screened.significant, r.path.centre,
+                                                r.cfg.path_step)
+    r.stage("surface")
+    su = r.surface = doe_route.surface(r.cfg, r.runner, r.next_seed, r.contact, res.surface_space)
     res.tables["surface"], res.fits, res.optimum, res.paper_optimum = su.table, su.fits, su.optimum, su.paper_optimum
     res.weak, res.posterior = su.weak, su.posterior
     if su.goal_set is not None:
         res.tables["goal_set"] = su.goal_set
     res.notes += su.notes
     res.missing += su.missing
-    to_nat = su.to_natural
-    if cfg.stop_after == "surface":
-        return _finish(res, runner)
-    # 4-6. The optimum's runs: the confirmation, the ridge and the extension. They are started together,
-    # so that no worker waits at the end of a stage: the extension's shear runs first (its bonded ridge
-    # waits for their calibration), then the ridge; the confirmation's runs after the bonded ridge, beside
-    # it. The seeds are drawn in the order of the stages: confirmation, ridge, extension.
-    opt_contact = _contact(cfg, res.optimum.natural)
-    cpoints = [Point(f"confirm{j + 1}", opt_contact, next_seed()) for j in range(cfg.confirm_seeds)]
+    return r.cfg.stop_after != "surface"
+
+
+def _at_the_optimum(r: _Route) -> bool:
+    """4-6. The optimum's runs: the confirmation, the ridge and the extension. They are started together,
+    so that no worker waits at the end of a stage: the extension's shear runs first (its bonded ridge
+    waits for their calibration), then the ridge; the confirmation's runs after the bonded ridge, beside
+    it. The seeds are drawn in the order of the stages: confirmation, ridge, extension."""
+    cfg, runner, res = r.cfg, r.runner, r.res
+    r.opt_contact = r.contact(res.optimum.natural)
+    cpoints = [Point(f"confirm{j + 1}", r.opt_contact, seed) for j, seed in enumerate(r.seeds(cfg.confirm_seeds))]
     do_ridge = cfg.ridge and cfg.stop_after in ("ridge", "extension")
     do_ext = cfg.extension is not None and cfg.stop_after == "extension"
-    ridge_seed = next_seed() if do_ridge else None
-    rdoc = runner.doc("ridge", opt_contact, ridge_seed) if do_ridge else None
-    ext_points = extension.shear_points(cfg.extension, opt_contact, [next_seed() for _ in range(cfg.extension.seeds)]) \
-        if do_ext else []
+    ridge_seed = r.next_seed() if do_ridge else None
+    rdoc = runner.doc("ridge", r.opt_contact, ridge_seed) if do_ridge else None
+    ext_points = extension.shear_points(cfg.extension, r.opt_contact, r.seeds(cfg.extension.seeds)) if do_ext else []
     runner.ahead(runner.docs(ext_points, (cfg.shear_test,)) + ([rdoc] if do_ridge else []))
-    bdoc = hdoc = None
+    hdoc = None
     if do_ext:
-        stage("extension")
-        res.extension, res.tables["extension_shear"], bdoc = extension.calibrate_on_shear(
-            cfg.extension, runner, ext_points, opt_contact,
-            lambda: ridge_seed if ridge_seed is not None else next_seed(), cfg.targets["cohesion_kPa"])
-        hdoc = None if bdoc is None else extension.start_ridges(cfg.extension, runner, opt_contact, bdoc)
+        r.stage("extension")
+        res.extension, res.tables["extension_shear"], r.bonded = extension.calibrate_on_shear(
+            cfg.extension, runner, ext_points, r.opt_contact,
+            lambda: ridge_seed if ridge_seed is not None else r.next_seed(), cfg.targets["cohesion_kPa"])
+        hdoc = None if r.bonded is None else extension.start_ridges(cfg.extension, runner, r.opt_contact, r.bonded)
     runner.ahead(runner.docs(cpoints))
-    stage("confirmation")
-    x_opt = np.array([[res.optimum.coded[s] for s in sspace2.symbols]])
+    r.stage("confirmation")
+    x_opt = np.array([[res.optimum.coded[s] for s in res.surface_space.symbols]])
 
-    def predicted(r):
-        pi = res.fits[r].prediction_interval(x_opt).iloc[0]
+    def predicted(resp):
+        pi = res.fits[resp].prediction_interval(x_opt).iloc[0]
         return pi["mean"], pi["pi_lower"], pi["pi_upper"]
 
     res.tables["confirmation"], res.confirmation = confirmation.run(runner, cpoints, cfg.targets, predicted, RESPONSES)
     # 5. verification on the ridge
-    ridge_data = measured.load_ridge(cfg.measured_dir)
+    r.ridge_data = measured.load_ridge(cfg.measured_dir)
     if do_ridge:
-        stage("ridge")
+        r.stage("ridge")
         res.ridge = {"seed": ridge_seed, **extension.ridge_record(runner.collect(rdoc, "ridge", "optimum"),
-                                                                   ridge_data["remaining_height"], extension.RIDGE_HEIGHTS)}
+                                                                   r.ridge_data["remaining_height"],
+                                                                   extension.RIDGE_HEIGHTS)}
     # 6. the model's extension: the ridge with the bonds calibrated on the lab's cohesion
-    if bdoc is not None:
-        stage(extension.RIDGE_STAGE)
-        extension.run_ridge(res.extension, bdoc, runner, ridge_data["remaining_height"], hdoc)
-    # 7. the split ring against the periodic cell on the same contact parameters (its seeds drawn last, so
-    # that adding the stage to a study changes none of its other runs)
-    if cfg.shear_bias is not None:
-        stage("shear bias")
-        lean = shear_bias.leaning_factor(res.fits["friction_angle_deg"])
-        name = {f.symbol: f.name for f in sspace2.factors}
-        settings = [(label.replace(lean, name[lean]), _contact(cfg, to_nat([coded[sym] for sym in sspace2.symbols])))
-                    for label, coded in shear_bias.design(res.optimum.coded, lean, cfg.shear_bias.points)]
-        res.shear_bias = shear_bias.run(runner, settings,
-                                        [next_seed() for _ in range(cfg.shear_bias.seeds)])
-        res.tables["shear_bias"] = res.shear_bias["runs"]
-        res.tables["shear_bias_comparison"] = res.shear_bias["comparison"]
-    # 8. convergence: each test at the optimum with a stiffer modulus and smaller grains, on seeds of its own
-    # (drawn last: adding the stage changes no other run)
-    if cfg.convergence is not None:
-        stage("convergence")
-        res.convergence = convergence.run(runner, opt_contact, cfg.convergence,
-                                          [next_seed() for _ in range(cfg.convergence.seeds)])
-        res.tables["convergence_runs"] = res.convergence.runs
-        res.tables["convergence"] = res.convergence.table
-        res.notes += [f"convergence: {n}" for n in res.convergence.not_converged]  # not converged, or no verdict
-    # 9. the bonded soil poured through the funnel at its calibrated strength: does it meet the lab's angle
-    # of repose, which its calibration on the cohesion did not see? (seeds drawn last, as above)
-    if bdoc is not None and cfg.extension.repose_seeds:  # a strength was calibrated
-        stage(extension.REPOSE_STAGE)
-        extension.run_repose(res.extension, runner, opt_contact,
-                             [next_seed() for _ in range(cfg.extension.repose_seeds)], cfg.targets["repose_angle_deg"])
-    # 10. the ridge that could fail: Hertz-Mindlin, the linear law and the bonded soil on the same ridge of each
-    # seed, and a sweep over the bond strength (soilstudy.ridge_models; seeds drawn last, as above)
-    if bdoc is not None and cfg.extension.ridge is not None:
-        stage(ridge_models.STAGE)
-        rm = ridge_models.run(cfg.extension.ridge, runner, opt_contact, res.extension["calibration"]["chosen_strength_Pa"],
-                              extension.LINEAR_BASELINE_Pa, cfg.extension.numerical_damping, cfg.extension.anchored_base,
-                              [next_seed() for _ in range(cfg.extension.ridge.seeds)], ridge_data["remaining_height"])
-        res.extension.update(rm.record())
-        res.tables["extension_ridges"] = rm.runs
-    # 11. the cell at the optimum sheared on to its critical state, which the calibration's shear does not
-    # reach (soilstudy.critical_state; seeds drawn last, as above)
-    if cfg.critical_state is not None:
-        stage(critical_state.STAGE)
-        res.critical_state = critical_state.run(runner, opt_contact, cfg.critical_state,
-                                                [next_seed() for _ in range(cfg.critical_state.seeds)])
-        res.tables["critical_state"] = res.critical_state.envelopes
-        res.tables["critical_state_loads"] = res.critical_state.loads
-        if res.critical_state.shortfall:
-            res.notes.append(f"critical state not claimed: {res.critical_state.shortfall}")
+    if r.bonded is not None:
+        r.stage(extension.RIDGE_STAGE)
+        extension.run_ridge(res.extension, r.bonded, runner, r.ridge_data["remaining_height"], hdoc)
+    return True
+
+
+def _shear_bias(r: _Route) -> bool:
+    """7. The split ring against the periodic cell on the same contact parameters."""
+    if r.cfg.shear_bias is None:
+        return True
+    r.stage("shear bias")
+    space, fits = r.res.surface_space, r.res.fits
+    lean = shear_bias.leaning_factor(fits["friction_angle_deg"])
+    name = {f.symbol: f.name for f in space.factors}
+    settings = [(label.replace(lean, name[lean]),
+                 r.contact(r.surface.to_natural([coded[sym] for sym in space.symbols])))
+                for label, coded in shear_bias.design(r.res.optimum.coded, lean, r.cfg.shear_bias.points)]
+    r.res.shear_bias = shear_bias.run(r.runner, settings, r.seeds(r.cfg.shear_bias.seeds))
+    r.res.tables["shear_bias"] = r.res.shear_bias["runs"]
+    r.res.tables["shear_bias_comparison"] = r.res.shear_bias["comparison"]
+    return True
+
+
+def _convergence(r: _Route) -> bool:
+    """8. Each test at the optimum with a stiffer modulus and smaller grains."""
+    if r.cfg.convergence is None:
+        return True
+    r.stage("convergence")
+    cv = r.res.convergence = convergence.run(r.runner, r.opt_contact, r.cfg.convergence,
+                                             r.seeds(r.cfg.convergence.seeds))
+    r.res.tables["convergence_runs"], r.res.tables["convergence"] = cv.runs, cv.table
+    r.res.notes += [f"convergence: {n}" for n in cv.not_converged]  # not converged, or no verdict
+    return True
+
+
+def _bonded_repose(r: _Route) -> bool:
+    """9. The bonded soil poured through the funnel at its calibrated strength: does it meet the lab's
+    angle of repose, which its calibration on the cohesion did not see?"""
+    ext = r.cfg.extension
+    if r.bonded is None or not ext.repose_seeds:  # no strength was calibrated
+        return True
+    r.stage(extension.REPOSE_STAGE)
+    extension.run_repose(r.res.extension, r.runner, r.opt_contact, r.seeds(ext.repose_seeds),
+                         r.cfg.targets["repose_angle_deg"])
+    return True
+
+
+def _ridge_models(r: _Route) -> bool:
+    """10. The ridge that could fail: Hertz-Mindlin, the linear law and the bonded soil on the same ridge
+    of each seed, and a sweep over the bond strength (soilstudy.ridge_models)."""
+    ext = r.cfg.extension
+    if r.bonded is None or ext.ridge is None:
+        return True
+    r.stage(ridge_models.STAGE)
+    rm = ridge_models.run(ext.ridge, r.runner, r.opt_contact, r.res.extension["calibration"]["chosen_strength_Pa"],
+                          extension.LINEAR_BASELINE_Pa, ext.numerical_damping, ext.anchored_base,
+                          r.seeds(ext.ridge.seeds), r.ridge_data["remaining_height"])
+    r.res.extension.update(rm.record())
+    r.res.tables["extension_ridges"] = rm.runs
+    return True
+
+
+def _critical_state(r: _Route) -> bool:
+    """11. The cell at the optimum sheared on to its critical state, which the calibration's shear does
+    not reach (soilstudy.critical_state)."""
+    if r.cfg.critical_state is None:
+        return True
+    r.stage(critical_state.STAGE)
+    cs = r.res.critical_state = critical_state.run(r.runner, r.opt_contact, r.cfg.critical_state,
+                                                   r.seeds(r.cfg.critical_state.seeds))
+    r.res.tables["critical_state"], r.res.tables["critical_state_loads"] = cs.envelopes, cs.loads
+    if cs.shortfall:
+        r.res.notes.append(f"critical state not claimed: {cs.shortfall}")
+    return True
+
+
+# The paper's route and what the study adds after it, in order. Each stage draws its seeds when it runs,
+# so that this is also the order of the seeds: a stage added at the end changes no run before it. A stage
+# returns False where the study stops after it ([study] stop_after).
+ROUTE = (_screening, _path, _surface, _at_the_optimum, _shear_bias, _convergence, _bonded_repose, _ridge_models,
+         _critical_state)
+
+
+def _run(cfg: StudyConfig, folder: Path, runner: Runner) -> StudyResult:
+    r = _Route(cfg, runner, Seeds(cfg.seed), StudyResult(cfg, folder))
+    for stage in ROUTE:
+        if not stage(r):
+            break
+    res = r.res
     for rec in (res.ridge, res.extension.get("ridge", {}), res.extension.get(extension.REFERENCE_RIDGE, {})):
         if rec.get("run_dir"):  # the folder can move
             rec["run_dir"] = os.path.relpath(rec["run_dir"], folder)
