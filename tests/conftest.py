@@ -22,7 +22,6 @@ LONGEST_FIRST = (
     "test_extension.py::test_bonded_shear_runs_calibrate_a_ridge_that_stands",
     "test_yade.py::test_cohesionless_intercept_is_zero",
     "test_study_sequential.py::test_the_sequential_route_runs_resumes_and_reports",
-    "test_study.py::test_failed_point_is_retried_recorded_and_reported",
     "test_yade.py::test_repose_rises_with_sliding_and_rolling_friction",
     "test_study_shear_test.py::test_the_ring_and_the_periodic_cell_run_on_the_same_parameters_and_seeds",
     "test_bonds.py::test_a_bonded_charge_flows_from_the_funnel_only_when_its_bonds_are_weaker_than_its_weight",

@@ -200,6 +200,31 @@ def test_whole_chain_at_smoke(chain):
 
 
 @needs_yade
+def test_a_point_that_fails_twice_is_recorded_and_reported(chain):
+    """Two of the tiny study's screening funnels (friction 0.2, rolling 0.02) spread their grains into a
+    heap with no flank: a real failure of the run, retried once on another seed, then a missing point."""
+    folder, res = chain.folder, chain.res
+    assert res.missing, "no point failed: the test did not exercise the failure path"
+    failed = set()  # (contact, seed) of the failed runs
+    for p in (folder / "runs").glob("*/result.json"):
+        r = json.loads(p.read_text())
+        if r["status"] == "failed":
+            assert r["reason"], p  # a failed run says why
+            failed.add((json.dumps(r["params"]["contact"], sort_keys=True), r["params"]["seed"]))
+    # the first attempt and its retry on the point's seed + 100 000, both kept
+    twice = [(c, seed) for c, seed in failed if (c, seed + 100_000) in failed]
+    assert len(twice) >= len(res.missing)
+    text = (folder / "report.md").read_text()
+    for m in res.missing:
+        assert f"- missing: {m}" in text
+    pb = res.tables["plackett_burman"]
+    screening = [m for m in res.missing if m.startswith("Plackett-Burman")]
+    assert screening and (pb["missing"] != "").sum() == len(screening)
+    # the analysis went on without them: the screening's ANOVA has fewer runs than the design
+    assert res.screening["repose_angle_deg"].anova.loc["Total", "df"] == len(pb) - 1 - len(screening)
+
+
+@needs_yade
 def test_the_runs_at_the_optimum_keep_both_workers_busy(chain):
     # the ridge (and the bonded ridge) used to run alone, one worker idle; now the runs at the optimum
     # start together, so another run is in flight for most of a ridge's time (params.json is written
@@ -452,24 +477,6 @@ def test_ctrl_c_ends_the_study_and_its_simulations(tmp_path, parent):
     assert _yade_left(folder, wait_s=2.0) == []
     for p in folder.glob("runs/*/result.json"):  # a killed run leaves nothing that passes for a result
         assert json.loads(p.read_text())["status"] in ("ok", "failed")
-
-
-@needs_yade
-def test_failed_point_is_retried_recorded_and_reported(tmp_path):
-    # a surface energy this large glues the grains into a lump with no flank: a real failure of the run
-    cfg = _variant(tmp_path, lambda t: _screening_only(t)
-                   .replace("[study]", "[factors.surface_energy]\nsymbol = \"X4\"\nlow = 0.0\nhigh = 5000.0\n\n[study]")
-                   .replace('factors = ["restitution_soil", "friction_soil", "rolling_soil"]',
-                            'factors = ["restitution_soil", "friction_soil", "rolling_soil", "surface_energy"]')
-                   .replace("rolling_soil = 0.1 }", "rolling_soil = 0.1, surface_energy = 0.0 }"), "fail.toml")
-    res = study.run_study(study.load_config(cfg), tmp_path / "s")
-    text = (tmp_path / "s" / "report.md").read_text()
-    assert res.missing, "no point failed: the test did not exercise the failure path"
-    assert "missing" in text
-    failed_dirs = [p for p in (tmp_path / "s" / "runs").glob("*/result.json")
-                   if json.loads(p.read_text())["status"] == "failed"]
-    assert len(failed_dirs) >= 2  # the first attempt and its retry, both kept
-    assert res.screening["repose_angle_deg"].anova.loc["Total", "df"] < 7  # the analysis went on without them
 
 
 def test_the_surface_spans_one_path_step_in_every_factor_so_a_minor_factor_shows():
