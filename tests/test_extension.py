@@ -285,9 +285,7 @@ def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
     # (sheared to the smoke strain, 0.1, where the tiny study's other tests stop at 0.05)
     text = text.replace("simple-shear = { shear_strain = 0.05 }", "simple-shear = { n_particles = 300, shear_strain = 0.1 }")
     assert "n_particles = 300" in text
-    # half the smoke segment, as in tests/test_bonds.py: its bonded ridge must stand and its reference slump
-    text = text.replace("ridge = { length_m = 0.1 }", "ridge = { length_m = 0.15 }")
-    assert "length_m = 0.15" in text
+    # the tiny study's 0.1 m ridge: held at its base and its ends, the segment stands without bonds too (below)
     (tmp_path / "cfg.toml").write_text(text)
     cfg = study.load_config(tmp_path / "cfg.toml")
     runner = study.Runner(cfg, tmp_path / "study")
@@ -339,7 +337,11 @@ def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
     rdoc = json.loads((Path(ref["run_dir"]) / "params.json").read_text())
     assert rdoc["seed"] == doc["seed"] and rdoc["bonds"]["bond_strength_Pa"] == 0.0 and ref["bonds_made"] == 0
     assert rdoc["geometry"] == doc["geometry"] and rdoc["contact"] == doc["contact"]
-    assert ref["anchored_end_clumps"] > 0 and ref["height_before_m"] < rb["height_before_m"]
+    assert ref["anchored_end_clumps"] > 0
+    # and it stands as high as the bonded one (0.607048 against 0.607051 m at 0.1 m, 0.600375 against 0.600379
+    # at 0.15 m): a segment held at its base and ends cannot tell the bonds apart. The periodic ridge of the
+    # ridge models can (tests/test_ridge_periodic.py; free, the same segment slumps, tests/test_bonds.py).
+    assert abs(ref["height_before_m"] - rb["height_before_m"]) < 1e-3
 
 
 def test_the_broken_lines_interval_by_hand():
