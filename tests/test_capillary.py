@@ -1,7 +1,6 @@
 """Liquid bridges between the model's grains (``yade_scripts/capillary.py``), measured by the
 isotropic tension of the periodic shear test's specimen (``yade_scripts/capillary_tension.py``)."""
 
-
 from conftest import needs_yade
 
 from soilstudy import capillary

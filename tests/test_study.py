@@ -18,8 +18,11 @@ from conftest import config_text, needs_yade
 
 from soilstudy import simulate, study
 from soilstudy.errors import ConfigError, SoilstudyError
+from soilstudy.report import RETRY_SEED_SHIFT
 
 HERE = Path(__file__).resolve().parent
+
+
 def _variant(tmp_path, edit, name="cfg.toml"):
     text = config_text()
     text = edit(text)
@@ -211,8 +214,8 @@ def test_a_point_that_fails_twice_is_recorded_and_reported(chain):
         if r["status"] == "failed":
             assert r["reason"], p  # a failed run says why
             failed.add((json.dumps(r["params"]["contact"], sort_keys=True), r["params"]["seed"]))
-    # the first attempt and its retry on the point's seed + 100 000, both kept
-    twice = [(c, seed) for c, seed in failed if (c, seed + 100_000) in failed]
+    # the first attempt and its retry on the point's seed + RETRY_SEED_SHIFT, both kept
+    twice = [(c, seed) for c, seed in failed if (c, seed + RETRY_SEED_SHIFT) in failed]
     assert len(twice) >= len(res.missing)
     text = (folder / "report.md").read_text()
     for m in res.missing:
