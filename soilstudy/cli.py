@@ -304,10 +304,10 @@ def cmd_optimize(args) -> int:
 
 
 def cmd_paper(args) -> int:
-    from soilstudy import paper, report
+    from soilstudy import paper, paper_report
 
     a = paper.analyse(args.paper_dir, args.measured_dir, args.config)
-    path = report.paper_report(a, args.out)
+    path = paper_report.write(a, args.out)
     if args.json:
         from soilstudy.jsonio import jsonable
 

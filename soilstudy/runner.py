@@ -21,6 +21,8 @@ from soilstudy.doe_route import RESPONSES
 from soilstudy.jsonio import jsonable
 from soilstudy.points import Point, PointResult
 
+RETRY_SEED_SHIFT = 100_000  # a failed run's retry (Runner.evaluate) is on its seed + this
+
 
 class Progress:
     def __init__(self, folder: Path, workers: int = 1, stream=sys.stderr):
@@ -262,7 +264,7 @@ class Runner:
         attempts = {i: 1 for i in range(len(points))}
         if retry:
             self.progress.start(f"{stage} (retries)", len(retry))
-            rdocs = [self.doc(t, points[i].contact, points[i].seed + 100_000, points[i].extra) for i, t in retry]
+            rdocs = [self.doc(t, points[i].contact, points[i].seed + RETRY_SEED_SHIFT, points[i].extra) for i, t in retry]
             for (i, t), r in zip(retry, self._execute(rdocs, stage), strict=True):
                 by_point[i][f"{t}_first_failure"] = by_point[i][t]
                 by_point[i][t] = r

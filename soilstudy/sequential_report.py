@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from soilstudy import posterior_report, report
+from soilstudy import posterior_report, report, report_text
 from soilstudy.jsonio import jsonable
 
 
@@ -63,16 +63,16 @@ def write(study) -> Path:
           "one batch, chosen among the posterior's particles where the surrogate was least sure. The seed "
           "scatter the surrogate took (sd, from the replicates): " + "; ".join(
               f"{r} {v:.3g}" for r, v in cal.noise_sd.items()) + ".", "",
-          report.md_table(cal.runs.round(4)), "",
+          report_text.md_table(cal.runs.round(4)), "",
           "| iteration | runs so far | worst end of the predicted 95 %, in tolerances |", "|---|---|---|"]
     L += [f"| {h['iteration']} | {h['runs']} | {h['worst_miss']:.2f} |" for h in cal.history]
-    L += [""] + report._warnings_block(study)
+    L += [""] + report.warnings_block(study)
     L += ["## Runs and time", "", f"Simulations: {rs['executed']} run, {rs['reused']} reused from earlier starts; "
           f"YADE time {rs['used_yade_s'] / 60:.1f} min (the CPU time of every run used), study wall time "
           f"{rs['study_wall_s'] / 60:.1f} min.", ""]
     text = "\n".join(L) + "\n"
     (out / "report.md").write_text(text, encoding="utf-8")
-    (out / "report.html").write_text(report._html(text, cfg.name, out), encoding="utf-8")
+    (out / "report.html").write_text(report_text.html_page(text, cfg.name, out), encoding="utf-8")
     (out / "summary.json").write_text(json.dumps(jsonable(summary(study)), indent=2))
     return out / "report.md"
 

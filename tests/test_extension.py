@@ -153,7 +153,7 @@ def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strengt
 
     import pandas as pd
 
-    from soilstudy import report
+    from soilstudy import extension_report
 
     def block(cohesions_seed2, ridges=None):
         rows = [{"model": m, "bond_strength_Pa": s, "seed": seed, "cohesion_kPa": c}
@@ -169,7 +169,7 @@ def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strengt
         ex.update((ridges or {}).get("extension", {}))
         res = SimpleNamespace(extension=ex, tables={"extension_shear": table}, ridge=(ridges or {}).get("paper", {}))
         (tmp_path / "figures").mkdir(exist_ok=True)
-        return cal, "\n".join(report._extension_block(res, tmp_path, tmp_path / "figures"))
+        return cal, "\n".join(extension_report.section_lines(res, tmp_path, tmp_path / "figures"))
 
     cal, text = block([5.0, 3.0, 20.0, 4.3, 70.0])  # a clear rise: the interval is bounded
     lo, hi = cal.strength_ci95_Pa
@@ -383,7 +383,7 @@ def test_the_broken_lines_interval_covers_the_planted_strength_95_times_in_100()
 def test_the_report_says_same_specimens_only_where_each_seeds_runs_share_one():
     import pandas as pd
 
-    from soilstudy import report
+    from soilstudy import extension_report
 
     def table(hashes):
         return pd.DataFrame([{"model": "bonded", "bond_strength_Pa": s, "seed": seed, "specimen_hash": h}
@@ -394,6 +394,6 @@ def test_the_report_says_same_specimens_only_where_each_seeds_runs_share_one():
     assert not extension.same_specimens(table(["a", "c", "b", "b"]))  # seed 1 was prepared twice
     assert not extension.same_specimens(table([None] * 4))  # the ring records no specimen hash
     assert not extension.same_specimens(cell.drop(columns="specimen_hash"))
-    same = report._specimens_text({"seeds": [1, 2], "same_specimens": True})
-    other = report._specimens_text({"seeds": [1, 2], "same_specimens": False})
+    same = extension_report.specimens_text({"seeds": [1, 2], "same_specimens": True})
+    other = extension_report.specimens_text({"seeds": [1, 2], "same_specimens": False})
     assert same.startswith("on the same specimens") and "not on the same specimens" in other

@@ -181,12 +181,12 @@ def test_the_dimensionless_stiffness_and_its_inverse():
 
 
 def test_only_a_run_that_changed_its_grains_density_gets_a_simulated_one():
-    from soilstudy import report
+    from soilstudy import material_report
 
     params = {"material": {"particle_density_kg_m3": 2650.0}}
 
     def material(metrics):
-        return report._run_doc({"params": params, "metrics": metrics}, "a run")["material"]
+        return material_report.run_doc({"params": params, "metrics": metrics}, "a run")["material"]
 
     # the periodic cell reports the density it was given; the split ring the one it rescaled to
     assert "simulated_particle_density_kg_m3" not in material({"particle_density_kg_m3": 2650.0})

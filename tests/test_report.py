@@ -13,7 +13,19 @@ import pandas as pd
 import pytest
 from conftest import RECORD, ROOT
 
-from soilstudy import doe, extension, plots, report, rsm, screening, study
+from soilstudy import (
+    confirmation,
+    doe,
+    doe_report,
+    extension,
+    extension_report,
+    plots,
+    report,
+    report_text,
+    rsm,
+    screening,
+    study,
+)
 from soilstudy.desirability import Optimum
 
 STANDARD = ROOT / "results" / "default"
@@ -23,12 +35,12 @@ finished = pytest.mark.skipif(not (STANDARD / "summary.json").exists(), reason="
 def test_on_edge_names_the_factors_on_the_cube_boundary():
     opt = Optimum(coded={"A": 1.0, "B": 0.26, "C": -0.995}, natural={"restitution": 0.54, "friction": 0.6, "rolling": 0.1},
                   predictions={}, d={}, D=0.9, region="cube", n_starts=1)
-    assert report.on_edge(opt) == ["restitution", "rolling"]
-    assert report.on_edge(opt, tol=1.0) == ["restitution"]
-    assert report.on_edge(None) == []
+    assert doe_report.on_edge(opt) == ["restitution", "rolling"]
+    assert doe_report.on_edge(opt, tol=1.0) == ["restitution"]
+    assert doe_report.on_edge(None) == []
     in_sphere = Optimum(coded={"A": 1.0, "B": 0.0}, natural={"restitution": 0.54, "friction": 0.6},
                         predictions={}, d={}, D=0.9, region="sphere r=1.41", n_starts=1)
-    assert report.on_edge(in_sphere) == []  # coded 1.0 is inside a sphere of radius 1.41
+    assert doe_report.on_edge(in_sphere) == []  # coded 1.0 is inside a sphere of radius 1.41
 
 
 # ------------------------------------------------------------------------------------ Markdown tables
@@ -62,13 +74,13 @@ def bad_columns(text: str) -> list[str]:
 
 def test_a_table_leaves_out_the_index_and_the_columns_that_hold_nothing():
     df = pd.DataFrame({"std_order": [1, 2], "y": [1.5, np.nan], "missing": ["", ""], "seed": [3, 4]})
-    text = report.md_table(df)
+    text = report_text.md_table(df)
     assert text.splitlines()[0] == "| std_order | y | seed |" and bad_columns(text) == []
     assert "| 1 | 1.5 | 3 |" in text and "| 2 |  | 4 |" in text  # a value missing in one row keeps its column
-    failed = report.md_table(df.assign(missing=["", "shear: timed out"]))
+    failed = report_text.md_table(df.assign(missing=["", "shear: timed out"]))
     assert "| missing |" in failed.splitlines()[0] and "shear: timed out" in failed
     effects = pd.DataFrame({"effect": [1.0, -2.0]}, index=["X1", "X2"])
-    assert report.md_table(effects, index=True).splitlines()[0] == "| term | effect |"
+    assert report_text.md_table(effects, index=True).splitlines()[0] == "| term | effect |"
     # the check itself finds what the old tables had: a pandas index column without a name, an empty column
     assert len(bad_columns("|  | a | missing |\n|---|---|---|\n| 0 | 1 |  |\n")) == 2
 
@@ -87,7 +99,7 @@ def test_the_html_carries_its_images_and_points_at_no_file(tmp_path):
     (tmp_path / "figures").mkdir()
     png = b"\x89PNG\r\n\x1a\nsmall"
     (tmp_path / "figures" / "a.png").write_bytes(png)
-    html = report.embed_images('<p><img alt="a" src="figures/a.png" /></p>', tmp_path)
+    html = report_text.embed_images('<p><img alt="a" src="figures/a.png" /></p>', tmp_path)
     assert 'src="figures/a.png"' not in html
     src = re.search(r'src="([^"]+)"', html).group(1)
     assert src.startswith("data:image/png;base64,")
@@ -100,12 +112,12 @@ def test_the_summary_names_the_line_estimate_so_that_it_is_not_taken_for_the_str
     ex = {"seeds": [1], "calibration": {"strength_Pa": 1.0e6, "strength_se_Pa": 1e5, "strength_ci95_Pa": (8e5, 1.2e6),
                                         "bracketed_strength_Pa": 1.3e6, "chosen_strength_Pa": 1.3e6,
                                         "chosen_by": "broken line"}}
-    cal = report.summary_extension(ex)["calibration"]
+    cal = extension_report.summary_extension(ex)["calibration"]
     assert "strength_Pa" not in cal and "strength_se_Pa" not in cal and "strength_ci95_Pa" not in cal
     assert cal["line_strength_Pa"] == 1.0e6 and cal["line_strength_ci95_Pa"] == (8e5, 1.2e6)
     assert cal["chosen_strength_Pa"] == 1.3e6 and cal["chosen_by"] == "broken line"
     assert ex["calibration"]["strength_Pa"] == 1.0e6  # the study's own record keeps its names
-    assert report.summary_extension({}) == {}
+    assert extension_report.summary_extension({}) == {}
 
 
 def _bonded_extension():
@@ -128,7 +140,7 @@ def test_section_7_bolds_no_strength(tmp_path):
     table, cal, ex = _bonded_extension()
     assert cal.chosen_by == "broken line"  # the line is rejected: the two estimates differ
     (tmp_path / "figures").mkdir()
-    text = "\n".join(report._extension_block(SimpleNamespace(extension=ex, tables={"extension_shear": table}, ridge={}),
+    text = "\n".join(extension_report.section_lines(SimpleNamespace(extension=ex, tables={"extension_shear": table}, ridge={}),
                                               tmp_path, tmp_path / "figures"))
     assert not [b for b in re.findall(r"\*\*(.+?)\*\*", text) if "Pa" in b]
     assert f"the line's sigma_b = {cal.strength_Pa:.4g} Pa" in text
@@ -271,7 +283,7 @@ def test_the_standard_study_report_leads_with_the_material_and_its_confirmation(
     res, folder = rerun
     _check_report(folder)
     # the envelopes are those of every confirmation seed (the figure used to show one)
-    shear = report.optimum_runs(res, folder)[res.cfg.shear_test]
+    shear = confirmation.optimum_runs(res, folder)[res.cfg.shear_test]
     assert sorted(shear) == sorted(res.tables["confirmation"]["seed"])
     c = [rj["params"]["seed"] for rj in shear.values()]
     assert len(c) == res.confirmation["cohesion_kPa"]["n"] == 3
@@ -290,25 +302,25 @@ def test_the_lead_says_what_the_bonded_funnel_gave():
     poured = {**jammed, "measured": 2, "repose_angle_deg_mean": 35.0, "repose_angle_deg_sd": 1.0, "error_pct": 8.43,
               "runs": [{"seed": s, "status": "ok", "repose_angle_deg": a, "reason": ""} for s, a in ((1, 34.0), (2, 36.0))]}
     for rep in (jammed, poured):
-        text = report._bonded_angle_text(rep)
+        text = extension_report.bonded_angle_text(rep)
         assert "Not simulated with the bonds: the angle of repose" not in text
         assert "32.28°" in text and "shear test at sigma_b" in text
-    assert "**no angle of repose**" in report._bonded_angle_text(jammed)
-    assert "35.00°" in report._bonded_angle_text(poured) and "+8.4 %" in report._bonded_angle_text(poured)
+    assert "**no angle of repose**" in extension_report.bonded_angle_text(jammed)
+    assert "35.00°" in extension_report.bonded_angle_text(poured) and "+8.4 %" in extension_report.bonded_angle_text(poured)
     for none in (None, {**jammed, "runs": []}):  # the stage did not run
-        assert report._bonded_angle_text(none).startswith("Not simulated with the bonds: the angle of repose")
+        assert extension_report.bonded_angle_text(none).startswith("Not simulated with the bonds: the angle of repose")
 
 
 def test_the_bonded_funnel_says_what_each_run_gave_without_an_empty_column():
     failed = {"seed": 38, "repose_angle_deg": None, "reason": "RuntimeError: the heap has no measurable flank"}
     one = {"bond_strength_Pa": 5.7e5, "seeds": [38], "runs": [failed], "measured": 0, "target_deg": 32.28,
            "repose_angle_deg_mean": None, "repose_angle_deg_sd": None, "error_pct": None}
-    text = "\n".join(report.bonded_repose_lines(one))
+    text = "\n".join(extension_report.bonded_repose_lines(one))
     assert "seed 38: **no angle of repose**, against the lab's 32.28°" in text
     assert "| seed | why none |" in text and "angle (deg)" not in text  # no column of empty cells
     two = {**one, "seeds": [38, 39], "measured": 1, "repose_angle_deg_mean": 30.5, "error_pct": -5.5,
            "runs": [failed, {"seed": 39, "repose_angle_deg": 30.5, "reason": None}]}
-    text = "\n".join(report.bonded_repose_lines(two))
+    text = "\n".join(extension_report.bonded_repose_lines(two))
     assert "seeds 38, 39: angle of repose 30.50° on 1 of 2 runs" in text
     assert "| 39 | 30.50 |  |" in text and "None" not in text
 
@@ -339,9 +351,9 @@ def test_section_7_gives_the_ridge_models_sections_and_grain_size_check(tmp_path
     res.convergence = ridge_models.convergence(table, check, "smoke", "standard")
     shear, _, ex = _bonded_extension()
     ex |= res.record()
-    json.dumps(report.summary_extension(ex))  # the summary keeps it
+    json.dumps(extension_report.summary_extension(ex))  # the summary keeps it
     (tmp_path / "figures").mkdir()
-    text = "\n".join(report._extension_block(SimpleNamespace(extension=ex, tables={"extension_shear": shear},
+    text = "\n".join(extension_report.section_lines(SimpleNamespace(extension=ex, tables={"extension_shear": shear},
                                                              ridge={}), tmp_path, tmp_path / "figures"))
     assert "### The ridge that could fail" in text and "against the moulded trapezoid's 0.6003 m²" in text
     assert "| Hertz-Mindlin | 3 | 0.60" in text and "Converged in grain size?" in text

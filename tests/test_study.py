@@ -18,7 +18,7 @@ from conftest import config_text, needs_yade
 
 from soilstudy import simulate, study
 from soilstudy.errors import ConfigError, SoilstudyError
-from soilstudy.report import RETRY_SEED_SHIFT
+from soilstudy.runner import RETRY_SEED_SHIFT
 
 HERE = Path(__file__).resolve().parent
 
@@ -521,7 +521,7 @@ def test_the_report_says_which_goal_rests_on_scatter_and_which_factors_the_other
 
     import numpy as np
 
-    from soilstudy import desirability, doe, report, rsm
+    from soilstudy import desirability, doe, doe_report, rsm
 
     space = rsm.space_from_ranges(["a", "b", "c"], [0, 0, 0], [1, 1, 1])
     design = doe.box_behnken(space, center=5)
@@ -539,7 +539,7 @@ def test_the_report_says_which_goal_rests_on_scatter_and_which_factors_the_other
     gs = desirability.goal_set(models, goals[:1], space.symbols, to_nat)
     weak = rsm.weak_models(fits, list(opt.d))
     res = SimpleNamespace(optimum=opt, fits=fits, weak=weak, tables={"goal_set": gs}, surface_space=space)
-    text = "\n".join(report._weak_lines(res, table))
+    text = "\n".join(doe_report.weak_lines(res, table))
     assert "The model of noise predicts no better than the mean" in text and "The model of effect" not in text
     # effect = 6 pins a near coded 0.25 (natural 0.625; the fitted model's terms in b, c and the squares,
     # all scatter, widen the band), and b and c are left open over their whole range
@@ -548,15 +548,15 @@ def test_the_report_says_which_goal_rests_on_scatter_and_which_factors_the_other
     for f in ("b", "c"):
         lo, hi = (float(v) for v in re.search(rf"; {f} (\S+) to (\S+) \(of 0 to 1\)", text).groups())
         assert lo < 0.05 and hi > 0.95
-    assert "Without the weak goals" not in "\n".join(report._weak_lines(
+    assert "Without the weak goals" not in "\n".join(doe_report.weak_lines(
         SimpleNamespace(optimum=opt, fits=fits, weak=weak, tables={}, surface_space=space), table))
     # an optimum on the edge of a (pinned by effect = 6 to a band of about 0.5 coded units) is a finding;
     # on the edge of b, which effect's goal leaves open, it is the noise's choice
     edged = desirability.Optimum(coded={"A": 1.0, "B": 1.0, "C": 0.2}, natural=to_nat([1.0, 1.0, 0.2]),
                                  predictions=opt.predictions, d=opt.d, D=opt.D, region="cube", n_starts=1)
     res = SimpleNamespace(optimum=edged, fits=fits, weak=weak, tables={"goal_set": gs}, surface_space=space)
-    assert report.edge_left_open(res) == ["b"]
-    text = "\n".join(report._edge_lines(res))
+    assert doe_report.edge_left_open(res) == ["b"]
+    text = "\n".join(doe_report.edge_lines(res))
     assert "2 of 3 factors at the edge" in text and "For a the search stopped at the boundary" in text
     assert re.search(r"For b the edge is not a finding: .*\(b 0\.0\d* to 0\.9\d*;", text)
-    assert report.edge_left_open(SimpleNamespace(optimum=edged, tables={}, surface_space=space)) == []
+    assert doe_report.edge_left_open(SimpleNamespace(optimum=edged, tables={}, surface_space=space)) == []
