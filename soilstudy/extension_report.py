@@ -44,10 +44,17 @@ def bonded_beside(res) -> dict:
     return out
 
 
-def ridge_rows(res) -> list[tuple[str, dict]]:
-    ex = res.extension or {}
+def _held(ex: dict) -> str:
+    """What the ridge holds in place, as a model's label ends: ", anchored base and ends"."""
     held = [w for w, k in (("base", "anchored_base"), ("ends", "anchored_ends")) if ex.get(k)]
-    held = f", anchored {' and '.join(held)}" if held else ""
+    return f", anchored {' and '.join(held)}" if held else ""
+
+
+def ridge_rows(res) -> list[tuple[str, dict]]:
+    """The ridge models that ran, as (label, record): the paper's Hertz-Mindlin ridge, the held
+    Hertz-Mindlin reference and the bonded soil at the strength handed over."""
+    ex = res.extension or {}
+    held = _held(ex)
     rows = []
     if res.ridge and res.ridge.get("status") == "ok":
         rows.append(("Hertz-Mindlin (the paper's model)", res.ridge))
@@ -251,15 +258,7 @@ def section_lines(res, out: Path, fig: Path) -> list[str]:
         return L
     if rb["status"] != "ok":
         return L + [f"The bonded ridge run failed: {rb['reason']}", ""]
-    rows = []
-    if res.ridge.get("status") == "ok":
-        rows.append(("Hertz-Mindlin (the paper's model)", res.ridge))
-    held = [w for w, k in (("base", "anchored_base"), ("ends", "anchored_ends")) if ex.get(k)]
-    held = f", anchored {' and '.join(held)}" if held else ""
-    ref = ex.get(REFERENCE_RIDGE, {})
-    if ref.get("status") == "ok":
-        rows.append((f"Hertz-Mindlin{held}", ref))
-    rows.append((f"bonded, sigma_b = {c['chosen_strength_Pa']:.3g} Pa{held}", rb))
+    rows, held, ref = ridge_rows(res), _held(ex), ex.get(REFERENCE_RIDGE, {})
     L += [f"Ridge and scraper, seed {rb['seed']}" + (" for every model" if len(rows) > 1 else "") + ":", "",
           "| model | moulded (m) | before the scraper (m) | after (m) | field after (m) | error |",
           "|---|---|---|---|---|---|"]

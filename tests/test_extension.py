@@ -207,7 +207,7 @@ def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strengt
         "ridge": bonded, extension.REFERENCE_RIDGE: {"status": "failed", "reason": "timed out"}}})
     assert "held as the bonded one failed: timed out." in text and "(+50.0 points)." in text
     cal, text = block([4.0, 6.0, 31.0, 42.0, 78.0], {"paper": ridge(0.2), "extension": {"ridge": bonded}})
-    assert f"| bonded, sigma_b = {cal.bracketed_strength_Pa:.3g} Pa, anchored base and ends |" in text
+    assert f"| bonded, sigma_b = {cal.bracketed_strength_Pa:.4g} Pa, anchored base and ends |" in text
 
 
 def test_a_ridge_record_keeps_its_keys_and_fills_in_only_what_older_scripts_lacked():
