@@ -448,6 +448,7 @@ def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: in
             proc = subprocess.Popen(cmd, stdout=lf, stderr=subprocess.STDOUT, env=env, cwd=run_dir,
                                     start_new_session=True)
             _LIVE.add(proc.pid)
+        share_nice(proc.pid)
         done = threading.Event()
         relay = threading.Thread(target=_relay, args=(log, echo, done, t0), daemon=True) if echo else None
         if relay:
@@ -527,6 +528,21 @@ def _relay(log: Path, echo, done: threading.Event, t0: float) -> None:
             if finished:
                 return
             done.wait(0.5)
+
+
+def share_nice(pid: int) -> None:
+    """Give the run ``pid``, which is in a session of its own, this process's nice value. Linux's
+    autogroup scheduler shares the CPU between sessions and weighs a session by its group's nice
+    value, not its processes': without this a run started by ``nice soilstudy study`` competes as
+    an equal with anything else on the machine. A machine without autogroups, or one that refuses
+    the write (a rate limit on unprivileged writes), keeps the run as it is."""
+    niceness = os.nice(0)
+    if niceness == 0:
+        return
+    try:
+        Path(f"/proc/{pid}/autogroup").write_text(str(niceness))
+    except OSError:
+        pass
 
 
 def _wait(proc: subprocess.Popen, timeout: float) -> tuple[int, float]:

@@ -1,10 +1,12 @@
 """The study's YADE time is what its runs computed: a run that waits (stopped, or beside other work)
-counts its CPU time, not its wall time."""
+counts its CPU time, not its wall time. And a run started by a study under `nice` waits as the study
+asked: its session has the study's nice value."""
 
 import json
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -61,6 +63,37 @@ def test_a_run_stopped_for_three_seconds_costs_its_cpu_time_not_its_wall_time(tm
     assert again.accounts()["executed"] == 0 and again.accounts()["used_yade_s"] == pytest.approx(res.cpu_s)
     assert hit.yade_s == pytest.approx(res.cpu_s)
     again.close()
+
+
+AUTOGROUP = Path("/proc/self/autogroup")
+
+
+@needs_yade
+@pytest.mark.skipif(not AUTOGROUP.exists(), reason="no autogroup scheduler: a session has no nice value of its own")
+def test_a_run_started_under_nice_has_the_studys_nice_value_in_its_own_session(tmp_path):
+    # each run is a session of its own (a stop kills its whole group), and the kernel weighs a session
+    # by its group's nice value: under nice 7 a run without it would still compete at 0
+    run_dir = tmp_path / "run"
+    code = ("import os; from soilstudy import simulate; os.nice(7); "
+            f"simulate.run('contact', simulate.build_params('contact', 'smoke', 1), timeout=120, run_dir={str(run_dir)!r})")
+    parent = subprocess.Popen([sys.executable, "-c", code])
+    seen = []
+    try:
+        t_end = time.time() + 60
+        while time.time() < t_end and parent.poll() is None and not (seen and seen[-1][1] == "7"):
+            out = subprocess.run(["pgrep", "-f", f"{run_dir}/"], capture_output=True, text=True).stdout.split()
+            for pid in out:
+                try:
+                    group, _, nice = Path(f"/proc/{pid}/autogroup").read_text().split()  # "/autogroup-12 nice 7"
+                    seen.append((group, nice))
+                except OSError:  # ended between the two reads
+                    pass
+            time.sleep(0.02)
+    finally:
+        parent.kill()
+        parent.wait()
+    assert seen and seen[-1][1] == "7", seen
+    assert seen[-1][0] != AUTOGROUP.read_text().split()[0]  # a group of its own, not the study's
 
 
 def test_a_run_stored_without_its_cpu_time_counts_its_wall_time():
