@@ -19,14 +19,24 @@ from soilstudy import report, simulate, study
 STOP_S = 3.0
 
 
+def _cpu_s(pid: int) -> float:
+    """The CPU time process ``pid`` has used so far (0 where it has ended)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
+
+
 def _stop_while_it_runs(folder: Path, seconds: float):
-    """SIGSTOP the YADE process whose command line names ``folder`` as soon as it appears, for
-    ``seconds``; returns whether one was stopped."""
+    """SIGSTOP the YADE process whose command line names ``folder`` for ``seconds``, once it has
+    used 0.2 s of CPU: by then its script has started the clock of its wall time (a stop while the
+    interpreter starts would fall outside it); returns whether one was stopped."""
     t_end = time.time() + 60
     while time.time() < t_end:
         out = subprocess.run(["pgrep", "-f", f"{folder}/"], capture_output=True, text=True).stdout.split()
         pids = [int(p) for p in out if int(p) != os.getpid()]
-        if pids:
+        if pids and max(_cpu_s(p) for p in pids) >= 0.2:
             for p in pids:
                 os.kill(p, signal.SIGSTOP)
             time.sleep(seconds)
