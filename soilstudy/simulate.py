@@ -534,15 +534,20 @@ def share_nice(pid: int) -> None:
     """Give the run ``pid``, which is in a session of its own, this process's nice value. Linux's
     autogroup scheduler shares the CPU between sessions and weighs a session by its group's nice
     value, not its processes': without this a run started by ``nice soilstudy study`` competes as
-    an equal with anything else on the machine. A machine without autogroups, or one that refuses
-    the write (a rate limit on unprivileged writes), keeps the run as it is."""
+    an equal with anything else on the machine. An unprivileged user may write one group's value
+    in 0.1 s (the kernel answers EAGAIN before that): the write is tried again for up to 2 s. A
+    machine without autogroups keeps the run as it is."""
     niceness = os.nice(0)
     if niceness == 0:
         return
-    try:
-        Path(f"/proc/{pid}/autogroup").write_text(str(niceness))
-    except OSError:
-        pass
+    for _ in range(20):
+        try:
+            Path(f"/proc/{pid}/autogroup").write_text(str(niceness))
+            return
+        except BlockingIOError:  # another group's value was written less than 0.1 s ago
+            time.sleep(0.1)
+        except OSError:  # no autogroups, or the run has ended
+            return
 
 
 def _wait(proc: subprocess.Popen, timeout: float) -> tuple[int, float]:

@@ -4,6 +4,7 @@ asked: its session has the study's nice value."""
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -104,6 +105,22 @@ def test_a_run_started_under_nice_has_the_studys_nice_value_in_its_own_session(t
         parent.wait()
     assert seen and seen[-1][1] == "7", seen
     assert seen[-1][0] != AUTOGROUP.read_text().split()[0]  # a group of its own, not the study's
+
+
+@pytest.mark.skipif(not AUTOGROUP.exists() or os.geteuid() != 0 or not shutil.which("setpriv"),
+                    reason="needs autogroups, and root to become an unprivileged user")
+def test_runs_started_together_by_an_unprivileged_user_all_get_the_nice_value():
+    # the kernel lets an unprivileged user write one group's nice value in 0.1 s: two workers that
+    # start their runs at once would leave the second at 0 without the retry
+    code = ("import os, subprocess; from soilstudy import simulate; os.nice(5); "
+            "ps = [subprocess.Popen(['sleep', '5'], start_new_session=True) for _ in range(3)]; "
+            "[simulate.share_nice(p.pid) for p in ps]; "
+            "print(' '.join(open(f'/proc/{p.pid}/autogroup').read().split()[-1] for p in ps)); "
+            "[p.kill() for p in ps]")
+    out = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", sys.executable, "-c", code],
+                         capture_output=True, text=True, cwd="/", timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["5", "5", "5"], out.stdout
 
 
 def test_a_run_stored_without_its_cpu_time_counts_its_wall_time():
