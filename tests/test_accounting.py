@@ -117,8 +117,10 @@ def test_runs_started_together_by_an_unprivileged_user_all_get_the_nice_value():
             "[simulate.share_nice(p.pid) for p in ps]; "
             "print(' '.join(open(f'/proc/{p.pid}/autogroup').read().split()[-1] for p in ps)); "
             "[p.kill() for p in ps]")
-    out = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", sys.executable, "-c", code],
-                         capture_output=True, text=True, cwd="/", timeout=60)
+    nobody = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", sys.executable, "-c"]
+    if subprocess.run(nobody + ["import soilstudy"], capture_output=True, cwd="/", timeout=60).returncode:
+        pytest.skip("an unprivileged user cannot read this checkout or its environment")
+    out = subprocess.run(nobody + [code], capture_output=True, text=True, cwd="/", timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["5", "5", "5"], out.stdout
 
