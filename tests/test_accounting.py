@@ -29,14 +29,19 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
 
 
+def _pids(folder: Path) -> list[int]:
+    """The processes (other than this one) whose command line names ``folder``: a run's, by its folder."""
+    out = subprocess.run(["pgrep", "-f", f"{folder}/"], capture_output=True, text=True).stdout.split()
+    return [int(p) for p in out if int(p) != os.getpid()]
+
+
 def _stop_while_it_runs(folder: Path, seconds: float):
     """SIGSTOP the YADE process whose command line names ``folder`` for ``seconds``, once it has
     used 0.2 s of CPU: by then its script has started the clock of its wall time (a stop while the
     interpreter starts would fall outside it); returns whether one was stopped."""
     t_end = time.time() + 60
     while time.time() < t_end:
-        out = subprocess.run(["pgrep", "-f", f"{folder}/"], capture_output=True, text=True).stdout.split()
-        pids = [int(p) for p in out if int(p) != os.getpid()]
+        pids = _pids(folder)
         if pids and max(_cpu_s(p) for p in pids) >= 0.2:
             for p in pids:
                 os.kill(p, signal.SIGSTOP)
@@ -92,8 +97,7 @@ def test_a_run_started_under_nice_has_the_studys_nice_value_in_its_own_session(t
     try:
         t_end = time.time() + 60
         while time.time() < t_end and parent.poll() is None and not (seen and seen[-1][1] == "7"):
-            out = subprocess.run(["pgrep", "-f", f"{run_dir}/"], capture_output=True, text=True).stdout.split()
-            for pid in out:
+            for pid in _pids(run_dir):
                 try:
                     group, _, nice = Path(f"/proc/{pid}/autogroup").read_text().split()  # "/autogroup-12 nice 7"
                     seen.append((group, nice))
