@@ -108,7 +108,9 @@ def test_a_run_started_under_nice_has_the_studys_nice_value_in_its_own_session(t
         parent.kill()
         parent.wait()
     assert seen and seen[-1][1] == "7", seen
-    assert seen[-1][0] != AUTOGROUP.read_text().split()[0]  # a group of its own, not the study's
+    # a group of its own, not the study's; the kernel prints nothing for a process in the root group
+    # (one that no session start ever moved, as under some CI runners)
+    assert seen[-1][0] != (AUTOGROUP.read_text().split() or ["the root group"])[0]
 
 
 @pytest.mark.skipif(not AUTOGROUP.exists() or os.geteuid() != 0 or not shutil.which("setpriv"),
