@@ -50,6 +50,18 @@ def _held(ex: dict) -> str:
     return f", anchored {' and '.join(held)}" if held else ""
 
 
+def _gain(hm: dict, bonded: dict, ref: dict, held: str) -> str:
+    """The change of the ridge's error from the Hertz-Mindlin ridge ``hm`` to the ``bonded`` one, in
+    parentheses, split into the holding's share and the bonds' where the held Hertz-Mindlin ridge
+    ``ref`` ran: "(+50.0 points; of the change, +20.0 points are the holding's (...) and +30.0 the bonds')"."""
+    e_hm, e_b = hm["relative_error_pct"], bonded["relative_error_pct"]
+    if ref.get("status") != "ok":
+        return f"({e_hm - e_b:+.1f} points)"
+    e_ref = ref["relative_error_pct"]
+    return (f"({e_hm - e_b:+.1f} points; of the change, {e_hm - e_ref:+.1f} points are the holding's "
+            f"(Hertz-Mindlin{held}: {e_ref:.1f} %) and {e_ref - e_b:+.1f} the bonds')")
+
+
 def ridge_rows(res) -> list[tuple[str, dict]]:
     """The ridge models that ran, as (label, record): the paper's Hertz-Mindlin ridge, the held
     Hertz-Mindlin reference and the bonded soil at the strength handed over."""
@@ -120,17 +132,10 @@ def answer_lines(res) -> list[str]:
         rb = ex.get("ridge", {})
         ref = ex.get(REFERENCE_RIDGE, {})
         if rb.get("status") == "ok" and res.ridge.get("status") == "ok":
-            gain = res.ridge["relative_error_pct"] - rb["relative_error_pct"]
-            split = ""
-            if ref.get("status") == "ok":
-                split = (f"; of the change, {res.ridge['relative_error_pct'] - ref['relative_error_pct']:+.1f} points "
-                         f"are the anchoring's (the Hertz-Mindlin ridge held the same way: "
-                         f"{ref['relative_error_pct']:.1f} %) and {ref['relative_error_pct'] - rb['relative_error_pct']:+.1f} "
-                         "the bonds'")
             L += ["", f"On the ridge the bonded soil keeps {rb['height_after_m']:.3f} m after the scraper: an error of "
                   f"{rb['relative_error_pct']:.1f} % instead of {res.ridge['relative_error_pct']:.1f} % "
-                  f"({gain:+.1f} points){split}. Each ridge is one run on one seed: its seed-to-seed scatter is not "
-                  "measured."]
+                  f"{_gain(res.ridge, rb, ref, _held(ex))}. Each ridge is one run on one seed: its seed-to-seed "
+                  "scatter is not measured."]
         elif rb:
             L += ["", f"The bonded ridge did not run to the end: {rb.get('reason', '')}."]
         L += ["", bonded_angle_text(ex.get("repose")), ""] + ridge_report.answer_lines(ex)
@@ -270,13 +275,8 @@ def section_lines(res, out: Path, fig: Path) -> list[str]:
     if ref and ref.get("status") != "ok":
         L += ["", f"The Hertz-Mindlin ridge held as the bonded one failed: {ref['reason']}."]
     if res.ridge.get("status") == "ok":
-        gain = res.ridge["relative_error_pct"] - rb["relative_error_pct"]
         L += ["", f"Error of the remaining height: {res.ridge['relative_error_pct']:.1f} % with the Hertz-Mindlin soil, "
-              f"{rb['relative_error_pct']:.1f} % bonded{held} ({gain:+.1f} points)"
-              + (f"; of the change, {res.ridge['relative_error_pct'] - ref['relative_error_pct']:+.1f} points are the "
-                 f"holding's (Hertz-Mindlin{held}: {ref['relative_error_pct']:.1f} %) and "
-                 f"{ref['relative_error_pct'] - rb['relative_error_pct']:+.1f} the bonds'." if ref.get("status") == "ok"
-                 else ".")]
+              f"{rb['relative_error_pct']:.1f} % bonded{held} {_gain(res.ridge, rb, ref, held)}."]
     sec = out / rb["run_dir"] / "result.section.csv"
     if sec.exists():
         p = plots.ridge_section(sec, fig / "ridge_section_bonded.png", field_m=rb["measured_m"],

@@ -156,7 +156,7 @@ def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strengt
     from soilstudy import extension_report
 
     def block(cohesions_seed2, ridges=None):
-        rows = [{"model": m, "bond_strength_Pa": s, "seed": seed, "cohesion_kPa": c}
+        rows = [{"model": m, "bond_strength_Pa": s, "seed": seed, "cohesion_kPa": c, "friction_angle_deg": 30.0}
                 for seed, cs in ((1, [4.0, 6.2, 30.0, 41.4, 77.4]), (2, cohesions_seed2))
                 for (m, s), c in zip([("hertz_mindlin", 0.0), ("linear", extension.LINEAR_BASELINE_Pa),
                                       ("bonded", 1e5), ("bonded", 3e5), ("bonded", 1e6)], cs, strict=True)]
@@ -169,7 +169,13 @@ def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strengt
         ex.update((ridges or {}).get("extension", {}))
         res = SimpleNamespace(extension=ex, tables={"extension_shear": table}, ridge=(ridges or {}).get("paper", {}))
         (tmp_path / "figures").mkdir(exist_ok=True)
-        return cal, "\n".join(extension_report.section_lines(res, tmp_path, tmp_path / "figures"))
+        text = "\n".join(extension_report.section_lines(res, tmp_path, tmp_path / "figures"))
+        if res.ridge:  # and the answer's account of the ridge
+            target = SimpleNamespace(value=32.31, tolerance_pct=10.0)
+            res.cfg = SimpleNamespace(targets={"cohesion_kPa": target, "friction_angle_deg": target})
+            res.confirmation, res.weak = {}, {}
+            text += "\n" + "\n".join(extension_report.answer_lines(res))
+        return cal, text
 
     cal, text = block([5.0, 3.0, 20.0, 4.3, 70.0])  # a clear rise: the interval is bounded
     lo, hi = cal.strength_ci95_Pa
@@ -199,9 +205,10 @@ def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strengt
     _, text = block([5.0, 3.0, 20.0, 4.3, 70.0], {"paper": ridge(0.2), "extension": {
         "ridge": bonded, extension.REFERENCE_RIDGE: ridge(0.3)}})
     assert "| Hertz-Mindlin, anchored base and ends | 0.600 | 0.500 | 0.300 | 0.500 | 40.0 % |" in text
-    assert ("60.0 % with the Hertz-Mindlin soil, 10.0 % bonded, anchored base and ends (+50.0 points); of the "
-            "change, +20.0 points are the holding's (Hertz-Mindlin, anchored base and ends: 40.0 %) and +30.0 the "
-            "bonds'.") in text
+    split = ("(+50.0 points; of the change, +20.0 points are the holding's (Hertz-Mindlin, anchored base and "
+             "ends: 40.0 %) and +30.0 the bonds')")
+    assert f"60.0 % with the Hertz-Mindlin soil, 10.0 % bonded, anchored base and ends {split}." in text
+    assert f"an error of 10.0 % instead of 60.0 % {split}." in text  # the answer says it in the same words
     assert "7 aggregates anchored (5 of them at the ends)." in text
     _, text = block([5.0, 3.0, 20.0, 4.3, 70.0], {"paper": ridge(0.2), "extension": {
         "ridge": bonded, extension.REFERENCE_RIDGE: {"status": "failed", "reason": "timed out"}}})
