@@ -157,3 +157,24 @@ def execute_notebook(name: str, cwd: Path | None = None, **env: str | None) -> i
                 os.environ[k] = v
     return sum(1 for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
                if "image/png" in o.get("data", {}))
+
+
+def bonded_extension(cohesions_kPa: dict[int, list[float]]):
+    """Planted extension shear runs and the extension's record: ``cohesions_kPa`` gives, by seed, the
+    cohesions of the Hertz-Mindlin, the linear-law and the bonded runs at 1e5, 3e5 and 1e6 Pa;
+    returns the table, the calibration of sigma_b on the lab's 32.31 ± 1.13 kPa, and the record."""
+    import pandas as pd
+
+    from soilstudy import extension
+
+    models = [("hertz_mindlin", 0.0), ("linear", extension.LINEAR_BASELINE_Pa), ("bonded", 1e5), ("bonded", 3e5),
+              ("bonded", 1e6)]
+    table = pd.DataFrame([{"model": m, "bond_strength_Pa": s, "seed": seed, "cohesion_kPa": c,
+                           "friction_angle_deg": 30.0}
+                          for seed, cs in cohesions_kPa.items() for (m, s), c in zip(models, cs, strict=True)])
+    on_line = extension.line_points(table)
+    cal = extension.calibrate(on_line["strength_Pa"], on_line["cohesion_kPa"], 32.31, 1.13)
+    ex = {"numerical_damping": 0.2, "seeds": list(cohesions_kPa), "linear_baseline_Pa": extension.LINEAR_BASELINE_Pa,
+          "target_cohesion_kPa": 32.31, "target_cohesion_se_kPa": 1.13, "shares": extension.shares(table),
+          "calibration": cal.__dict__, "anchored_base": True, "anchored_ends": True}
+    return table, cal, ex

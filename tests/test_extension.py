@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import config_text, needs_yade
+from conftest import bonded_extension, config_text, needs_yade
 from scipy import stats
 
 from soilstudy import extension, study
@@ -151,21 +151,10 @@ def test_fiellers_interval_is_unbounded_exactly_when_the_slope_is_not_significan
 def test_the_report_gives_the_interval_or_says_the_runs_do_not_bound_the_strength(tmp_path):
     from types import SimpleNamespace
 
-    import pandas as pd
-
     from soilstudy import extension_report
 
     def block(cohesions_seed2, ridges=None):
-        rows = [{"model": m, "bond_strength_Pa": s, "seed": seed, "cohesion_kPa": c, "friction_angle_deg": 30.0}
-                for seed, cs in ((1, [4.0, 6.2, 30.0, 41.4, 77.4]), (2, cohesions_seed2))
-                for (m, s), c in zip([("hertz_mindlin", 0.0), ("linear", extension.LINEAR_BASELINE_Pa),
-                                      ("bonded", 1e5), ("bonded", 3e5), ("bonded", 1e6)], cs, strict=True)]
-        table = pd.DataFrame(rows)
-        on_line = extension.line_points(table)
-        cal = extension.calibrate(on_line["strength_Pa"], on_line["cohesion_kPa"], 32.31, 1.13)
-        ex = {"numerical_damping": 0.2, "seeds": [1, 2], "linear_baseline_Pa": extension.LINEAR_BASELINE_Pa,
-              "target_cohesion_kPa": 32.31, "target_cohesion_se_kPa": 1.13, "shares": extension.shares(table),
-              "calibration": cal.__dict__, "anchored_base": True, "anchored_ends": True}
+        table, cal, ex = bonded_extension({1: [4.0, 6.2, 30.0, 41.4, 77.4], 2: cohesions_seed2})
         ex.update((ridges or {}).get("extension", {}))
         res = SimpleNamespace(extension=ex, tables={"extension_shear": table}, ridge=(ridges or {}).get("paper", {}))
         (tmp_path / "figures").mkdir(exist_ok=True)

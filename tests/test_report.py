@@ -11,13 +11,12 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import RECORD, ROOT
+from conftest import RECORD, ROOT, bonded_extension
 
 from soilstudy import (
     confirmation,
     doe,
     doe_report,
-    extension,
     extension_report,
     plots,
     report,
@@ -122,17 +121,7 @@ def test_the_summary_names_the_line_estimate_so_that_it_is_not_taken_for_the_str
 
 def _bonded_extension():
     """Planted bonded shear runs on two seeds whose line the lack of fit rejects, and the extension's record."""
-    rows = [{"model": m, "bond_strength_Pa": s, "seed": seed, "cohesion_kPa": c}
-            for seed in (1, 2) for (m, s), c in zip(
-                [("hertz_mindlin", 0.0), ("linear", extension.LINEAR_BASELINE_Pa), ("bonded", 1e5), ("bonded", 3e5),
-                 ("bonded", 1e6)], [4.0, 6.0, 31.0 + seed, 42.0, 78.0 - seed], strict=True)]
-    table = pd.DataFrame(rows)
-    on_line = extension.line_points(table)
-    cal = extension.calibrate(on_line["strength_Pa"], on_line["cohesion_kPa"], 32.31, 1.13)
-    ex = {"numerical_damping": 0.2, "seeds": [1, 2], "linear_baseline_Pa": extension.LINEAR_BASELINE_Pa,
-          "target_cohesion_kPa": 32.31, "target_cohesion_se_kPa": 1.13, "shares": extension.shares(table),
-          "calibration": cal.__dict__, "anchored_base": True, "anchored_ends": True}
-    return table, cal, ex
+    return bonded_extension({seed: [4.0, 6.0, 31.0 + seed, 42.0, 78.0 - seed] for seed in (1, 2)})
 
 
 def test_section_7_bolds_no_strength(tmp_path):
