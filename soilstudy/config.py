@@ -12,6 +12,7 @@ from soilstudy import (
     critical_state,
     doe,
     extension,
+    joint_calibration,
     measured,
     ridge_models,
     shear_bias,
@@ -39,11 +40,12 @@ SECTIONS = {
     "shear_bias": None,  # optional: the split ring against the periodic cell (soilstudy.shear_bias)
     "convergence": None,  # optional: each test at 10 G and with smaller grains (soilstudy.convergence)
     "critical_state": None,  # optional: the cell at the optimum sheared on to its critical state
+    "joint": None,  # optional: the extended soil calibrated on phi and c together (soilstudy.joint_calibration)
     # optional: the route (the paper's designs, or soilstudy.sequential), and how close the posterior
     # predictive must come to each target
     "calibration": {"method", "tolerance", "factors", "budget", "batch", "replicates", "start"},
 }
-OPTIONAL = {"overrides", "extension", "shear_bias", "calibration", "convergence", "critical_state"}
+OPTIONAL = {"overrides", "extension", "shear_bias", "calibration", "convergence", "critical_state", "joint"}
 METHODS = ("doe", "sequential")
 # the default tolerances: about the lab's own 95 % half-widths of the angles (0.4 deg) and the cohesion
 # (2.5 kPa), widened to what an engineer reads off a heap or an envelope
@@ -83,6 +85,7 @@ class StudyConfig:
     shear_bias: shear_bias.BiasConfig | None = None
     convergence: convergence.ConvergenceConfig | None = None
     critical_state: critical_state.CriticalConfig | None = None
+    joint: joint_calibration.JointConfig | None = None
     at_fidelity: dict = field(default_factory=dict)  # the sections the fidelity's own table changed
     # how close a calibration's simulated mean response must come to each target (soilstudy.posterior)
     tolerance: dict = field(default_factory=lambda: dict(TOLERANCE))
@@ -246,6 +249,10 @@ def load_config(path: str | Path = ROOT / "study.toml", fidelity: str | None = N
         cfg.convergence = convergence.parse(conv, str(path), ("repose", "shear", "simple-shear", "ridge"))
     if "critical_state" in raw:
         cfg.critical_state = critical_state.parse(raw["critical_state"], str(path), cfg.shear_test)
+    if "joint" in raw:
+        if cfg.extension is None:
+            raise ConfigError(f"{path}: [joint] runs on the extension's seeds and damping: add an [extension] section")
+        cfg.joint = joint_calibration.parse(raw["joint"], str(path))
     cal = raw.get("calibration", {})
     for r, v in cal.get("tolerance", {}).items():
         if r not in RESPONSES:

@@ -389,7 +389,7 @@ def ridge_record(rr, ridge_measured_m: float, keys=RIDGE_HEIGHTS + RIDGE_HOLDS) 
     return out
 
 
-def run_repose(rec: dict, runner, contact: dict, seeds: list[int], target) -> dict | None:
+def run_repose(rec: dict, runner, contact: dict, seeds: list[int], target, stage: str = REPOSE_STAGE) -> dict | None:
     """The bonded soil at its calibrated strength poured through the funnel on ``seeds``: is its angle of
     repose the lab's? Each run's angle, or why it has none (a bonded charge may hold in the funnel);
     stored under ``rec["repose"]``. None when no strength was calibrated."""
@@ -399,8 +399,8 @@ def run_repose(rec: dict, runner, contact: dict, seeds: list[int], target) -> di
     extra = {"bond_strength_Pa": strength, "numerical_damping": rec["numerical_damping"]}
     docs = [runner.doc("repose", contact, s, extra) for s in seeds]
     runs = []
-    for seed, r in zip(seeds, runner.results(REPOSE_STAGE, docs), strict=True):
-        runner.note_warnings(REPOSE_STAGE, "bonded repose", "repose", r)
+    for seed, r in zip(seeds, runner.results(stage, docs), strict=True):
+        runner.note_warnings(stage, "bonded repose", "repose", r)
         runs.append({"seed": seed, "status": r.status,
                      "repose_angle_deg": r.metrics.get("repose_angle_deg") if r.ok else None,
                      "reason": "" if r.ok else r.reason,

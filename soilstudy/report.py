@@ -17,6 +17,7 @@ from soilstudy import (
     critical_state,
     doe_report,
     extension_report,
+    joint_calibration,
     material_report,
     paths,
     plots,
@@ -70,6 +71,7 @@ def study_report(res) -> Path:
     L += posterior_report.lines(getattr(res, "posterior", {}), out, fig)
     L += convergence_lines(getattr(res, "convergence", None))
     L += critical_state.lines(getattr(res, "critical_state", None))
+    L += joint_calibration.lines(getattr(res, "joint", None))
     L += warnings_block(res)
     L += _accounting_block(res)
     return _write_study(res, out, L)
@@ -261,6 +263,8 @@ def answer_section(res, out: Path, fig: Path) -> list[str]:
         L += _confirmation_lines(res, out, fig)
     if getattr(res, "critical_state", None) is not None:
         L += [critical_state.answer_line(res.critical_state), ""]
+    if getattr(res, "joint", None) is not None:
+        L += [joint_calibration.answer_line(res.joint), ""]
     stages = {"confirmation": "the confirmation", "ridge": "the ridge",
               RIDGE_STAGE: "the extension's ridges", ridge_models.STAGE: "the ridge models"}
     if "confirmation" in res.tables or res.ridge:

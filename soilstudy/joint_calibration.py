@@ -1,0 +1,263 @@
+"""The extended soil calibrated on the friction angle and the cohesion together.
+
+The extension calibrates sigma_b on the lab's cohesion alone, at the soil friction of the
+Hertz-Mindlin optimum: under the linear law with bonds that friction gives another friction angle.
+This stage varies the soil friction and sigma_b together over a factorial design, on the
+extension's seeds (a seed is one prepared specimen, bonded at each strength), calibrates both on
+the lab's friction angle and cohesion with the specimen as a random effect (``soilstudy.joint``),
+and runs the calibrated soil on the same seeds: a confirmation that fails where the linear
+surfaces mislead. The design's column at the optimum's friction is the extension's own runs where
+the strengths are the same (the same documents, so the runs are reused).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from soilstudy import extension, joint
+from soilstudy.errors import AnalysisError, ConfigError
+from soilstudy.points import Point
+
+STAGE = "joint calibration"
+CONFIRM_STAGE = "joint calibration (confirmation)"
+REPOSE_STAGE = "joint calibration (bonded repose)"
+RESPONSES = ("friction_angle_deg", "cohesion_kPa")
+FACTORS = ("friction_soil", "bond_strength_Pa")
+CODED = {"friction_soil": "x_friction", "bond_strength_Pa": "x_strength"}
+KEYS = {"friction_scales", "bond_strengths_Pa"}
+
+
+@dataclass(frozen=True)
+class JointConfig:
+    friction_scales: tuple[float, ...]  # multiples of the optimum's soil friction
+    bond_strengths_Pa: tuple[float, ...]
+
+
+def parse(table, where: str) -> JointConfig:
+    """``[joint]``: ``friction_scales`` and ``bond_strengths_Pa``; a ConfigError names the key to fix."""
+    if not isinstance(table, dict) or set(table) != KEYS:
+        raise ConfigError(f"{where}: [joint] must be a table of {', '.join(sorted(KEYS))} and nothing else "
+                          f"(got {table!r})")
+    for k in sorted(KEYS):
+        v = table[k]
+        if not isinstance(v, list) or len(v) < 2 or not all(isinstance(x, int | float) and not isinstance(x, bool)
+                                                            and x > 0 for x in v) or sorted(set(v)) != list(v):
+            raise ConfigError(f"{where}: [joint] {k} must list at least two positive values, ascending, "
+                              f"none twice (got {v!r})")
+    return JointConfig(tuple(map(float, table["friction_scales"])), tuple(map(float, table["bond_strengths_Pa"])))
+
+
+def _coder(levels) -> tuple[float, float]:
+    """(centre, half-range) of a factor's levels: coded = (natural - centre) / half-range."""
+    lo, hi = min(levels), max(levels)
+    return (lo + hi) / 2, (hi - lo) / 2
+
+
+def design(jc: JointConfig, contact: dict, seeds: list[int], damping: float) -> list[Point]:
+    """Every friction and strength of the design on every seed, the extension's damping."""
+    mu0 = contact["friction_soil"]
+    return [Point(f"friction x{s:g}, sigma_b {b:g} Pa", {**contact, "friction_soil": mu0 * s}, seed,
+                  {"numerical_damping": damping, "bond_strength_Pa": b})
+            for s in jc.friction_scales for b in jc.bond_strengths_Pa for seed in seeds]
+
+
+def table(results) -> pd.DataFrame:
+    """One row per run: its seed, factors and responses (NaN where it failed)."""
+    return pd.DataFrame([{"seed": pr.point.seed, "friction_soil": pr.point.contact["friction_soil"],
+                          "bond_strength_Pa": pr.point.extra["bond_strength_Pa"],
+                          **{r: pr.responses.get(r, np.nan) for r in RESPONSES}, "missing": "; ".join(pr.missing)}
+                         for pr in results])
+
+
+def curvature_p(runs: pd.DataFrame, response: str) -> float | None:
+    """p of the F-test of the quadratic terms (the interaction, and the squares of the factors with
+    three levels or more) against the linear surface the calibration uses, a fixed effect per seed;
+    None where the design leaves no term to test or no residual degree of freedom."""
+    import statsmodels.formula.api as smf
+
+    d = runs.dropna(subset=[response])
+    quad = ["x_friction:x_strength"] + [f"I({c}**2)" for c in CODED.values() if d[c].round(9).nunique() >= 3]
+    base = f"{response} ~ C(seed) + x_friction + x_strength"
+    try:
+        lin, full = smf.ols(base, d).fit(), smf.ols(base + " + " + " + ".join(quad), d).fit()
+    except ValueError:
+        return None
+    if full.df_resid < 1 or full.df_model <= lin.df_model:
+        return None
+    return float(full.compare_f_test(lin)[1])
+
+
+@dataclass
+class JointResult:
+    config: JointConfig
+    seeds: list[int]
+    targets: dict  # response -> (value, se)
+    runs: pd.DataFrame  # the design's runs, with their coded factors
+    coders: dict  # factor -> (centre, half-range)
+    calibration: joint.JointCalibration | None = None
+    failed: str | None = None
+    point: dict = field(default_factory=dict)  # the calibrated factors, natural units
+    interval: dict = field(default_factory=dict)  # factor -> 95 % (natural units)
+    curvature: dict = field(default_factory=dict)  # response -> p of the quadratic terms
+    confirmation: pd.DataFrame | None = None  # the runs at the calibrated point, on the same seeds
+    repose: dict | None = None  # the calibrated soil poured through the funnel (extension.run_repose's record)
+
+    @property
+    def inside(self) -> bool:
+        """Whether the calibrated point lies in the design (no extrapolation)."""
+        return self.calibration is not None and all(abs(x) <= 1 + 1e-9 for x in self.calibration.coded.values())
+
+    def confirmed(self) -> dict:
+        """Each response at the calibrated point over the seeds: mean, sd, n, the error against the lab,
+        and whether the lab's value lies within the 95 % interval of the difference (the seeds' scatter
+        of the mean and the lab's standard error together, t on n - 1 df)."""
+        if self.confirmation is None:
+            return {}
+        out = {}
+        for r in RESPONSES:
+            v = self.confirmation[r].dropna().to_numpy(float)
+            t, se = self.targets[r]
+            if len(v) < 2:
+                out[r] = {"mean": float(v.mean()) if len(v) else None, "sd": None, "n": len(v), "error_pct": None,
+                          "meets": None}
+                continue
+            m, sd = float(v.mean()), float(v.std(ddof=1))
+            half = stats.t.ppf(0.975, len(v) - 1) * np.hypot(sd / np.sqrt(len(v)), se)
+            out[r] = {"mean": m, "sd": sd, "n": len(v), "error_pct": 100 * (m - t) / t, "meets": bool(abs(m - t) <= half),
+                      "half_width": float(half)}
+        return out
+
+    def to_dict(self) -> dict:
+        cal = self.calibration
+        return {"friction_scales": list(self.config.friction_scales),
+                "bond_strengths_Pa": list(self.config.bond_strengths_Pa), "seeds": self.seeds,
+                "runs": int(len(self.runs)), "failed_runs": int(self.runs[list(RESPONSES)].isna().any(axis=1).sum()),
+                "failed": self.failed, "point": self.point, "ci95": self.interval, "inside_design": self.inside,
+                "predicted": cal.predicted if cal else None, "misfit_se": cal.misfit if cal else None,
+                "curvature_p": self.curvature, "confirmation": self.confirmed(), "repose": self.repose}
+
+
+def analyse(runs: pd.DataFrame, coders: dict, targets: dict, seeds: list[int], jc: JointConfig,
+            rng=None) -> JointResult:
+    """The joint calibration of the design's ``runs`` (natural factors, one row per run) on ``targets``."""
+    runs = runs.copy()
+    for f, c in CODED.items():
+        centre, half = coders[f]
+        runs[c] = (runs[f] - centre) / half
+    res = JointResult(jc, seeds, targets, runs, coders)
+    ok = runs.dropna(subset=list(RESPONSES))
+    res.curvature = {r: curvature_p(ok, r) for r in RESPONSES}
+    try:
+        cal = res.calibration = joint.calibrate(ok, tuple(CODED.values()), targets, rng=rng)
+    except AnalysisError as exc:
+        res.failed = str(exc)
+        return res
+    for f, c in CODED.items():
+        centre, half = coders[f]
+        res.point[f] = centre + half * cal.coded[c]
+        res.interval[f] = tuple(centre + half * x for x in cal.interval[c])
+    bad = [f for f in FACTORS if res.point[f] <= 0]
+    if bad:
+        res.failed = ("the calibrated " + " and ".join(bad) + " would be negative "
+                      f"({', '.join(f'{res.point[f]:.3g}' for f in bad)}): the design does not reach the lab's targets")
+    return res
+
+
+def run(jc: JointConfig, runner, contact: dict, seeds: list[int], damping: float, targets: dict,
+        shear_test: str, repose_seeds: list[int] = ()) -> JointResult:
+    """The design's runs on ``seeds``, the calibration, and the calibrated soil on the same seeds, and
+    poured through the funnel on ``repose_seeds``. ``targets``: response -> measured.Target, the
+    angle of repose's among them where the funnel runs."""
+    pts = design(jc, contact, seeds, damping)
+    done = runner.evaluate(STAGE, pts, tests=(shear_test,))
+    mu0 = contact["friction_soil"]
+    coders = {"friction_soil": _coder([mu0 * s for s in jc.friction_scales]),
+              "bond_strength_Pa": _coder(jc.bond_strengths_Pa)}
+    res = analyse(table(done), coders, {r: (targets[r].value, targets[r].se) for r in RESPONSES}, seeds, jc,
+                  rng=seeds[0])
+    if res.failed is None:
+        at = {**contact, "friction_soil": res.point["friction_soil"]}
+        extra = {"numerical_damping": damping, "bond_strength_Pa": res.point["bond_strength_Pa"]}
+        cpts = [Point("joint optimum", at, seed, extra) for seed in seeds]
+        res.confirmation = table(runner.evaluate(CONFIRM_STAGE, cpts, tests=(shear_test,)))
+        if repose_seeds:
+            rec = {"calibration": {"chosen_strength_Pa": res.point["bond_strength_Pa"]}, "numerical_damping": damping}
+            res.repose = extension.run_repose(rec, runner, at, list(repose_seeds), targets["repose_angle_deg"],
+                                              REPOSE_STAGE)
+    return res
+
+
+def _pm(m, s, fmt=".1f") -> str:
+    return "–" if m is None or not np.isfinite(m) else f"{m:{fmt}}" + ("" if s is None or not np.isfinite(s) else f" ± {s:{fmt}}")
+
+
+def lines(jr: JointResult | None) -> list[str]:
+    """The report's section: the design, the calibrated soil, and its confirmation on the same seeds."""
+    if jr is None:
+        return []
+    c = jr.config
+    L = ["## 12. The extended soil calibrated on φ and c together", "",
+         f"The extension's sigma_b was calibrated on the cohesion alone, at the optimum's soil friction. Here the "
+         f"soil friction (x {', '.join(f'{s:g}' for s in c.friction_scales)} the optimum's) and sigma_b "
+         f"({', '.join(f'{b:.4g}' for b in c.bond_strengths_Pa)} Pa) vary together, on the extension's seeds "
+         f"{', '.join(map(str, jr.seeds))} (each seed one specimen), and both are calibrated on the lab's friction "
+         "angle and cohesion with the specimen as a random effect: each seed's own linear surface, the seeds' "
+         "coefficients a sample (`soilstudy.joint`).", "",
+         "| soil friction | sigma_b (Pa) | φ (°), mean ± sd | c (kPa), mean ± sd | runs |", "|---|---|---|---|---|"]
+    for (mu, sb), g in jr.runs.groupby(["friction_soil", "bond_strength_Pa"]):
+        L.append(f"| {mu:.4g} | {sb:.4g} | {_pm(g[RESPONSES[0]].mean(), g[RESPONSES[0]].std())} | "
+                 f"{_pm(g[RESPONSES[1]].mean(), g[RESPONSES[1]].std())} | {g[RESPONSES[0]].notna().sum()} of {len(g)} |")
+    curv = "; ".join(f"{r}: p = {p:.3g}" for r, p in jr.curvature.items() if p is not None)
+    L += ["", f"Curvature against the linear surfaces (F-test of the quadratic terms, a fixed effect per seed): {curv}."
+          if curv else "The design leaves no quadratic term to test the linear surfaces against.", ""]
+    if jr.failed:
+        return L + [f"**No joint calibration**: {jr.failed}.", ""]
+    cal = jr.calibration
+    where = "inside the design" if jr.inside else "**outside the design** (an extrapolation of the linear surfaces)"
+    L += [f"Calibrated: soil friction **{jr.point['friction_soil']:.4g}** (95 % {jr.interval['friction_soil'][0]:.3g} "
+          f"to {jr.interval['friction_soil'][1]:.3g}), sigma_b **{jr.point['bond_strength_Pa']:.4g} Pa** (95 % "
+          f"{jr.interval['bond_strength_Pa'][0]:.3g} to {jr.interval['bond_strength_Pa'][1]:.3g} Pa), {where}; the "
+          "surfaces predict " + ", ".join(f"{r} {cal.predicted[r]:.2f}" for r in RESPONSES) + ".", ""]
+    conf = jr.confirmed()
+    if conf:
+        L += ["The calibrated soil run on the same seeds (its confirmation, which the surfaces did not see):", "",
+              "| response | lab | simulated, mean ± sd | error | lab within the 95 % interval |", "|---|---|---|---|---|"]
+        for r, v in conf.items():
+            t = jr.targets[r][0]
+            err = "–" if v["error_pct"] is None else f"{v['error_pct']:+.1f} %"
+            meets = "–" if v["meets"] is None else ("yes" if v["meets"] else "**no**")
+            L.append(f"| {r} | {t:.2f} | {_pm(v['mean'], v['sd'], '.2f')} ({v['n']} seeds) | {err} | {meets} |")
+        L.append("")
+    rep = jr.repose
+    if rep:
+        n = len(rep["runs"])
+        if rep["measured"]:
+            L += [f"Poured through the funnel ({n} run{'s' * (n > 1)}), the calibrated soil's angle of repose is "
+                  f"{_pm(rep['repose_angle_deg_mean'], rep['repose_angle_deg_sd'], '.2f')}° against the lab's "
+                  f"{rep['target_deg']:.2f}° ({rep['error_pct']:+.1f} %); {n - rep['measured']} run(s) gave none.", ""]
+        else:
+            L += [f"Poured through the funnel ({n} run{'s' * (n > 1)}), the calibrated soil gives **no angle of repose** "
+                  f"against the lab's {rep['target_deg']:.2f}°: " + "; ".join(
+                      f"seed {x['seed']}: {x['reason']}" for x in rep["runs"]) + ".", ""]
+    return L + ["Every run: `joint_runs.csv`, `joint_confirmation.csv`.", ""]
+
+
+def answer_line(jr: JointResult) -> str:
+    """The joint calibration in a sentence, for the report's answer: the soil and what its runs gave."""
+    head = "**The bonded soil calibrated on φ and c together** (section 12): "
+    if jr.failed:
+        return head + f"none ({jr.failed})."
+    conf = jr.confirmed()
+    got = "; ".join(f"{r} {_pm(v['mean'], v['sd'], '.2f')} ({v['error_pct']:+.1f} %)" for r, v in conf.items()
+                    if v["error_pct"] is not None)
+    missed = [r for r, v in conf.items() if v["meets"] is False]
+    rep = jr.repose
+    pour = "" if not rep else (f"; through the funnel, {rep['repose_angle_deg_mean']:.2f}° ({rep['error_pct']:+.1f} %)"
+                               if rep["measured"] else "; through the funnel, **no angle of repose** (it does not pour)")
+    return (head + f"soil friction {jr.point['friction_soil']:.4g}, sigma_b {jr.point['bond_strength_Pa']:.4g} Pa"
+            + ("" if jr.inside else " (outside the design)") + (f"; on the extension's seeds {got}" if got else "")
+            + pour + (f". It misses the lab on {', '.join(missed)}." if missed else "."))

@@ -1,0 +1,129 @@
+"""The extended soil's joint calibration stage (soilstudy/joint_calibration.py): its design reuses the
+extension's runs, its analysis decodes the planted soil, and on real runs it finds the point whose
+responses it was asked for and confirms it on the same seeds."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import config_text, needs_yade
+
+from soilstudy import extension, joint_calibration, study
+from soilstudy.errors import ConfigError
+from soilstudy.jsonio import jsonable
+
+JC = joint_calibration.JointConfig((0.5, 0.75, 1.0), (5e5, 7e5, 9e5))
+
+
+def _planted(rng, mu0=0.2, seeds=(1, 2, 3, 4, 5), curved=0.0):
+    """Runs whose phi rises with the soil friction and falls with sigma_b, whose c rises with both, each
+    seed with an offset of its own, and (``curved``) a square in the strength added to c."""
+    rows = []
+    for seed in seeds:
+        u_phi, u_c = rng.normal(0, 0.8), rng.normal(0, 3.0)
+        for s in JC.friction_scales:
+            for b in JC.bond_strengths_Pa:
+                mu, x = mu0 * s, (b - 7e5) / 2e5
+                rows.append({"seed": seed, "friction_soil": mu, "bond_strength_Pa": b, "missing": "",
+                             "friction_angle_deg": 20 + 60 * mu - 1.5 * x + u_phi + rng.normal(0, 0.4),
+                             "cohesion_kPa": 30 + 20 * mu + 14 * x + curved * x**2 + u_c + rng.normal(0, 1.5)})
+    return pd.DataFrame(rows)
+
+
+CODERS = {"friction_soil": (0.15, 0.05), "bond_strength_Pa": (7e5, 2e5)}
+
+
+def test_the_analysis_finds_the_planted_soil_in_natural_units_and_sees_a_planted_curvature():
+    rng = np.random.default_rng(3)
+    # the truth's phi = 28.13 and c = 32.31 at mu = 0.13, sigma_b = 7.6e5 Pa (solved by hand from the planted lines)
+    mu, x = 0.13, 0.3
+    targets = {"friction_angle_deg": (20 + 60 * mu - 1.5 * x, 0.2), "cohesion_kPa": (30 + 20 * mu + 14 * x, 1.1)}
+    res = joint_calibration.analyse(_planted(rng), CODERS, targets, [1, 2, 3, 4, 5], JC, rng=1)
+    assert res.failed is None and res.inside
+    lo, hi = res.interval["friction_soil"]
+    assert lo < mu < hi and hi - lo < 0.05 and res.point["friction_soil"] == pytest.approx(mu, abs=0.015)
+    lo, hi = res.interval["bond_strength_Pa"]
+    assert lo < 7.6e5 < hi and res.point["bond_strength_Pa"] == pytest.approx(7.6e5, rel=0.05)
+    assert res.curvature["cohesion_kPa"] > 0.01  # the planted lines are lines
+    curved = joint_calibration.analyse(_planted(rng, curved=6.0), CODERS, targets, [1, 2, 3, 4, 5], JC, rng=1)
+    assert curved.curvature["cohesion_kPa"] < 1e-3 and curved.curvature["friction_angle_deg"] > 0.01
+
+
+def test_a_target_the_design_cannot_reach_is_reported_not_run():
+    rng = np.random.default_rng(4)
+    # a friction angle of 5 deg needs a negative soil friction on the planted lines
+    res = joint_calibration.analyse(_planted(rng), CODERS, {"friction_angle_deg": (5.0, 0.2),
+                                                           "cohesion_kPa": (32.31, 1.1)}, [1, 2, 3, 4, 5], JC)
+    assert "friction_soil would be negative" in res.failed and not res.inside
+    text = "\n".join(joint_calibration.lines(res))
+    assert "**No joint calibration**" in text and "friction_soil would be negative" in text
+    assert "none (the calibrated friction_soil" in joint_calibration.answer_line(res)
+
+
+def test_the_design_at_the_optimums_friction_is_the_extensions_own_runs(tmp_path):
+    (tmp_path / "cfg.toml").write_text(config_text())
+    cfg = study.load_config(tmp_path / "cfg.toml")
+    runner = study.Runner(cfg, tmp_path / "s")
+    contact, seeds = study._contact(cfg, {}), [41, 42]
+    ext = extension.ExtensionConfig([5e5, 9e5], 2, 0.2, True, True)
+    ext_docs = runner.docs(extension.shear_points(ext, contact, seeds), (cfg.shear_test,))
+    docs = runner.docs(joint_calibration.design(JC, contact, seeds, 0.2), (cfg.shear_test,))
+    assert len(docs) == 18
+    shared = [d for d in docs if d in ext_docs]
+    # the strengths the two share, at the optimum's friction, on both seeds; nothing else
+    assert len(shared) == 4 and {d["contact"]["friction_soil"] for d in shared} == {contact["friction_soil"]}
+    runner.close()
+
+
+@pytest.mark.parametrize("text, message", [
+    ("friction_scales = [1.0]\nbond_strengths_Pa = [5e5, 1e6]", "friction_scales must list at least two"),
+    ("friction_scales = [1.0, 0.5]\nbond_strengths_Pa = [5e5, 1e6]", "ascending"),
+    ("friction_scales = [0.5, 1.0]\nbond_strength_Pa = [5e5, 1e6]", "[joint] must be a table of"),
+])
+def test_a_bad_joint_section_names_what_to_fix(tmp_path, text, message):
+    (tmp_path / "cfg.toml").write_text(config_text() + "\n[joint]\n" + text + "\n")
+    with pytest.raises(ConfigError, match=message.replace("[", r"\[")):
+        study.load_config(tmp_path / "cfg.toml")
+
+
+def test_a_joint_section_needs_the_extension(tmp_path):
+    text = config_text()
+    text = text[:text.index("[extension]")] + "[joint]\nfriction_scales = [0.5, 1.0]\nbond_strengths_Pa = [5e5, 1e6]\n"
+    (tmp_path / "cfg.toml").write_text(text)
+    with pytest.raises(ConfigError, match="add an \\[extension\\] section"):
+        study.load_config(tmp_path / "cfg.toml")
+
+
+@needs_yade
+def test_on_real_runs_the_stage_finds_the_design_centre_when_asked_for_its_mean_and_confirms_it(tmp_path):
+    # a balanced 2 x 2 design: each seed's linear surface passes through the seed's mean at the centre,
+    # so targets at the design's grand mean put the calibrated point at the centre whatever the runs
+    # gave; the confirmation then runs that soil on the same seeds
+    (tmp_path / "cfg.toml").write_text(config_text())
+    cfg = study.load_config(tmp_path / "cfg.toml")
+    runner = study.Runner(cfg, tmp_path / "s")
+    contact, seeds = study._contact(cfg, {}), [501, 502, 503]
+    jc = joint_calibration.JointConfig((0.5, 1.0), (5e5, 1e6))
+    done = runner.evaluate("design", joint_calibration.design(jc, contact, seeds, 0.2), tests=(cfg.shear_test,))
+    runs = joint_calibration.table(done)
+    assert len(runs) == 12 and not runs[list(joint_calibration.RESPONSES)].isna().any().any(), runs["missing"]
+    targets = {r: t for r, t in cfg.targets.items()}
+    for r in joint_calibration.RESPONSES:
+        targets[r] = type(cfg.targets[r])(r, float(runs[r].mean()), 0.5, (0, 0), "", 1, "the design's mean")
+    executed = runner.executed
+    res = joint_calibration.run(jc, runner, contact, seeds, 0.2, targets, cfg.shear_test)
+    assert runner.executed == executed + 3  # the design found stored, the confirmation run on each seed
+    assert res.failed is None and res.inside
+    assert res.point["friction_soil"] == pytest.approx(0.75 * contact["friction_soil"], rel=1e-6)
+    assert res.point["bond_strength_Pa"] == pytest.approx(7.5e5, rel=1e-6)
+    assert list(res.confirmation["seed"]) == seeds
+    assert res.confirmation["bond_strength_Pa"].tolist() == pytest.approx([7.5e5] * 3)
+    conf = res.confirmed()
+    for r in joint_calibration.RESPONSES:
+        assert conf[r]["n"] == 3 and conf[r]["mean"] == pytest.approx(res.confirmation[r].mean())
+    d = json.loads(json.dumps(jsonable(res.to_dict())))
+    assert d["runs"] == 12 and d["point"]["bond_strength_Pa"] == pytest.approx(7.5e5)
+    text = "\n".join(joint_calibration.lines(res))
+    assert "sigma_b **7.5e+05 Pa**" in text and "inside the design" in text and "(3 seeds)" in text
+    runner.close()
