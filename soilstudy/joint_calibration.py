@@ -66,11 +66,18 @@ def design(jc: JointConfig, contact: dict, seeds: list[int], damping: float) -> 
 
 
 def table(results) -> pd.DataFrame:
-    """One row per run: its seed, factors and responses (NaN where it failed)."""
+    """One row per run: its seed, factors, responses (NaN where it failed) and prepared packing."""
     return pd.DataFrame([{"seed": pr.point.seed, "friction_soil": pr.point.contact["friction_soil"],
                           "bond_strength_Pa": pr.point.extra["bond_strength_Pa"],
-                          **{r: pr.responses.get(r, np.nan) for r in RESPONSES}, "missing": "; ".join(pr.missing)}
+                          **{r: pr.responses.get(r, np.nan) for r in RESPONSES}, "missing": "; ".join(pr.missing),
+                          "specimen_hash": next(iter(pr.runs.values())).metrics.get("specimen_hash")}
                          for pr in results])
+
+
+def one_specimen_per_seed(*tables: pd.DataFrame) -> bool:
+    """Whether every run of a seed, over ``tables``, started from the same prepared packing."""
+    t = pd.concat([x for x in tables if x is not None])
+    return bool(t["specimen_hash"].notna().all() and (t.groupby("seed")["specimen_hash"].nunique() == 1).all())
 
 
 def curvature_p(runs: pd.DataFrame, response: str) -> float | None:
@@ -138,7 +145,8 @@ class JointResult:
                 "runs": int(len(self.runs)), "failed_runs": int(self.runs[list(RESPONSES)].isna().any(axis=1).sum()),
                 "failed": self.failed, "point": self.point, "ci95": self.interval, "inside_design": self.inside,
                 "predicted": cal.predicted if cal else None, "misfit_se": cal.misfit if cal else None,
-                "curvature_p": self.curvature, "confirmation": self.confirmed(), "repose": self.repose}
+                "curvature_p": self.curvature, "confirmation": self.confirmed(), "repose": self.repose,
+                "same_specimens": one_specimen_per_seed(self.runs, self.confirmation)}
 
 
 def analyse(runs: pd.DataFrame, coders: dict, targets: dict, seeds: list[int], jc: JointConfig,
@@ -200,11 +208,13 @@ def lines(jr: JointResult | None) -> list[str]:
     if jr is None:
         return []
     c = jr.config
+    specimens = ("every run of a seed on the same prepared packing, confirmation included"
+                 if one_specimen_per_seed(jr.runs, jr.confirmation) else "**not** one packing per seed")
     L = ["## 12. The extended soil calibrated on φ and c together", "",
          f"The extension's sigma_b was calibrated on the cohesion alone, at the optimum's soil friction. Here the "
          f"soil friction (x {', '.join(f'{s:g}' for s in c.friction_scales)} the optimum's) and sigma_b "
          f"({', '.join(f'{b:.4g}' for b in c.bond_strengths_Pa)} Pa) vary together, on the extension's seeds "
-         f"{', '.join(map(str, jr.seeds))} (each seed one specimen), and both are calibrated on the lab's friction "
+         f"{', '.join(map(str, jr.seeds))} ({specimens}), and both are calibrated on the lab's friction "
          "angle and cohesion with the specimen as a random effect: each seed's own linear surface, the seeds' "
          "coefficients a sample (`soilstudy.joint`).", "",
          "| soil friction | sigma_b (Pa) | φ (°), mean ± sd | c (kPa), mean ± sd | runs |", "|---|---|---|---|---|"]

@@ -26,6 +26,7 @@ def _planted(rng, mu0=0.2, seeds=(1, 2, 3, 4, 5), curved=0.0):
             for b in JC.bond_strengths_Pa:
                 mu, x = mu0 * s, (b - 7e5) / 2e5
                 rows.append({"seed": seed, "friction_soil": mu, "bond_strength_Pa": b, "missing": "",
+                             "specimen_hash": f"packing {seed}",
                              "friction_angle_deg": 20 + 60 * mu - 1.5 * x + u_phi + rng.normal(0, 0.4),
                              "cohesion_kPa": 30 + 20 * mu + 14 * x + curved * x**2 + u_c + rng.normal(0, 1.5)})
     return pd.DataFrame(rows)
@@ -125,5 +126,8 @@ def test_on_real_runs_the_stage_finds_the_design_centre_when_asked_for_its_mean_
     d = json.loads(json.dumps(jsonable(res.to_dict())))
     assert d["runs"] == 12 and d["point"]["bond_strength_Pa"] == pytest.approx(7.5e5)
     text = "\n".join(joint_calibration.lines(res))
+    assert d["same_specimens"] and "every run of a seed on the same prepared packing" in text
+    res.confirmation.loc[0, "specimen_hash"] = "another"
+    assert not joint_calibration.one_specimen_per_seed(res.runs, res.confirmation)
     assert "sigma_b **7.5e+05 Pa**" in text and "inside the design" in text and "(3 seeds)" in text
     runner.close()
