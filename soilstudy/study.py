@@ -214,6 +214,24 @@ def _at_the_optimum(r: _Route) -> bool:
     return True
 
 
+def _joint(r: _Route) -> bool:
+    """6b. The extended soil's friction and bond strength calibrated together on the lab's phi and c,
+    on the extension's seeds, and the calibrated soil confirmed on them and poured through the funnel
+    on the first ``repose_seeds`` of them (soilstudy.joint_calibration): it draws no seeds of its own."""
+    ext, seeds = r.cfg.extension, r.res.extension.get("seeds")
+    if r.cfg.joint is None or not seeds or r.opt_contact is None:
+        return True
+    r.stage(joint_calibration.STAGE)
+    jr = r.res.joint = joint_calibration.run(
+        r.cfg.joint, r.runner, r.opt_contact, seeds, ext.numerical_damping, r.cfg.targets, r.cfg.shear_test,
+        seeds[:ext.repose_seeds])
+    r.res.extension["joint"] = jr.to_dict()
+    r.res.tables["joint_runs"] = jr.runs
+    if jr.confirmation is not None:
+        r.res.tables["joint_confirmation"] = jr.confirmation
+    return True
+
+
 def _shear_bias(r: _Route) -> bool:
     """7. The split ring against the periodic cell on the same contact parameters."""
     if r.cfg.shear_bias is None:
@@ -255,24 +273,6 @@ def _bonded_repose(r: _Route) -> bool:
     return True
 
 
-def _joint(r: _Route) -> bool:
-    """9b. The extended soil's friction and bond strength calibrated together on the lab's phi and c,
-    on the extension's seeds, and the calibrated soil confirmed on them and poured through the funnel
-    on the bonded funnel's seeds (soilstudy.joint_calibration): it draws no seeds of its own."""
-    ext, seeds = r.cfg.extension, r.res.extension.get("seeds")
-    if r.cfg.joint is None or not seeds or r.opt_contact is None:
-        return True
-    r.stage(joint_calibration.STAGE)
-    jr = r.res.joint = joint_calibration.run(
-        r.cfg.joint, r.runner, r.opt_contact, seeds, ext.numerical_damping, r.cfg.targets, r.cfg.shear_test,
-        (r.res.extension.get("repose") or {}).get("seeds", []))
-    r.res.extension["joint"] = jr.to_dict()
-    r.res.tables["joint_runs"] = jr.runs
-    if jr.confirmation is not None:
-        r.res.tables["joint_confirmation"] = jr.confirmation
-    return True
-
-
 def _ridge_models(r: _Route) -> bool:
     """10. The ridge that could fail: Hertz-Mindlin, the linear law and the bonded soil on the same ridge
     of each seed, and a sweep over the bond strength (soilstudy.ridge_models)."""
@@ -303,9 +303,10 @@ def _critical_state(r: _Route) -> bool:
 
 
 # The paper's route and what the study adds after it, in order. Each stage draws its seeds when it runs,
-# so that this is also the order of the seeds: a stage added at the end changes no run before it. A stage
-# returns False where the study stops after it ([study] stop_after).
-ROUTE = (_screening, _path, _surface, _at_the_optimum, _shear_bias, _convergence, _bonded_repose, _joint,
+# so that this is also the order of the seeds: a stage added at the end changes no run before it, nor
+# does one that draws none (_joint runs on the extension's seeds). A stage returns False where the study
+# stops after it ([study] stop_after).
+ROUTE = (_screening, _path, _surface, _at_the_optimum, _joint, _shear_bias, _convergence, _bonded_repose,
          _ridge_models, _critical_state)
 
 
