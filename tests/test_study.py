@@ -136,7 +136,9 @@ def chain(tmp_path_factory):
     runs (like a power cut: the study and its YADE processes die at once), then started again here."""
     folder = tmp_path_factory.mktemp("chain")
     # the cell at the optimum sheared on, to a strain other than the tiny study's 0.05 (the last stage)
-    cfg_path = _variant(folder, lambda t: t + "\n[critical_state]\nseeds = 2\nshear_strain = 0.08\n")
+    # and the joint calibration on the extension's one seed: its four runs, and its refusal (three seeds needed)
+    cfg_path = _variant(folder, lambda t: t + "\n[critical_state]\nseeds = 2\nshear_strain = 0.08\n"
+                        "\n[joint]\nfriction_scales = [0.5, 1.0]\nbond_strengths_Pa = [5e5, 1e6]\n")
     out = folder / "study"
     finished, status, orphans = _kill_after_four_runs(cfg_path, out)
     res = study.run_study(study.load_config(cfg_path), out)
@@ -200,6 +202,12 @@ def test_whole_chain_at_smoke(chain):
     assert "**Critical state** (the cell at the optimum sheared to γ = 0.08, section 11): φ = " in text
     card = json.loads((folder / "material.json").read_text())["critical_state"]
     assert card["friction_angle_deg"] == cs["critical_friction_angle_deg"] and card["reached"] == cs["reached"]
+    # the joint calibration ran its design on the extension's seed, and refused to calibrate on one seed
+    jt = s["extension"]["joint"]
+    assert jt["seeds"] == s["extension"]["seeds"] and jt["runs"] == 4 == len(res.tables["joint_runs"])
+    assert "1 seeds: the specimen's scatter needs at least three" in jt["failed"] and jt["confirmation"] == {}
+    assert "## 12. The extended soil calibrated on φ and c together" in text and "**No joint calibration**" in text
+    assert (folder / "joint_runs.csv").exists()
 
 
 @needs_yade
