@@ -23,8 +23,6 @@ from soilstudy.errors import AnalysisError, ConfigError
 from soilstudy.points import Point
 
 STAGE = "joint calibration"
-CONFIRM_STAGE = "joint calibration (confirmation)"
-REPOSE_STAGE = "joint calibration (bonded repose)"
 RESPONSES = ("friction_angle_deg", "cohesion_kPa")
 FACTORS = ("friction_soil", "bond_strength_Pa")
 CODED = {"friction_soil": "x_friction", "bond_strength_Pa": "x_strength"}
@@ -66,17 +64,27 @@ def design(jc: JointConfig, contact: dict, seeds: list[int], damping: float) -> 
 
 
 def table(results) -> pd.DataFrame:
-    """One row per run: its seed, factors, responses (NaN where it failed) and prepared packing."""
+    """One row per point: its seed, factors, responses (NaN where it failed), its run's prepared
+    packing, and its attempts (a retried point ran on another seed: another specimen)."""
     return pd.DataFrame([{"seed": pr.point.seed, "friction_soil": pr.point.contact["friction_soil"],
                           "bond_strength_Pa": pr.point.extra["bond_strength_Pa"],
                           **{r: pr.responses.get(r, np.nan) for r in RESPONSES}, "missing": "; ".join(pr.missing),
+                          "attempts": pr.attempts,
                           "specimen_hash": next(iter(pr.runs.values())).metrics.get("specimen_hash")}
                          for pr in results])
 
 
-def one_specimen_per_seed(*tables: pd.DataFrame) -> bool:
-    """Whether every run of a seed, over ``tables``, started from the same prepared packing."""
-    t = pd.concat([x for x in tables if x is not None])
+def _own_specimen(t: pd.DataFrame) -> pd.DataFrame:
+    """The rows whose responses came from their own seed's specimen: finished, and not retried."""
+    return t[t[list(RESPONSES)].notna().all(axis=1) & (t["attempts"] == 1)]
+
+
+def one_specimen_per_seed(*tables: pd.DataFrame) -> bool | None:
+    """Whether the runs of a seed used by the analysis, over ``tables``, started from one prepared
+    packing; None where no run reports its packing (the split ring's does not)."""
+    t = _own_specimen(pd.concat([x for x in tables if x is not None]))
+    if t["specimen_hash"].isna().all():
+        return None
     return bool(t["specimen_hash"].notna().all() and (t.groupby("seed")["specimen_hash"].nunique() == 1).all())
 
 
@@ -93,7 +101,8 @@ def curvature_p(runs: pd.DataFrame, response: str) -> float | None:
         lin, full = smf.ols(base, d).fit(), smf.ols(base + " + " + " + ".join(quad), d).fit()
     except ValueError:
         return None
-    if full.df_resid < 1 or full.df_model <= lin.df_model:
+    exog = full.model.exog
+    if full.df_resid < 1 or full.df_model <= lin.df_model or np.linalg.matrix_rank(exog) < exog.shape[1]:
         return None
     return float(full.compare_f_test(lin)[1])
 
@@ -134,7 +143,8 @@ class JointResult:
                 continue
             m, sd = float(v.mean()), float(v.std(ddof=1))
             half = stats.t.ppf(0.975, len(v) - 1) * np.hypot(sd / np.sqrt(len(v)), se)
-            out[r] = {"mean": m, "sd": sd, "n": len(v), "error_pct": 100 * (m - t) / t, "meets": bool(abs(m - t) <= half),
+            out[r] = {"mean": m, "sd": sd, "n": len(v), "error_pct": 100 * (m - t) / t,
+                      "meets": bool(abs(m - t) <= half),
                       "half_width": float(half)}
         return out
 
@@ -157,7 +167,7 @@ def analyse(runs: pd.DataFrame, coders: dict, targets: dict, seeds: list[int], j
         centre, half = coders[f]
         runs[c] = (runs[f] - centre) / half
     res = JointResult(jc, seeds, targets, runs, coders)
-    ok = runs.dropna(subset=list(RESPONSES))
+    ok = _own_specimen(runs)
     res.curvature = {r: curvature_p(ok, r) for r in RESPONSES}
     try:
         cal = res.calibration = joint.calibrate(ok, tuple(CODED.values()), targets, rng=rng)
@@ -191,16 +201,18 @@ def run(jc: JointConfig, runner, contact: dict, seeds: list[int], damping: float
         at = {**contact, "friction_soil": res.point["friction_soil"]}
         extra = {"numerical_damping": damping, "bond_strength_Pa": res.point["bond_strength_Pa"]}
         cpts = [Point("joint optimum", at, seed, extra) for seed in seeds]
-        res.confirmation = table(runner.evaluate(CONFIRM_STAGE, cpts, tests=(shear_test,)))
+        res.confirmation = table(runner.evaluate(STAGE, cpts, tests=(shear_test,)))
         if repose_seeds:
             rec = {"calibration": {"chosen_strength_Pa": res.point["bond_strength_Pa"]}, "numerical_damping": damping}
             res.repose = extension.run_repose(rec, runner, at, list(repose_seeds), targets["repose_angle_deg"],
-                                              REPOSE_STAGE)
+                                              STAGE)
     return res
 
 
 def _pm(m, s, fmt=".1f") -> str:
-    return "–" if m is None or not np.isfinite(m) else f"{m:{fmt}}" + ("" if s is None or not np.isfinite(s) else f" ± {s:{fmt}}")
+    if m is None or not np.isfinite(m):
+        return "–"
+    return f"{m:{fmt}}" + ("" if s is None or not np.isfinite(s) else f" ± {s:{fmt}}")
 
 
 def lines(jr: JointResult | None) -> list[str]:
@@ -208,8 +220,9 @@ def lines(jr: JointResult | None) -> list[str]:
     if jr is None:
         return []
     c = jr.config
-    specimens = ("every run of a seed on the same prepared packing, confirmation included"
-                 if one_specimen_per_seed(jr.runs, jr.confirmation) else "**not** one packing per seed")
+    same = one_specimen_per_seed(jr.runs, jr.confirmation)
+    specimens = {True: "every run of a seed on the same prepared packing, confirmation included",
+                 False: "**not** one packing per seed", None: "the shear test reports no packing to compare"}[same]
     L = ["## 12. The extended soil calibrated on φ and c together", "",
          f"The extension's sigma_b was calibrated on the cohesion alone, at the optimum's soil friction. Here the "
          f"soil friction (x {', '.join(f'{s:g}' for s in c.friction_scales)} the optimum's) and sigma_b "
@@ -220,7 +233,8 @@ def lines(jr: JointResult | None) -> list[str]:
          "| soil friction | sigma_b (Pa) | φ (°), mean ± sd | c (kPa), mean ± sd | runs |", "|---|---|---|---|---|"]
     for (mu, sb), g in jr.runs.groupby(["friction_soil", "bond_strength_Pa"]):
         L.append(f"| {mu:.4g} | {sb:.4g} | {_pm(g[RESPONSES[0]].mean(), g[RESPONSES[0]].std())} | "
-                 f"{_pm(g[RESPONSES[1]].mean(), g[RESPONSES[1]].std())} | {g[RESPONSES[0]].notna().sum()} of {len(g)} |")
+                 f"{_pm(g[RESPONSES[1]].mean(), g[RESPONSES[1]].std())} | "
+                 f"{g[RESPONSES[0]].notna().sum()} of {len(g)} |")
     curv = "; ".join(f"{r}: p = {p:.3g}" for r, p in jr.curvature.items() if p is not None)
     L += ["", f"Curvature against the linear surfaces (F-test of the quadratic terms, a fixed effect per seed): {curv}."
           if curv else "The design leaves no quadratic term to test the linear surfaces against.", ""]
@@ -235,7 +249,8 @@ def lines(jr: JointResult | None) -> list[str]:
     conf = jr.confirmed()
     if conf:
         L += ["The calibrated soil run on the same seeds (its confirmation, which the surfaces did not see):", "",
-              "| response | lab | simulated, mean ± sd | error | lab within the 95 % interval |", "|---|---|---|---|---|"]
+              "| response | lab | simulated, mean ± sd | error | lab within the 95 % interval |",
+              "|---|---|---|---|---|"]
         for r, v in conf.items():
             t = jr.targets[r][0]
             err = "–" if v["error_pct"] is None else f"{v['error_pct']:+.1f} %"
@@ -250,7 +265,8 @@ def lines(jr: JointResult | None) -> list[str]:
                   f"{_pm(rep['repose_angle_deg_mean'], rep['repose_angle_deg_sd'], '.2f')}° against the lab's "
                   f"{rep['target_deg']:.2f}° ({rep['error_pct']:+.1f} %); {n - rep['measured']} run(s) gave none.", ""]
         else:
-            L += [f"Poured through the funnel ({n} run{'s' * (n > 1)}), the calibrated soil gives **no angle of repose** "
+            L += [f"Poured through the funnel ({n} run{'s' * (n > 1)}), the calibrated soil gives **no angle of "
+                  "repose** "
                   f"against the lab's {rep['target_deg']:.2f}°: " + "; ".join(
                       f"seed {x['seed']}: {x['reason']}" for x in rep["runs"]) + ".", ""]
     return L + ["Every run: `joint_runs.csv`, `joint_confirmation.csv`.", ""]
@@ -266,8 +282,10 @@ def answer_line(jr: JointResult) -> str:
                     if v["error_pct"] is not None)
     missed = [r for r, v in conf.items() if v["meets"] is False]
     rep = jr.repose
-    pour = "" if not rep else (f"; through the funnel, {rep['repose_angle_deg_mean']:.2f}° ({rep['error_pct']:+.1f} %)"
-                               if rep["measured"] else "; through the funnel, **no angle of repose** (it does not pour)")
+    pour = ""
+    if rep:
+        pour = (f"; through the funnel, {rep['repose_angle_deg_mean']:.2f}° ({rep['error_pct']:+.1f} %)" if rep["measured"]
+                else "; through the funnel, **no angle of repose** (it does not pour)")
     return (head + f"soil friction {jr.point['friction_soil']:.4g}, sigma_b {jr.point['bond_strength_Pa']:.4g} Pa"
             + ("" if jr.inside else " (outside the design)") + (f"; on the extension's seeds {got}" if got else "")
             + pour + (f". It misses the lab on {', '.join(missed)}." if missed else "."))

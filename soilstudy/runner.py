@@ -80,6 +80,7 @@ class Runner:
         self.execute_seconds = 0.0  # wall time with simulations in flight (the rest is the pipeline's own)
         self.stage_runs: dict[str, dict] = {}  # stage -> runs used and their YADE time, whichever start ran them
         self.warnings: list[dict] = []  # one row per warning of a run the analysis used
+        self._noted: set[str] = set()  # the runs whose warnings are in, each once whichever stages use it
         # every start of the study in this folder, kept up to date as runs finish (a study that
         # was stopped and started again costs the sum of its starts)
         self.starts_file = folder / "starts.json"
@@ -276,6 +277,10 @@ class Runner:
 
     def note_warnings(self, stage: str, label: str, test: str, r: simulate.SimResult):
         run = os.path.relpath(r.run_dir, self.folder) if r.run_dir else ""
+        if run in self._noted:  # a run two stages use (the joint design's column is the extension's runs)
+            return
+        if run:
+            self._noted.add(run)
         self.warnings += [{"stage": stage, "point": label, "test": test, "seed": r.params.get("seed"), "run": run,
                            "warning": w} for w in r.warnings]
 

@@ -26,7 +26,7 @@ def _planted(rng, mu0=0.2, seeds=(1, 2, 3, 4, 5), curved=0.0):
             for b in JC.bond_strengths_Pa:
                 mu, x = mu0 * s, (b - 7e5) / 2e5
                 rows.append({"seed": seed, "friction_soil": mu, "bond_strength_Pa": b, "missing": "",
-                             "specimen_hash": f"packing {seed}",
+                             "specimen_hash": f"packing {seed}", "attempts": 1,
                              "friction_angle_deg": 20 + 60 * mu - 1.5 * x + u_phi + rng.normal(0, 0.4),
                              "cohesion_kPa": 30 + 20 * mu + 14 * x + curved * x**2 + u_c + rng.normal(0, 1.5)})
     return pd.DataFrame(rows)
@@ -37,7 +37,7 @@ CODERS = {"friction_soil": (0.15, 0.05), "bond_strength_Pa": (7e5, 2e5)}
 
 def test_the_analysis_finds_the_planted_soil_in_natural_units_and_sees_a_planted_curvature():
     rng = np.random.default_rng(3)
-    # the truth's phi = 28.13 and c = 32.31 at mu = 0.13, sigma_b = 7.6e5 Pa (solved by hand from the planted lines)
+    # the targets: the planted lines at mu = 0.13, sigma_b = 7.6e5 Pa (phi 27.35 deg, c 36.8 kPa)
     mu, x = 0.13, 0.3
     targets = {"friction_angle_deg": (20 + 60 * mu - 1.5 * x, 0.2), "cohesion_kPa": (30 + 20 * mu + 14 * x, 1.1)}
     res = joint_calibration.analyse(_planted(rng), CODERS, targets, [1, 2, 3, 4, 5], JC, rng=1)
@@ -49,6 +49,22 @@ def test_the_analysis_finds_the_planted_soil_in_natural_units_and_sees_a_planted
     assert res.curvature["cohesion_kPa"] > 0.01  # the planted lines are lines
     curved = joint_calibration.analyse(_planted(rng, curved=6.0), CODERS, targets, [1, 2, 3, 4, 5], JC, rng=1)
     assert curved.curvature["cohesion_kPa"] < 1e-3 and curved.curvature["friction_angle_deg"] > 0.01
+
+
+def test_a_point_retried_on_another_seed_is_another_specimen_and_left_out():
+    rng = np.random.default_rng(5)
+    runs = _planted(rng)
+    targets = {"friction_angle_deg": (28.13, 0.2), "cohesion_kPa": (32.31, 1.1)}
+    base = joint_calibration.analyse(runs, CODERS, targets, [1, 2, 3, 4, 5], JC, rng=1)
+    retried = runs.copy()
+    retried.loc[0, ["attempts", "specimen_hash", "cohesion_kPa"]] = [2, "the retry's packing", 500.0]
+    res = joint_calibration.analyse(retried, CODERS, targets, [1, 2, 3, 4, 5], JC, rng=1)
+    # the retry's response (an outlier here) does not move the surfaces more than dropping one run does
+    assert res.point["bond_strength_Pa"] == pytest.approx(base.point["bond_strength_Pa"], rel=0.03)
+    assert joint_calibration.one_specimen_per_seed(retried) is True  # its packing is not held against the seed
+    assert joint_calibration.one_specimen_per_seed(runs.assign(specimen_hash=None)) is None  # the ring has none
+    runs.loc[1, "specimen_hash"] = "another"
+    assert joint_calibration.one_specimen_per_seed(runs) is False
 
 
 def test_a_target_the_design_cannot_reach_is_reported_not_run():
