@@ -79,6 +79,9 @@ class Runner:
         self.process_seconds = 0.0  # and their processes' wall time, which the speed-up is counted in
         self.execute_seconds = 0.0  # wall time with simulations in flight (the rest is the pipeline's own)
         self.stage_runs: dict[str, dict] = {}  # stage -> runs used and their YADE time, whichever start ran them
+        # the runs this start has used: one that a later stage uses again (the joint design's column is
+        # the extension's runs) is counted once, under the stage that used it first
+        self._used: set[Path] = set()
         self.warnings: list[dict] = []  # one row per warning of a run the analysis used
         self._noted: set[str] = set()  # the runs whose warnings are in, each once whichever stages use it
         # every start of the study in this folder, kept up to date as runs finish (a study that
@@ -124,12 +127,12 @@ class Runner:
         """The runs of ``docs`` (found in the folder or executed), counted under ``stage``."""
         t0 = time.time()
         try:
-            out = self._execute_all(docs)
+            out, first = self._execute_all(docs)
         finally:
             self.execute_seconds += time.time() - t0
         used = self.stage_runs.setdefault(stage, {"runs": 0, "yade_s": 0.0})
-        used["runs"] += len(out)
-        used["yade_s"] += sum(r.yade_s for r in out)
+        used["runs"] += sum(first)
+        used["yade_s"] += sum(r.yade_s for r, f in zip(out, first, strict=True) if f)
         return out
 
     def ahead(self, docs: list[dict]):
@@ -171,16 +174,22 @@ class Runner:
             simulate.check_interrupt()
             yield from done
 
-    def _execute_all(self, docs: list[dict]) -> list[simulate.SimResult]:
+    def _execute_all(self, docs: list[dict]) -> tuple[list[simulate.SimResult], list[bool]]:
+        """The runs of ``docs``, and for each whether this start uses it for the first time."""
         simulate.check_interrupt()
         out: list = [None] * len(docs)
+        first = []
+        for doc in docs:
+            key = self._run_dir(doc)
+            first.append(key not in self._used)
+            self._used.add(key)
         waiting: dict = {}  # future -> (its folder, the indices of docs it answers)
         for k, doc in enumerate(docs):
             key = self._run_dir(doc)
             hit = None if key in self._inflight else self.cached(doc)  # a run started ahead is counted as run
             if hit is not None:
                 out[k] = hit
-                self.reused += 1
+                self.reused += first[k]
                 self.progress.tick(None, hit.ok)
                 continue
             if key not in self._inflight:
@@ -197,7 +206,7 @@ class Runner:
         except BaseException:  # Ctrl-C, a signal: start nothing more, end the running YADE processes
             self.stop()
             raise
-        return out
+        return out, first
 
     def stop(self):
         """End the runs in flight (those started ahead too) and start no more."""

@@ -81,6 +81,28 @@ def test_a_run_stopped_for_three_seconds_costs_its_cpu_time_not_its_wall_time(tm
     again.close()
 
 
+@needs_yade
+def test_a_run_two_stages_use_is_counted_once_under_the_first(tmp_path):
+    # the joint calibration's design shares its column at the optimum's friction with the extension's
+    # runs: the study's time is each run's once, and a start reuses a run once however many stages ask
+    (tmp_path / "cfg.toml").write_text(config_text())
+    runner = study.Runner(study.load_config(tmp_path / "cfg.toml"), tmp_path / "s")
+    doc, other = runner.doc("contact", {}, seed=1), runner.doc("contact", {}, seed=2)
+    (a,) = runner.results("first", [doc])
+    runner.results("second", [doc, other, doc])
+    assert runner.executed == 2 and runner.reused == 0
+    assert runner.stage_runs["first"] == {"runs": 1, "yade_s": pytest.approx(a.yade_s)}
+    assert runner.stage_runs["second"]["runs"] == 1  # the other run only
+    acc = runner.accounts()
+    assert acc["used_yade_s"] == pytest.approx(acc["yade_s"])  # no run's time counted twice
+    runner.close()
+    again = study.Runner(runner.cfg, tmp_path / "s")
+    again.results("first", [doc])
+    again.results("second", [doc, other])
+    assert again.executed == 0 and again.reused == 2 and again.stage_runs["second"]["runs"] == 1
+    again.close()
+
+
 AUTOGROUP = Path("/proc/self/autogroup")
 
 

@@ -312,8 +312,8 @@ def test_bonded_shear_runs_calibrate_a_ridge_that_stands(tmp_path):
     rec, _ = stage(0.5 * (lin["cohesion_kPa"] + bonded["cohesion_kPa"]))
     assert runner.executed == executed + 2  # only the ridges ran: the bonded one and its Hertz-Mindlin reference
     # the ridges are counted under a stage of their own, as in the study's time table; the shear runs (asked
-    # for twice) under the extension's
-    assert runner.stage_runs[extension.RIDGE_STAGE]["runs"] == 2 and runner.stage_runs["extension"]["runs"] == 6
+    # for twice) once, under the extension's
+    assert runner.stage_runs[extension.RIDGE_STAGE]["runs"] == 2 and runner.stage_runs["extension"]["runs"] == 3
     assert runner.stage_runs[extension.RIDGE_STAGE]["yade_s"] > 0
     cal = rec["calibration"]
     assert cal["n"] == 2 and 0 < cal["strength_Pa"] < s_b and cal["interpolated"]
