@@ -33,11 +33,13 @@ def cells(folder: Path, seeds: set[int], test: str) -> pd.DataFrame:
             continue
         r = json.loads((d / "result.json").read_text())
         if r["status"] != "ok":
-            rows.append({"run": d.name, "seed": p["seed"], "status": r["status"]})
+            rows.append({"run": d.name, "seed": p["seed"], "status": r["status"], "reason": r["reason"],
+                         "friction_soil": p["contact"]["friction_soil"],
+                         "bond_strength_Pa": p["bonds"]["bond_strength_Pa"]})
             continue
         m = r["metrics"]
         fit = mohr_coulomb.fit(m["normal_stress_kPa"], m["peak_shear_stress_kPa"])
-        rows.append({"run": d.name, "seed": p["seed"], "status": "ok", "friction_soil": p["contact"]["friction_soil"],
+        rows.append({"run": d.name, "seed": p["seed"], "status": "ok", "reason": "", "friction_soil": p["contact"]["friction_soil"],
                      "bond_strength_Pa": p["bonds"]["bond_strength_Pa"], "cohesion_kPa": fit.cohesion_kPa,
                      "friction_angle_deg": fit.friction_angle_deg, "particles": m.get("particles"),
                      "specimen_hash": m.get("specimen_hash")})

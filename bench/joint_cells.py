@@ -12,38 +12,17 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from soilstudy import joint_calibration, mohr_coulomb, runstore, study  # noqa: E402
+from extension_cells import cells  # noqa: E402  (this folder, on the path as the script's own)
 
-RTOL = runstore.REUSE_RTOL
-
-
-def _runs(folder: Path, test: str, seeds: set[int]) -> list[dict]:
-    out = []
-    for d in sorted((folder / "runs").glob(f"{test}-*")):
-        if (d / "result.json").exists():
-            r = json.loads((d / "result.json").read_text())
-            if r["params"]["seed"] in seeds and r["params"].get("bonds", {}).get("bond_strength_Pa", 0) > 1:
-                out.append(r)
-    return out
-
-
-def _row(r: dict) -> dict:
-    p, m = r["params"], r["metrics"]
-    row = {"seed": p["seed"], "friction_soil": p["contact"]["friction_soil"],
-           "bond_strength_Pa": p["bonds"]["bond_strength_Pa"], "missing": "" if r["status"] == "ok" else r["reason"],
-           "attempts": 1, "specimen_hash": m.get("specimen_hash")}
-    fit = mohr_coulomb.fit(m["normal_stress_kPa"], m["peak_shear_stress_kPa"]) if r["status"] == "ok" else None
-    row["friction_angle_deg"] = fit.friction_angle_deg if fit else np.nan
-    row["cohesion_kPa"] = fit.cohesion_kPa if fit else np.nan
-    return row
+from soilstudy import extension, joint_calibration, runstore, simulate, study  # noqa: E402
 
 
 def _near(x, levels) -> bool:
-    return any(np.isclose(x, v, rtol=RTOL, atol=0) for v in levels)
+    """Whether ``x`` is one of ``levels`` within the study's reuse tolerance."""
+    return any(np.isclose(x, v, rtol=runstore.REUSE_RTOL, atol=0) for v in levels)
 
 
 def main(argv=None) -> int:
@@ -55,30 +34,31 @@ def main(argv=None) -> int:
     cfg = study.load_config(a.config)
     lo, _, hi = a.seeds.partition("-")
     seeds = list(range(int(lo), int(hi or lo) + 1))
-    rows = pd.DataFrame([_row(r) for r in _runs(a.folder, cfg.shear_test, set(seeds))])
+    rows = cells(a.folder, set(seeds), cfg.shear_test)
+    rows = rows[rows["bond_strength_Pa"] > 1].assign(missing=rows["reason"], attempts=1)  # bonded, on their seeds
     mu0 = rows.loc[np.isclose(rows["bond_strength_Pa"], cfg.joint.bond_strengths_Pa[0]), "friction_soil"].max()
     frictions = [mu0 * s for s in cfg.joint.friction_scales]
     design = rows[rows["friction_soil"].map(lambda x: _near(x, frictions))
                   & rows["bond_strength_Pa"].map(lambda x: _near(x, cfg.joint.bond_strengths_Pa))]
-    coders = {"friction_soil": joint_calibration._coder(frictions),
-              "bond_strength_Pa": joint_calibration._coder(cfg.joint.bond_strengths_Pa)}
     targets = {r: (cfg.targets[r].value, cfg.targets[r].se) for r in joint_calibration.RESPONSES}
-    res = joint_calibration.analyse(design, coders, targets, seeds, cfg.joint, rng=seeds[0])
+    res = joint_calibration.analyse(design, joint_calibration.coders(cfg.joint, mu0), targets, seeds, cfg.joint,
+                                    rng=seeds[0])
     print(f"{a.folder}: {len(design)} design runs at soil friction {', '.join(f'{f:.4g}' for f in frictions)}")
     if res.failed is None:
-        at = rows[np.isclose(rows["friction_soil"], res.point["friction_soil"], rtol=RTOL, atol=0)
-                  & np.isclose(rows["bond_strength_Pa"], res.point["bond_strength_Pa"], rtol=RTOL, atol=0)]
+        def at_point(friction, strength):
+            return _near(friction, [res.point["friction_soil"]]) and _near(strength, [res.point["bond_strength_Pa"]])
+
+        at = rows[[at_point(f, s) for f, s in zip(rows["friction_soil"], rows["bond_strength_Pa"], strict=True)]]
         res.confirmation = at if len(at) else None
-        pours = [r for r in _runs(a.folder, "repose", set(seeds))
-                 if np.isclose(r["params"]["bonds"]["bond_strength_Pa"], res.point["bond_strength_Pa"], rtol=RTOL)
-                 and np.isclose(r["params"]["contact"]["friction_soil"], res.point["friction_soil"], rtol=RTOL)]
+        pours = []
+        for d in sorted((a.folder / "runs").glob("repose-*")):
+            p = json.loads((d / "params.json").read_text())
+            if (d / "result.json").exists() and p["seed"] in seeds and "bonds" in p \
+                    and at_point(p["contact"]["friction_soil"], p["bonds"]["bond_strength_Pa"]):
+                pours.append(simulate.load_result(d))
         if pours:
-            angles = [r["metrics"]["repose_angle_deg"] for r in pours if r["status"] == "ok"]
-            t = cfg.targets["repose_angle_deg"].value
-            res.repose = {"runs": [{"seed": r["params"]["seed"], "reason": r["reason"]} for r in pours],
-                          "measured": len(angles), "repose_angle_deg_mean": np.mean(angles) if angles else None,
-                          "repose_angle_deg_sd": np.std(angles, ddof=1) if len(angles) > 1 else None,
-                          "target_deg": t, "error_pct": 100 * (np.mean(angles) - t) / t if angles else None}
+            res.repose = extension.repose_record(res.point["bond_strength_Pa"], [r.params["seed"] for r in pours],
+                                                 pours, cfg.targets["repose_angle_deg"].value, a.folder)
     print("\n".join(joint_calibration.lines(res)))
     print(joint_calibration.answer_line(res))
     return 0

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -389,27 +390,37 @@ def ridge_record(rr, ridge_measured_m: float, keys=RIDGE_HEIGHTS + RIDGE_HOLDS) 
     return out
 
 
-def run_repose(rec: dict, runner, contact: dict, seeds: list[int], target, stage: str = REPOSE_STAGE) -> dict | None:
+def run_repose(rec: dict, runner, contact: dict, seeds: list[int], target) -> dict | None:
     """The bonded soil at its calibrated strength poured through the funnel on ``seeds``: is its angle of
-    repose the lab's? Each run's angle, or why it has none (a bonded charge may hold in the funnel);
-    stored under ``rec["repose"]``. None when no strength was calibrated."""
+    repose the lab's? ``pour``'s record, stored under ``rec["repose"]``; None when no strength was
+    calibrated."""
     strength = (rec.get("calibration") or {}).get("chosen_strength_Pa")
     if "calibration_failed" in rec or not strength or not seeds:
         return None
-    extra = {"bond_strength_Pa": strength, "numerical_damping": rec["numerical_damping"]}
+    rec["repose"] = pour(runner, contact, strength, rec["numerical_damping"], seeds, target, REPOSE_STAGE)
+    return rec["repose"]
+
+
+def pour(runner, contact: dict, strength: float, damping: float, seeds: list[int], target, stage: str) -> dict:
+    """A bonded soil (``contact``, bonds of ``strength``) poured through the funnel on ``seeds``, counted
+    under ``stage``: ``repose_record`` of its runs."""
+    extra = {"bond_strength_Pa": strength, "numerical_damping": damping}
     docs = [runner.doc("repose", contact, s, extra) for s in seeds]
-    runs = []
-    for seed, r in zip(seeds, runner.results(stage, docs), strict=True):
+    results = runner.results(stage, docs)
+    for r in results:
         runner.note_warnings(stage, "bonded repose", "repose", r)
-        runs.append({"seed": seed, "status": r.status,
-                     "repose_angle_deg": r.metrics.get("repose_angle_deg") if r.ok else None,
-                     "reason": "" if r.ok else r.reason,
-                     "run": os.path.relpath(r.run_dir, runner.folder) if r.run_dir else ""})
+    return repose_record(strength, seeds, results, target.value, runner.folder)
+
+
+def repose_record(strength: float, seeds: list[int], results, target_deg: float, folder: Path) -> dict:
+    """The record of a bonded soil's funnel runs (``results``, one per seed): each run's angle, or why
+    it has none (a bonded charge may hold in the funnel), and their mean against the lab's angle."""
+    runs = [{"seed": seed, "status": r.status, "repose_angle_deg": r.metrics.get("repose_angle_deg") if r.ok else None,
+             "reason": "" if r.ok else r.reason, "run": os.path.relpath(r.run_dir, folder) if r.run_dir else ""}
+            for seed, r in zip(seeds, results, strict=True)]
     angles = [x["repose_angle_deg"] for x in runs if x["repose_angle_deg"] is not None]
     mean = float(np.mean(angles)) if angles else None
-    out = {"bond_strength_Pa": strength, "seeds": list(seeds), "runs": runs, "measured": len(angles),
-           "repose_angle_deg_mean": mean, "repose_angle_deg_sd": float(np.std(angles, ddof=1)) if len(angles) > 1 else None,
-           "target_deg": target.value,
-           "error_pct": 100 * (mean - target.value) / target.value if mean is not None else None}
-    rec["repose"] = out
-    return out
+    return {"bond_strength_Pa": strength, "seeds": list(seeds), "runs": runs, "measured": len(angles),
+            "repose_angle_deg_mean": mean,
+            "repose_angle_deg_sd": float(np.std(angles, ddof=1)) if len(angles) > 1 else None,
+            "target_deg": target_deg, "error_pct": 100 * (mean - target_deg) / target_deg if mean is not None else None}

@@ -24,8 +24,7 @@ from soilstudy.points import Point
 
 STAGE = "joint calibration"
 RESPONSES = ("friction_angle_deg", "cohesion_kPa")
-FACTORS = ("friction_soil", "bond_strength_Pa")
-CODED = {"friction_soil": "x_friction", "bond_strength_Pa": "x_strength"}
+CODED = {"friction_soil": "x_friction", "bond_strength_Pa": "x_strength"}  # each factor's coded column
 KEYS = {"friction_scales", "bond_strengths_Pa"}
 
 
@@ -53,6 +52,12 @@ def _coder(levels) -> tuple[float, float]:
     """(centre, half-range) of a factor's levels: coded = (natural - centre) / half-range."""
     lo, hi = min(levels), max(levels)
     return (lo + hi) / 2, (hi - lo) / 2
+
+
+def coders(jc: JointConfig, mu0: float) -> dict:
+    """Each factor's (centre, half-range) over the design, the optimum's soil friction ``mu0``."""
+    return {"friction_soil": _coder([mu0 * s for s in jc.friction_scales]),
+            "bond_strength_Pa": _coder(jc.bond_strengths_Pa)}
 
 
 def design(jc: JointConfig, contact: dict, seeds: list[int], damping: float) -> list[Point]:
@@ -120,7 +125,7 @@ class JointResult:
     interval: dict = field(default_factory=dict)  # factor -> 95 % (natural units)
     curvature: dict = field(default_factory=dict)  # response -> p of the quadratic terms
     confirmation: pd.DataFrame | None = None  # the runs at the calibrated point, on the same seeds
-    repose: dict | None = None  # the calibrated soil poured through the funnel (extension.run_repose's record)
+    repose: dict | None = None  # the calibrated soil poured through the funnel (extension.repose_record)
 
     @property
     def inside(self) -> bool:
@@ -178,7 +183,7 @@ def analyse(runs: pd.DataFrame, coders: dict, targets: dict, seeds: list[int], j
         centre, half = coders[f]
         res.point[f] = centre + half * cal.coded[c]
         res.interval[f] = tuple(centre + half * x for x in cal.interval[c])
-    bad = [f for f in FACTORS if res.point[f] <= 0]
+    bad = [f for f in CODED if res.point[f] <= 0]
     if bad:
         res.failed = ("the calibrated " + " and ".join(bad) + " would be negative "
                       f"({', '.join(f'{res.point[f]:.3g}' for f in bad)}): the design does not reach the lab's targets")
@@ -192,10 +197,7 @@ def run(jc: JointConfig, runner, contact: dict, seeds: list[int], damping: float
     angle of repose's among them where the funnel runs."""
     pts = design(jc, contact, seeds, damping)
     done = runner.evaluate(STAGE, pts, tests=(shear_test,))
-    mu0 = contact["friction_soil"]
-    coders = {"friction_soil": _coder([mu0 * s for s in jc.friction_scales]),
-              "bond_strength_Pa": _coder(jc.bond_strengths_Pa)}
-    res = analyse(table(done), coders, {r: (targets[r].value, targets[r].se) for r in RESPONSES}, seeds, jc,
+    res = analyse(table(done), coders(jc, contact["friction_soil"]), {r: (targets[r].value, targets[r].se) for r in RESPONSES}, seeds, jc,
                   rng=seeds[0])
     if res.failed is None:
         at = {**contact, "friction_soil": res.point["friction_soil"]}
@@ -203,9 +205,8 @@ def run(jc: JointConfig, runner, contact: dict, seeds: list[int], damping: float
         cpts = [Point("joint optimum", at, seed, extra) for seed in seeds]
         res.confirmation = table(runner.evaluate(STAGE, cpts, tests=(shear_test,)))
         if repose_seeds:
-            rec = {"calibration": {"chosen_strength_Pa": res.point["bond_strength_Pa"]}, "numerical_damping": damping}
-            res.repose = extension.run_repose(rec, runner, at, list(repose_seeds), targets["repose_angle_deg"],
-                                              STAGE)
+            res.repose = extension.pour(runner, at, res.point["bond_strength_Pa"], damping, list(repose_seeds),
+                                        targets["repose_angle_deg"], STAGE)
     return res
 
 

@@ -178,14 +178,13 @@ class Runner:
         """The runs of ``docs``, and for each whether this start uses it for the first time."""
         simulate.check_interrupt()
         out: list = [None] * len(docs)
+        keys = [self._run_dir(doc) for doc in docs]
         first = []
-        for doc in docs:
-            key = self._run_dir(doc)
+        for key in keys:
             first.append(key not in self._used)
             self._used.add(key)
         waiting: dict = {}  # future -> (its folder, the indices of docs it answers)
-        for k, doc in enumerate(docs):
-            key = self._run_dir(doc)
+        for k, (doc, key) in enumerate(zip(docs, keys, strict=True)):
             hit = None if key in self._inflight else self.cached(doc)  # a run started ahead is counted as run
             if hit is not None:
                 out[k] = hit
