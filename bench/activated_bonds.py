@@ -1,0 +1,143 @@
+"""Bonds made under load against bonds made at rest: the funnel and the periodic shear test of one
+bonded soil, the same documents, the same specimens.
+
+The soil is that of a committed bonded run of a study (``--reference``: its contact and bond
+parameters); every committed simple-shear and repose run of that study with the same soil is a
+reference run (bonds made at rest on every contact, ``bonds.py``). Each of them is run again by
+``yade_scripts/activated_bonds.py`` at each ``--activation`` stress: the same document, bonds made
+only where a contact has carried that stress times r_min^2. With ``--smoke-seeds K`` the same soil
+also runs at the smoke level on seeds 1..K, at rest and at each activation. Prints, per test and
+activation, the Mohr-Coulomb fit of each shear run's peaks (mean and seed sd of c and phi, and the
+change from the same seed at rest) and each pour's angle or the grains it left in the funnel.
+
+Usage: .venv/bin/python bench/activated_bonds.py [--study results/default]
+       [--reference repose-8d6e33d063999925] [--activation 1e5] [--pours 1] [--smoke-seeds 0]
+       [--out results/activated-bonds]
+"""
+
+import argparse
+import concurrent.futures
+import json
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from soilstudy import measured, mohr_coulomb, simulate  # noqa: E402
+
+SCRIPTS = Path(__file__).resolve().parent.parent / "yade_scripts"
+
+
+def references(study: Path, reference: str, pours: int) -> list[tuple[str, dict, dict]]:
+    """(name, document, result) of the study's committed runs of the reference run's soil."""
+    soil = json.loads((study / "runs" / reference / "params.json").read_text())
+    found, poured = [], 0
+    for d in sorted((study / "runs").iterdir()):
+        if not (d / "result.json").exists() or not d.name.startswith(("simple-shear-", "repose-")):
+            continue
+        doc = json.loads((d / "params.json").read_text())
+        if doc["contact"] != soil["contact"] or doc.get("bonds") != soil["bonds"]:
+            continue
+        if doc["test"] == "repose":
+            if poured >= pours:
+                continue
+            poured += 1
+        found.append((d.name, doc, json.loads((d / "result.json").read_text())))
+    return found
+
+
+def run(doc: dict, activation: float | None, out: Path, name: str) -> dict:
+    """The result of ``doc`` in ``out/name`` (run unless stored): bonds at rest (``activation``
+    None: the test's own script) or made under load."""
+    folder = out / name
+    res = folder / "result.json"
+    if res.exists():
+        return json.loads(res.read_text())
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "params.json").write_text(json.dumps(doc, indent=2))
+    script = SCRIPTS / ("simple_shear.py" if doc["test"] == "simple-shear" else "repose.py")
+    argv = [str(script)] if activation is None else [str(SCRIPTS / "activated_bonds.py"), repr(activation)]
+    with open(folder / "yade.log", "w") as log:
+        subprocess.run([simulate.YADE_PYTHON, *argv, str(folder / "params.json"), str(res)], stdout=log,
+                       stderr=log, timeout=7200)
+    return json.loads(res.read_text())
+
+
+def envelope(result: dict) -> tuple[float, float] | None:
+    """(c in kPa, phi in degrees) of a shear run's peaks, or None if it failed."""
+    if result["status"] != "ok":
+        return None
+    loads = result["metrics"]["loads"]
+    fit = mohr_coulomb.fit([x["normal_stress_kPa"] for x in loads], [x["peak_shear_stress_kPa"] for x in loads])
+    return fit.cohesion_kPa, fit.friction_angle_deg
+
+
+def pour(result: dict) -> str:
+    m = result["metrics"]
+    if result["status"] == "ok":
+        return f"{m['repose_angle_deg']:.2f} deg ({m.get('bonds_at_end', 0)} bonds at the end)"
+    return "no heap: " + result["reason"].split("(", 1)[-1].rstrip(")")
+
+
+def mean_sd(xs: list[float]) -> str:
+    return f"{statistics.fmean(xs):.2f} ± {statistics.stdev(xs):.2f}" if len(xs) > 1 else \
+        (f"{xs[0]:.2f}" if xs else "-")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--study", default="results/default")
+    ap.add_argument("--reference", default="repose-8d6e33d063999925")
+    ap.add_argument("--activation", type=float, nargs="+", default=[1e5])
+    ap.add_argument("--pours", type=int, default=1, help="reference pours run again (the first, by folder)")
+    ap.add_argument("--smoke-seeds", type=int, default=0)
+    ap.add_argument("--out", default="results/activated-bonds")
+    a = ap.parse_args()
+    out = Path(a.out)
+    refs = references(Path(a.study), a.reference, a.pours)
+    if not refs:
+        sys.exit(f"no committed run of {a.reference}'s soil in {a.study}/runs: give --reference a bonded run")
+    soil = refs[0][1]
+    jobs = [(f"{doc['test']}-{doc['fidelity']}-seed{doc['seed']}", doc, res) for _, doc, res in refs]
+    for seed in range(1, a.smoke_seeds + 1):
+        for test in ("simple-shear", "repose"):
+            doc = simulate.build_params(test, "smoke", seed, contact=soil["contact"],
+                                        overrides={f"bonds.{k}": v for k, v in soil["bonds"].items()})
+            jobs.append((f"{test}-smoke-seed{seed}", doc, None))
+    todo = [(f"{key}-at-rest", doc, None) for key, doc, res in jobs if res is None]
+    todo += [(f"{key}-activated-{x:g}", doc, x) for x in a.activation for key, doc, _ in jobs]
+    with concurrent.futures.ThreadPoolExecutor(2) as pool:  # two single-thread YADE processes
+        done = dict(zip([t[0] for t in todo], pool.map(lambda t: run(t[1], t[2], out, t[0]), todo),
+                        strict=True))
+    for key, _, res in jobs:
+        done.setdefault(f"{key}-at-rest", res)
+    lab = mohr_coulomb.fit(*_lab())
+    repose = measured.load_repose(measured.DEFAULT_DIR / "repose.csv")["angle_deg"].mean()
+    print(f"soil of {a.reference}: friction {soil['contact']['friction_soil']:.4f}, "
+          f"sigma_b {soil['bonds']['bond_strength_Pa']:.4g} Pa; lab c {lab.cohesion_kPa:.2f} kPa, "
+          f"phi {lab.friction_angle_deg:.2f} deg, repose {repose:.2f} deg")
+    for fidelity in sorted({doc["fidelity"] for _, doc, _ in jobs}):
+        for mode in ["at-rest", *(f"activated-{x:g}" for x in a.activation)]:
+            keys = [k for k, doc, _ in jobs if doc["fidelity"] == fidelity]
+            shear = [(envelope(done[f"{k}-{mode}"]), envelope(done[f"{k}-at-rest"]))
+                     for k in keys if k.startswith("simple-shear")]
+            ok = [(x, r) for x, r in shear if x is not None]
+            c, phi = [x[0] for x, _ in ok], [x[1] for x, _ in ok]
+            dc = [x[0] - r[0] for x, r in ok if r is not None]
+            dphi = [x[1] - r[1] for x, r in ok if r is not None]
+            print(f"{fidelity} {mode}: shear {len(ok)}/{len(shear)} runs, c {mean_sd(c)} kPa, phi {mean_sd(phi)} "
+                  f"deg; against at rest, same seeds: c {mean_sd(dc)} kPa, phi {mean_sd(dphi)} deg")
+            for k in keys:
+                if k.startswith("repose"):
+                    print(f"  {k}: {pour(done[f'{k}-{mode}'])}")
+
+
+def _lab():
+    shear = measured.load_direct_shear(measured.DEFAULT_DIR / "direct_shear.csv")
+    return shear.normal_stress_kPa, shear.shear_stress_kPa
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,116 @@
+"""Bonds that a contact earns under load: the funnel or the periodic shear test of a bonded soil
+whose contacts bond only once they have carried a normal force of ``activation_Pa`` times the
+smaller radius squared.
+
+The brittle bonds of ``bonds.py`` are made at rest on every contact of the placed soil. Made so,
+a strength that carries the lab's cohesion at 100-400 kPa also holds a loose charge in the
+funnel at 1.6 kPa (every bonded charge above 3e3 Pa jammed there). A soil's cohesion can instead
+come from its consolidation: grains pressed together flatten and stick, loose ones do not. Here
+the test's own script runs unchanged but for the moment it bonds (``bonds.bond_now``): from then
+on, every ``PERIOD`` steps, each soil-soil contact that is compressed by at least
+``activation_Pa`` r_min^2 and has not bonded before becomes a bond of the soil's strength
+(``bonds.bond_strength_Pa`` r_min^2 in tension and in shear, brittle, as in ``bonds.py``). A
+broken bond does not form again on the same contact; a contact made later may bond when pressed.
+With ``activation_Pa`` = 0 every contact bonds as soon as it touches.
+
+The contact force is read every ``PERIOD`` steps, not every step: a collision shorter than that
+may pass unseen. The result's metrics carry the activation stress, the period and the bonds made
+after the first (``bonds_activated``).
+
+Usage: /usr/bin/python3 activated_bonds.py ACTIVATION_PA PARAMS.json RESULT.json, with PARAMS the
+document of a bonded ``repose`` or ``simple-shear`` run.
+"""
+
+import builtins
+import json
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import bonds  # noqa: E402
+import contact  # noqa: E402
+
+PERIOD = 20  # steps between two readings of the contact forces
+BONDED = 1.0  # CohFrictPhys.creep_viscosity of a contact that has bonded (unused by a law without creep)
+
+
+def activation(O, stress: float, strength: float) -> int:
+    """Bond each compressed soil-soil contact that carries at least ``stress`` r_min^2 and has not
+    bonded before; returns how many it bonded."""
+    B, made = O.bodies, 0
+    for i in O.interactions:
+        if not i.isReal:
+            continue
+        p = i.phys
+        if type(p).__name__ != "CohFrictPhys" or p.creep_viscosity == BONDED:
+            continue
+        r = min(B[i.id1].shape.radius, B[i.id2].shape.radius)
+        if i.geom.penetrationDepth > 0 and p.normalForce.norm() >= stress * r * r:
+            p.cohesionBroken, p.fragile, p.creep_viscosity = False, True, BONDED
+            p.normalAdhesion = p.shearAdhesion = strength * r * r
+            made += 1
+    return made
+
+
+def activated(stress: float, counts: dict):
+    """``bonds.bond_now`` for bonds made under load: the contacts pressed enough now, and a PyRunner
+    that bonds those pressed later (it is saved and restored with the scene)."""
+    def bond_now(O, ip2) -> int:
+        from yade import PyRunner
+
+        def sweep():
+            counts["activated"] += activation(O, stress, counts["strength"])
+
+        builtins.activated_bonds = sweep  # PyRunner commands run in __main__/builtins scope
+        counts["first"] = activation(O, stress, counts["strength"])
+        runner = PyRunner(command="activated_bonds()", iterPeriod=PERIOD, label="activation")
+        O.engines = [*O.engines[:-1], runner, O.engines[-1]]  # before the integrator
+        return counts["first"]
+
+    return bond_now
+
+
+def refuse(reason: str) -> None:
+    """A bad command line: the reason on stderr and in a failed result (if one was named), exit 2."""
+    print(reason, file=sys.stderr)
+    if len(sys.argv) == 4:
+        contact._atomic_write(sys.argv[3], json.dumps({"status": "failed", "reason": reason, "metrics": {},
+                                                       "warnings": [], "script": os.path.basename(__file__)}))
+    sys.exit(2)
+
+
+def main() -> None:
+    if len(sys.argv) != 4:
+        refuse("usage: activated_bonds.py ACTIVATION_PA PARAMS.json RESULT.json")
+    try:
+        stress = float(sys.argv[1])
+    except ValueError:
+        stress = -1.0
+    if not stress >= 0:
+        refuse(f"bad activation stress {sys.argv[1]!r}: give a stress >= 0 in Pa")
+    try:
+        with open(sys.argv[2], encoding="utf-8") as fh:
+            test = json.load(fh)["test"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        refuse(f"bad parameter document: {exc}")
+    if test not in ("repose", "simple-shear"):
+        refuse(f"bad parameter document: activated bonds run a repose or simple-shear test, not {test!r}")
+    sys.argv.pop(1)
+    script = __import__("repose" if test == "repose" else "simple_shear")
+    counts = {"first": 0, "activated": 0, "strength": 0.0}
+    bonds.bond_now = activated(stress, counts)
+
+    def run(ns, doc):
+        if not bonds.active(doc):
+            raise ValueError("the document has no bonds (bonds.bond_strength_Pa = 0)")
+        counts["strength"] = doc["bonds"]["bond_strength_Pa"]
+        metrics, series, warnings, extra = script.run(ns, doc)
+        metrics.update(activation_Pa=stress, activation_period_steps=PERIOD, bonds_activated=counts["activated"],
+                       test_script=os.path.basename(script.__file__))
+        return metrics, series, warnings, extra
+
+    contact.main(run, __file__)
+
+
+if __name__ == "__main__":
+    main()
