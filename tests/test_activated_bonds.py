@@ -1,0 +1,72 @@
+"""Bonds made under load (``yade_scripts/activated_bonds.py``): the bonded soil's funnel and periodic
+shear test with bonds only where a contact has carried the activation stress times r_min^2."""
+
+import json
+import subprocess
+
+from conftest import needs_yade
+
+from soilstudy import mohr_coulomb, simulate
+
+SCRIPT = simulate.SCRIPTS / "activated_bonds.py"
+SOIL = {"friction_soil": 0.159, "rolling_soil": 0.106}  # about the jointly calibrated bonded soil's
+BONDS = {"bonds.bond_strength_Pa": 6.66e5, "bonds.numerical_damping": 0.2}
+
+
+def run(tmp_path, test, activation, seed=1):
+    doc = simulate.build_params(test, "smoke", seed, contact=SOIL, overrides=BONDS)
+    p, r = tmp_path / f"{test}-{activation}.params.json", tmp_path / f"{test}-{activation}.json"
+    p.write_text(json.dumps(doc))
+    proc = subprocess.run([simulate.YADE_PYTHON, str(SCRIPT), str(activation), str(p), str(r)],
+                          capture_output=True, text=True, timeout=1200)
+    return proc, json.loads(r.read_text())
+
+
+def envelope(res):
+    loads = res["metrics"]["loads"]
+    return mohr_coulomb.fit([x["normal_stress_kPa"] for x in loads], [x["peak_shear_stress_kPa"] for x in loads])
+
+
+@needs_yade
+def test_bonds_made_under_load_give_the_cell_a_cohesion_and_none_form_below_the_activation(tmp_path):
+    _, never = run(tmp_path, "simple-shear", 1e12)  # no contact of the cell carries 1e12 r^2
+    _, loaded = run(tmp_path, "simple-shear", 1e5)
+    assert never["status"] == loaded["status"] == "ok", (never["reason"], loaded["reason"])
+    n, m = never["metrics"], loaded["metrics"]
+    assert n["specimen_hash"] == m["specimen_hash"]  # the same grains at the same places
+    assert n["bonds_made"] == n["bonds_activated"] == 0
+    assert all(x["bonds_at_end"] == 0 for x in n["loads"])
+    # at 100-400 kPa contacts carry more than 1e5 Pa r^2: they bond while consolidated and sheared
+    assert m["bonds_activated"] > m["particles"]
+    assert all(x["bonds_at_end"] > 0 for x in m["loads"])
+    assert envelope(loaded).cohesion_kPa > envelope(never).cohesion_kPa + 20
+
+
+@needs_yade
+def test_a_funnel_charge_pours_when_its_bonds_need_a_load_and_jams_when_every_contact_bonds(tmp_path):
+    _, touch = run(tmp_path, "repose", 0.0)  # every contact bonds as soon as it touches
+    _, loaded = run(tmp_path, "repose", 1e5)
+    assert touch["status"] == "failed" and "left in the funnel" in touch["reason"]
+    assert loaded["status"] == "ok", loaded["reason"]
+    m = loaded["metrics"]
+    assert m["particles_in_funnel"] < 0.1 * m["particles"]
+    assert m["bonds_activated"] < 0.01 * m["particles"]  # the pour's contacts carry far less than 1e5 Pa r^2
+    assert 20 < m["repose_angle_deg"] < 50
+
+
+def test_a_bad_activation_stress_is_refused_in_one_line_and_recorded(tmp_path):
+    doc = tmp_path / "doc.json"
+    doc.write_text(json.dumps(simulate.build_params("simple-shear", "smoke", 1, overrides=BONDS)))
+    for bad, words in (("-1", "stress >= 0"), ("soft", "stress >= 0")):
+        r = tmp_path / f"{bad}.json"
+        proc = subprocess.run([simulate.YADE_PYTHON, str(SCRIPT), bad, str(doc), str(r)], capture_output=True,
+                              text=True, timeout=120)
+        assert proc.returncode == 2 and words in proc.stderr and "Traceback" not in proc.stderr
+        res = json.loads(r.read_text())
+        assert res["status"] == "failed" and words in res["reason"] and "\n" not in res["reason"]
+    r = tmp_path / "ridge.json"
+    ridge = tmp_path / "ridge-doc.json"
+    ridge.write_text(json.dumps(simulate.build_params("ridge", "smoke", 1)))
+    proc = subprocess.run([simulate.YADE_PYTHON, str(SCRIPT), "1e5", str(ridge), str(r)], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2 and "not 'ridge'" in json.loads(r.read_text())["reason"]
