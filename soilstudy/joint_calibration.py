@@ -94,20 +94,28 @@ def one_specimen_per_seed(*tables: pd.DataFrame) -> bool | None:
 
 
 def curvature_p(runs: pd.DataFrame, response: str) -> float | None:
-    """p of the F-test of the quadratic terms (the interaction, and the squares of the factors with
-    three levels or more) against the linear surface the calibration uses, a fixed effect per seed;
-    None where the design leaves no term to test or no residual degree of freedom."""
+    """p of the F-test of the quadratic terms against the linear surface the calibration uses, a
+    fixed effect per seed: the interaction and the squares of the factors, each term kept only
+    where the design can tell it from those before it (a factorial with its centre sees one square:
+    its two are the same column); None where no term is left to test or no residual degree of
+    freedom."""
     import statsmodels.formula.api as smf
 
     d = runs.dropna(subset=[response])
-    quad = ["x_friction:x_strength"] + [f"I({c}**2)" for c in CODED.values() if d[c].round(9).nunique() >= 3]
     base = f"{response} ~ C(seed) + x_friction + x_strength"
     try:
-        lin, full = smf.ols(base, d).fit(), smf.ols(base + " + " + " + ".join(quad), d).fit()
+        lin = smf.ols(base, d).fit()
     except ValueError:
         return None
-    exog = full.model.exog
-    if full.df_resid < 1 or full.df_model <= lin.df_model or np.linalg.matrix_rank(exog) < exog.shape[1]:
+    rank, quad = np.linalg.matrix_rank(lin.model.exog), []
+    for term in ["x_friction:x_strength", *(f"I({c}**2)" for c in CODED.values())]:
+        exog = smf.ols(base + " + " + " + ".join([*quad, term]), d).exog
+        if np.linalg.matrix_rank(exog) > rank + len(quad):
+            quad.append(term)
+    if not quad:
+        return None
+    full = smf.ols(base + " + " + " + ".join(quad), d).fit()
+    if full.df_resid < 1:
         return None
     return float(full.compare_f_test(lin)[1])
 

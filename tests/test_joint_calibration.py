@@ -51,6 +51,30 @@ def test_the_analysis_finds_the_planted_soil_in_natural_units_and_sees_a_planted
     assert curved.curvature["cohesion_kPa"] < 1e-3 and curved.curvature["friction_angle_deg"] > 0.01
 
 
+def test_a_factorial_with_its_centre_tests_its_one_square_and_sees_a_planted_curvature():
+    """A 2^2 design and its centre: the two squares are one column (1 at the corners, 0 at the centre),
+    so the test keeps the interaction and one square, and finds a curvature planted at the centre."""
+    rng = np.random.default_rng(11)
+    corners = [(-1, -1), (-1, 1), (1, -1), (1, 1), (0, 0)]
+
+    def runs(bump):
+        rows = []
+        for seed in range(1, 6):
+            u = rng.normal(0, 2.0)
+            for a, b in corners:
+                c = 30 + 3 * a + 10 * b + u + rng.normal(0, 1.0) + (bump if (a, b) == (0, 0) else 0.0)
+                rows.append({"seed": seed, "x_friction": float(a), "x_strength": float(b), "cohesion_kPa": c})
+        return pd.DataFrame(rows)
+
+    flat, curved = joint_calibration.curvature_p(runs(0.0), "cohesion_kPa"), \
+        joint_calibration.curvature_p(runs(-8.0), "cohesion_kPa")
+    assert flat is not None and flat > 0.01
+    assert curved is not None and curved < 1e-3
+    two_by_two = runs(0.0)
+    two_by_two = two_by_two[(two_by_two["x_friction"] != 0)]  # no centre: the interaction alone
+    assert joint_calibration.curvature_p(two_by_two, "cohesion_kPa") is not None
+
+
 def test_a_point_retried_on_another_seed_is_another_specimen_and_left_out():
     rng = np.random.default_rng(5)
     runs = _planted(rng)
