@@ -12,7 +12,7 @@ change from the same seed at rest) and each pour's angle or the grains it left i
 
 Usage: .venv/bin/python bench/activated_bonds.py [--study results/default]
        [--reference repose-8d6e33d063999925] [--activation 1e5] [--pours 1] [--smoke-seeds 0]
-       [--out results/activated-bonds]
+       [--standard-seeds S ...] [--period N] [--out results/activated-bonds]
 """
 
 import argparse
@@ -48,9 +48,10 @@ def references(study: Path, reference: str, pours: int) -> list[tuple[str, dict,
     return found
 
 
-def run(doc: dict, activation: float | None, out: Path, name: str) -> dict:
+def run(doc: dict, activation: float | None, out: Path, name: str, period: int | None = None) -> dict:
     """The result of ``doc`` in ``out/name`` (run unless stored): bonds at rest (``activation``
-    None: the test's own script) or made under load."""
+    None: the test's own script) or made under load, the forces read every ``period`` steps (None:
+    the script's default)."""
     folder = out / name
     res = folder / "result.json"
     if res.exists():
@@ -58,7 +59,8 @@ def run(doc: dict, activation: float | None, out: Path, name: str) -> dict:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "params.json").write_text(json.dumps(doc, indent=2))
     script = SCRIPTS / ("simple_shear.py" if doc["test"] == "simple-shear" else "repose.py")
-    argv = [str(script)] if activation is None else [str(SCRIPTS / "activated_bonds.py"), repr(activation)]
+    argv = [str(script)] if activation is None else \
+        [str(SCRIPTS / "activated_bonds.py"), repr(activation), *([str(period)] if period else [])]
     with open(folder / "yade.log", "w") as log:
         subprocess.run([simulate.YADE_PYTHON, *argv, str(folder / "params.json"), str(res)], stdout=log,
                        stderr=log, timeout=7200)
@@ -93,6 +95,8 @@ def main() -> None:
     ap.add_argument("--activation", type=float, nargs="+", default=[1e5])
     ap.add_argument("--pours", type=int, default=1, help="reference pours run again (the first, by folder)")
     ap.add_argument("--smoke-seeds", type=int, default=0)
+    ap.add_argument("--standard-seeds", type=int, nargs="*", help="only these seeds' standard runs (default: all)")
+    ap.add_argument("--period", type=int, help="steps between two readings of the forces (default: the script's)")
     ap.add_argument("--out", default="results/activated-bonds")
     a = ap.parse_args()
     out = Path(a.out)
@@ -100,16 +104,19 @@ def main() -> None:
     if not refs:
         sys.exit(f"no committed run of {a.reference}'s soil in {a.study}/runs: give --reference a bonded run")
     soil = refs[0][1]
-    jobs = [(f"{doc['test']}-{doc['fidelity']}-seed{doc['seed']}", doc, res) for _, doc, res in refs]
+    jobs = [(f"{doc['test']}-{doc['fidelity']}-seed{doc['seed']}", doc, res) for _, doc, res in refs
+            if a.standard_seeds is None or doc["seed"] in a.standard_seeds]
     for seed in range(1, a.smoke_seeds + 1):
         for test in ("simple-shear", "repose"):
             doc = simulate.build_params(test, "smoke", seed, contact=soil["contact"],
                                         overrides={f"bonds.{k}": v for k, v in soil["bonds"].items()})
             jobs.append((f"{test}-smoke-seed{seed}", doc, None))
     todo = [(f"{key}-at-rest", doc, None) for key, doc, res in jobs if res is None]
-    todo += [(f"{key}-activated-{x:g}", doc, x) for x in a.activation for key, doc, _ in jobs]
+    every = f"-every{a.period}" if a.period else ""
+    modes = [f"activated-{x:g}{every}" for x in a.activation]
+    todo += [(f"{key}-{mode}", doc, x) for x, mode in zip(a.activation, modes, strict=True) for key, doc, _ in jobs]
     with concurrent.futures.ThreadPoolExecutor(2) as pool:  # two single-thread YADE processes
-        done = dict(zip([t[0] for t in todo], pool.map(lambda t: run(t[1], t[2], out, t[0]), todo),
+        done = dict(zip([t[0] for t in todo], pool.map(lambda t: run(t[1], t[2], out, t[0], a.period), todo),
                         strict=True))
     for key, _, res in jobs:
         done.setdefault(f"{key}-at-rest", res)
@@ -119,7 +126,7 @@ def main() -> None:
           f"sigma_b {soil['bonds']['bond_strength_Pa']:.4g} Pa; lab c {lab.cohesion_kPa:.2f} kPa, "
           f"phi {lab.friction_angle_deg:.2f} deg, repose {repose:.2f} deg")
     for fidelity in sorted({doc["fidelity"] for _, doc, _ in jobs}):
-        for mode in ["at-rest", *(f"activated-{x:g}" for x in a.activation)]:
+        for mode in ["at-rest", *modes]:
             keys = [k for k, doc, _ in jobs if doc["fidelity"] == fidelity]
             shear = [(envelope(done[f"{k}-{mode}"]), envelope(done[f"{k}-at-rest"]))
                      for k in keys if k.startswith("simple-shear")]

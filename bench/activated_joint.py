@@ -7,10 +7,11 @@ sigma_b at ``--strengths``, every contact bonding once it has carried ``--activa
 (a 2^2 factorial with its centre: the corners and the centre of the two lists). The calibration is
 ``soilstudy.joint_calibration.analyse`` (per-seed linear surfaces, the seeds' coefficients a
 sample), as for the bonds made at rest; the calibrated soil then runs on the same seeds, and
-the first ``--pours`` of them pour through the standard funnel (the reference's pour, on each seed).
+the first ``--pours`` of them pour through the standard funnel (the reference's pour, on each seed),
+and ``--smoke-pours`` seeds through the smoke funnel.
 
 Usage: .venv/bin/python bench/activated_joint.py [--activation 1e5] [--friction-scales 0.9 1 1.1]
-       [--strengths 3e5 4e5 5e5] [--pours 3] [--out results/activated-bonds]
+       [--strengths 3e5 4e5 5e5] [--pours 3] [--smoke-pours 0] [--out results/activated-bonds]
 """
 
 import argparse
@@ -26,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from activated_bonds import envelope, pour, references, run  # noqa: E402  (this folder: the script's own)
 
-from soilstudy import joint_calibration, measured, study  # noqa: E402
+from soilstudy import joint_calibration, measured, simulate, study  # noqa: E402
 
 
 def point(doc: dict, friction: float, strength: float) -> dict:
@@ -61,7 +62,8 @@ def main() -> None:
     ap.add_argument("--activation", type=float, default=1e5)
     ap.add_argument("--friction-scales", type=float, nargs=3, default=[0.9, 1.0, 1.1])
     ap.add_argument("--strengths", type=float, nargs=3, default=[3e5, 4e5, 5e5])
-    ap.add_argument("--pours", type=int, default=3)
+    ap.add_argument("--pours", type=int, default=3, help="standard pours at the calibrated point (its first seeds)")
+    ap.add_argument("--smoke-pours", type=int, default=0, help="smoke pours at the calibrated point (seeds 1..N)")
     ap.add_argument("--out", default="results/activated-bonds")
     a = ap.parse_args()
     out = Path(a.out)
@@ -92,12 +94,18 @@ def main() -> None:
         conf = [(f"simple-shear-standard-seed{d['seed']}-{tag}-joint", point(d, f, s)) for d in shear]
         conf += [(f"repose-standard-seed{seed}-{tag}-joint", point({**funnel, "seed": seed}, f, s))
                  for seed in (seeds[:a.pours] if funnel else [])]
+        soil = {**shear[0]["contact"], "friction_soil": f}
+        conf += [(f"repose-smoke-seed{seed}-{tag}-joint",
+                  simulate.build_params("repose", "smoke", seed, contact=soil, overrides={
+                      "bonds.bond_strength_Pa": s, "bonds.numerical_damping": shear[0]["bonds"]["numerical_damping"]}))
+                 for seed in range(1, a.smoke_pours + 1)]
         done = evaluate(conf, a.activation, out)
         res.confirmation = rows([x for x in done if x[0]["test"] == "simple-shear"])
         lab = measured.load_repose(measured.DEFAULT_DIR / "repose.csv")["angle_deg"]
         for doc, r in done:
             if doc["test"] == "repose":
-                print(f"pour, seed {doc['seed']}: {pour(r)}; the lab's {lab.mean():.2f} ± {lab.std():.2f} deg")
+                print(f"pour, {doc['fidelity']} funnel, seed {doc['seed']}: {pour(r)}; the lab's {lab.mean():.2f} ± "
+                      f"{lab.std():.2f} deg")
     print("\n".join(joint_calibration.lines(res)))
 
 

@@ -64,6 +64,10 @@ def test_a_bad_activation_stress_is_refused_in_one_line_and_recorded(tmp_path):
         assert proc.returncode == 2 and words in proc.stderr and "Traceback" not in proc.stderr
         res = json.loads(r.read_text())
         assert res["status"] == "failed" and words in res["reason"] and "\n" not in res["reason"]
+    r = tmp_path / "period.json"
+    proc = subprocess.run([simulate.YADE_PYTHON, str(SCRIPT), "1e5", "0", str(doc), str(r)], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2 and "bad period '0'" in json.loads(r.read_text())["reason"]
     r = tmp_path / "ridge.json"
     ridge = tmp_path / "ridge-doc.json"
     ridge.write_text(json.dumps(simulate.build_params("ridge", "smoke", 1)))

@@ -13,12 +13,18 @@ on, every ``PERIOD`` steps, each soil-soil contact that is compressed by at leas
 broken bond does not form again on the same contact; a contact made later may bond when pressed.
 With ``activation_Pa`` = 0 every contact bonds as soon as it touches.
 
-The contact force is read every ``PERIOD`` steps, not every step: a collision shorter than that
-may pass unseen. The result's metrics carry the activation stress, the period and the bonds made
-after the first (``bonds_activated``).
+The flag that a contact has bonded belongs to the interaction: a bond broken in shear stays broken
+while its grains touch, but once they part (or a bond breaks in tension, which erases the
+interaction) the pair is a new contact and bonds again when pressed. Bonds made so re-form under
+load, unlike those of ``bonds.py``.
 
-Usage: /usr/bin/python3 activated_bonds.py ACTIVATION_PA PARAMS.json RESULT.json, with PARAMS the
-document of a bonded ``repose`` or ``simple-shear`` run.
+The contact force is read every ``PERIOD`` steps (or every ``PERIOD`` of the command line), not
+every step: a collision shorter than that may pass unseen. The result's metrics carry the
+activation stress, the period, the bonds made after the first (``bonds_activated``, summed over
+every load of a shear run) and the hash of the test's own files (``test_script_hash``).
+
+Usage: /usr/bin/python3 activated_bonds.py ACTIVATION_PA [PERIOD] PARAMS.json RESULT.json, with
+PARAMS the document of a bonded ``repose`` or ``simple-shear`` run.
 """
 
 import builtins
@@ -52,7 +58,7 @@ def activation(O, stress: float, strength: float) -> int:
     return made
 
 
-def activated(stress: float, counts: dict):
+def activated(stress: float, period: int, counts: dict):
     """``bonds.bond_now`` for bonds made under load: the contacts pressed enough now, and a PyRunner
     that bonds those pressed later (it is saved and restored with the scene)."""
     def bond_now(O, ip2) -> int:
@@ -63,7 +69,7 @@ def activated(stress: float, counts: dict):
 
         builtins.activated_bonds = sweep  # PyRunner commands run in __main__/builtins scope
         counts["first"] = activation(O, stress, counts["strength"])
-        runner = PyRunner(command="activated_bonds()", iterPeriod=PERIOD, label="activation")
+        runner = PyRunner(command="activated_bonds()", iterPeriod=period, label="activation")
         O.engines = [*O.engines[:-1], runner, O.engines[-1]]  # before the integrator
         return counts["first"]
 
@@ -73,21 +79,27 @@ def activated(stress: float, counts: dict):
 def refuse(reason: str) -> None:
     """A bad command line: the reason on stderr and in a failed result (if one was named), exit 2."""
     print(reason, file=sys.stderr)
-    if len(sys.argv) == 4:
-        contact._atomic_write(sys.argv[3], json.dumps({"status": "failed", "reason": reason, "metrics": {},
+    if len(sys.argv) in (4, 5):
+        contact._atomic_write(sys.argv[-1], json.dumps({"status": "failed", "reason": reason, "metrics": {},
                                                        "warnings": [], "script": os.path.basename(__file__)}))
     sys.exit(2)
 
 
 def main() -> None:
-    if len(sys.argv) != 4:
-        refuse("usage: activated_bonds.py ACTIVATION_PA PARAMS.json RESULT.json")
+    if len(sys.argv) not in (4, 5):
+        refuse("usage: activated_bonds.py ACTIVATION_PA [PERIOD] PARAMS.json RESULT.json")
     try:
         stress = float(sys.argv[1])
     except ValueError:
         stress = -1.0
     if not stress >= 0:
         refuse(f"bad activation stress {sys.argv[1]!r}: give a stress >= 0 in Pa")
+    period = PERIOD
+    if len(sys.argv) == 5:
+        period = int(sys.argv[2]) if sys.argv[2].isdigit() else 0
+        if period < 1:
+            refuse(f"bad period {sys.argv[2]!r}: give the steps between two readings, a whole number >= 1")
+        sys.argv.pop(2)
     try:
         with open(sys.argv[2], encoding="utf-8") as fh:
             test = json.load(fh)["test"]
@@ -98,15 +110,16 @@ def main() -> None:
     sys.argv.pop(1)
     script = __import__("repose" if test == "repose" else "simple_shear")
     counts = {"first": 0, "activated": 0, "strength": 0.0}
-    bonds.bond_now = activated(stress, counts)
+    bonds.bond_now = activated(stress, period, counts)
 
     def run(ns, doc):
         if not bonds.active(doc):
             raise ValueError("the document has no bonds (bonds.bond_strength_Pa = 0)")
         counts["strength"] = doc["bonds"]["bond_strength_Pa"]
         metrics, series, warnings, extra = script.run(ns, doc)
-        metrics.update(activation_Pa=stress, activation_period_steps=PERIOD, bonds_activated=counts["activated"],
-                       test_script=os.path.basename(script.__file__))
+        metrics.update(activation_Pa=stress, activation_period_steps=period, bonds_activated=counts["activated"],
+                       test_script=os.path.basename(script.__file__),
+                       test_script_hash=contact.script_hash([script.__file__, bonds.__file__]))
         return metrics, series, warnings, extra
 
     contact.main(run, __file__)
