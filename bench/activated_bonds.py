@@ -12,7 +12,7 @@ change from the same seed at rest) and each pour's angle or the grains it left i
 
 Usage: .venv/bin/python bench/activated_bonds.py [--study results/default]
        [--reference repose-8d6e33d063999925] [--activation 1e5] [--pours 1] [--smoke-seeds 0]
-       [--standard-seeds S ...] [--period N] [--out results/activated-bonds]
+       [--standard-seeds S ...] [--period N] [--soil KEY=VALUE ...] [--out results/activated-bonds]
 """
 
 import argparse
@@ -46,6 +46,17 @@ def references(study: Path, reference: str, pours: int) -> list[tuple[str, dict,
             poured += 1
         found.append((d.name, doc, json.loads((d / "result.json").read_text())))
     return found
+
+
+def changed_soil(doc: dict, changed: dict[str, str]) -> dict:
+    """``doc`` with each of ``changed`` (a contact or bonds key: its value) set; a key of neither exits."""
+    doc = json.loads(json.dumps(doc))
+    for k, v in changed.items():
+        section = next((s for s in ("contact", "bonds") if k in doc.get(s, {})), None)
+        if section is None:
+            sys.exit(f"--soil {k}: not a contact or bonds parameter of the reference's documents")
+        doc[section][k] = float(v)
+    return doc
 
 
 def run(doc: dict, activation: float | None, out: Path, name: str, period: int | None = None) -> dict:
@@ -97,20 +108,25 @@ def main() -> None:
     ap.add_argument("--smoke-seeds", type=int, default=0)
     ap.add_argument("--standard-seeds", type=int, nargs="*", help="only these seeds' standard runs (default: all)")
     ap.add_argument("--period", type=int, help="steps between two readings of the forces (default: the script's)")
+    ap.add_argument("--soil", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="contact or bond parameters changed from the reference's (e.g. rolling_soil=0.3): every "
+                         "run of that soil, at rest too, runs again under a name of its own")
     ap.add_argument("--out", default="results/activated-bonds")
     a = ap.parse_args()
     out = Path(a.out)
     refs = references(Path(a.study), a.reference, a.pours)
     if not refs:
         sys.exit(f"no committed run of {a.reference}'s soil in {a.study}/runs: give --reference a bonded run")
-    soil = refs[0][1]
-    jobs = [(f"{doc['test']}-{doc['fidelity']}-seed{doc['seed']}", doc, res) for _, doc, res in refs
+    changed = dict(kv.split("=", 1) for kv in a.soil)
+    soil, tag = changed_soil(refs[0][1], changed), "".join(f"-{k}{v}" for k, v in changed.items())
+    jobs = [(f"{doc['test']}-{doc['fidelity']}-seed{doc['seed']}{tag}", changed_soil(doc, changed),
+             None if changed else res) for _, doc, res in refs
             if a.standard_seeds is None or doc["seed"] in a.standard_seeds]
     for seed in range(1, a.smoke_seeds + 1):
         for test in ("simple-shear", "repose"):
             doc = simulate.build_params(test, "smoke", seed, contact=soil["contact"],
                                         overrides={f"bonds.{k}": v for k, v in soil["bonds"].items()})
-            jobs.append((f"{test}-smoke-seed{seed}", doc, None))
+            jobs.append((f"{test}-smoke-seed{seed}{tag}", doc, None))
     todo = [(f"{key}-at-rest", doc, None) for key, doc, res in jobs if res is None]
     every = f"-every{a.period}" if a.period else ""
     modes = [f"activated-{x:g}{every}" for x in a.activation]
@@ -122,7 +138,7 @@ def main() -> None:
         done.setdefault(f"{key}-at-rest", res)
     lab = mohr_coulomb.fit(*_lab())
     repose = measured.load_repose(measured.DEFAULT_DIR / "repose.csv")["angle_deg"].mean()
-    print(f"soil of {a.reference}: friction {soil['contact']['friction_soil']:.4f}, "
+    print(f"soil of {a.reference}{' with ' + ', '.join(a.soil) if a.soil else ''}: friction {soil['contact']['friction_soil']:.4f}, "
           f"sigma_b {soil['bonds']['bond_strength_Pa']:.4g} Pa; lab c {lab.cohesion_kPa:.2f} kPa, "
           f"phi {lab.friction_angle_deg:.2f} deg, repose {repose:.2f} deg")
     for fidelity in sorted({doc["fidelity"] for _, doc, _ in jobs}):
