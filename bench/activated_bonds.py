@@ -48,7 +48,7 @@ def references(study: Path, reference: str, pours: int) -> list[tuple[str, dict,
     return found
 
 
-def changed_soil(doc: dict, changed: dict[str, str]) -> dict:
+def changed_soil(doc: dict, changed: dict) -> dict:
     """``doc`` with each of ``changed`` (a contact or bonds key: its value) set; a key of neither exits."""
     doc = json.loads(json.dumps(doc))
     for k, v in changed.items():
@@ -76,6 +76,18 @@ def run(doc: dict, activation: float | None, out: Path, name: str, period: int |
         subprocess.run([simulate.YADE_PYTHON, *argv, str(folder / "params.json"), str(res)], stdout=log,
                        stderr=log, timeout=7200)
     return json.loads(res.read_text())
+
+
+def smoke_doc(test: str, seed: int, soil: dict) -> dict:
+    """The smoke ``test`` of seed ``seed`` with the contact and bonds of the document ``soil``."""
+    return simulate.build_params(test, "smoke", seed, contact=soil["contact"],
+                                 overrides={f"bonds.{k}": v for k, v in soil["bonds"].items()})
+
+
+def evaluate(todo: list[tuple[str, dict, float | None]], out: Path, period: int | None = None) -> list[dict]:
+    """The results of ``todo`` ((name, document, activation: None for bonds at rest) each), in order."""
+    with concurrent.futures.ThreadPoolExecutor(2) as pool:  # two single-thread YADE processes
+        return list(pool.map(lambda t: run(t[1], t[2], out, t[0], period), todo))
 
 
 def envelope(result: dict) -> tuple[float, float] | None:
@@ -124,16 +136,12 @@ def main() -> None:
             if a.standard_seeds is None or doc["seed"] in a.standard_seeds]
     for seed in range(1, a.smoke_seeds + 1):
         for test in ("simple-shear", "repose"):
-            doc = simulate.build_params(test, "smoke", seed, contact=soil["contact"],
-                                        overrides={f"bonds.{k}": v for k, v in soil["bonds"].items()})
-            jobs.append((f"{test}-smoke-seed{seed}{tag}", doc, None))
+            jobs.append((f"{test}-smoke-seed{seed}{tag}", smoke_doc(test, seed, soil), None))
     todo = [(f"{key}-at-rest", doc, None) for key, doc, res in jobs if res is None]
     every = f"-every{a.period}" if a.period else ""
     modes = [f"activated-{x:g}{every}" for x in a.activation]
     todo += [(f"{key}-{mode}", doc, x) for x, mode in zip(a.activation, modes, strict=True) for key, doc, _ in jobs]
-    with concurrent.futures.ThreadPoolExecutor(2) as pool:  # two single-thread YADE processes
-        done = dict(zip([t[0] for t in todo], pool.map(lambda t: run(t[1], t[2], out, t[0], a.period), todo),
-                        strict=True))
+    done = dict(zip([t[0] for t in todo], evaluate(todo, out, a.period), strict=True))
     for key, _, res in jobs:
         done.setdefault(f"{key}-at-rest", res)
     lab = mohr_coulomb.fit(*_lab())

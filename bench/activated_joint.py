@@ -15,8 +15,6 @@ Usage: .venv/bin/python bench/activated_joint.py [--activation 1e5] [--friction-
 """
 
 import argparse
-import concurrent.futures
-import copy
 import sys
 from pathlib import Path
 
@@ -25,15 +23,13 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from activated_bonds import envelope, pour, references, run  # noqa: E402  (this folder: the script's own)
+from activated_bonds import changed_soil, envelope, evaluate, pour, references, smoke_doc  # noqa: E402  (this folder)
 
-from soilstudy import joint_calibration, measured, simulate, study  # noqa: E402
+from soilstudy import joint_calibration, measured, study  # noqa: E402
 
 
 def point(doc: dict, friction: float, strength: float) -> dict:
-    d = copy.deepcopy(doc)
-    d["contact"]["friction_soil"], d["bonds"]["bond_strength_Pa"] = friction, strength
-    return d
+    return changed_soil(doc, {"friction_soil": friction, "bond_strength_Pa": strength})
 
 
 def rows(results: list[tuple[dict, dict]]) -> pd.DataFrame:
@@ -49,10 +45,9 @@ def rows(results: list[tuple[dict, dict]]) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
-def evaluate(jobs: list[tuple[str, dict]], activation: float, out: Path) -> list[tuple[dict, dict]]:
-    with concurrent.futures.ThreadPoolExecutor(2) as pool:  # two single-thread YADE processes
-        return list(zip([d for _, d in jobs], pool.map(lambda j: run(j[1], activation, out, j[0]), jobs),
-                        strict=True))
+def under_load(jobs: list[tuple[str, dict]], activation: float, out: Path) -> list[tuple[dict, dict]]:
+    """(document, result) of each (name, document) of ``jobs``, its bonds made under ``activation``."""
+    return list(zip([d for _, d in jobs], evaluate([(n, d, activation) for n, d in jobs], out), strict=True))
 
 
 def main() -> None:
@@ -79,7 +74,7 @@ def main() -> None:
     tag = f"activated-{a.activation:g}"
     jobs = [(f"simple-shear-standard-seed{d['seed']}-{tag}-mu{mu0 * f:.5g}-sb{s:g}", point(d, mu0 * f, s))
             for f, s in corners for d in shear]
-    table = rows(evaluate(jobs, a.activation, out))
+    table = rows(under_load(jobs, a.activation, out))
     cfg = study.load_config(Path("study.toml"))
     targets = {r: (cfg.targets[r].value, cfg.targets[r].se) for r in joint_calibration.RESPONSES}
     jc = joint_calibration.JointConfig(tuple(fs), tuple(ss))
@@ -94,12 +89,9 @@ def main() -> None:
         conf = [(f"simple-shear-standard-seed{d['seed']}-{tag}-joint", point(d, f, s)) for d in shear]
         conf += [(f"repose-standard-seed{seed}-{tag}-joint", point({**funnel, "seed": seed}, f, s))
                  for seed in (seeds[:a.pours] if funnel else [])]
-        soil = {**shear[0]["contact"], "friction_soil": f}
-        conf += [(f"repose-smoke-seed{seed}-{tag}-joint",
-                  simulate.build_params("repose", "smoke", seed, contact=soil, overrides={
-                      "bonds.bond_strength_Pa": s, "bonds.numerical_damping": shear[0]["bonds"]["numerical_damping"]}))
+        conf += [(f"repose-smoke-seed{seed}-{tag}-joint", smoke_doc("repose", seed, point(shear[0], f, s)))
                  for seed in range(1, a.smoke_pours + 1)]
-        done = evaluate(conf, a.activation, out)
+        done = under_load(conf, a.activation, out)
         res.confirmation = rows([x for x in done if x[0]["test"] == "simple-shear"])
         lab = measured.load_repose(measured.DEFAULT_DIR / "repose.csv")["angle_deg"]
         for doc, r in done:

@@ -9,9 +9,8 @@ come from its consolidation: grains pressed together flatten and stick, loose on
 the test's own script runs unchanged but for the moment it bonds (``bonds.bond_now``): from then
 on, every ``PERIOD`` steps, each soil-soil contact that is compressed by at least
 ``activation_Pa`` r_min^2 and has not bonded before becomes a bond of the soil's strength
-(``bonds.bond_strength_Pa`` r_min^2 in tension and in shear, brittle, as in ``bonds.py``). A
-broken bond does not form again on the same contact; a contact made later may bond when pressed.
-With ``activation_Pa`` = 0 every contact bonds as soon as it touches.
+(``bonds.bond_strength_Pa`` r_min^2 in tension and in shear, brittle, as in ``bonds.py``). With
+``activation_Pa`` = 0 every contact bonds as soon as it touches.
 
 The flag that a contact has bonded belongs to the interaction: a bond broken in shear stays broken
 while its grains touch, but once they part (or a bond breaks in tension, which erases the
@@ -68,10 +67,9 @@ def activated(stress: float, period: int, counts: dict):
             counts["activated"] += activation(O, stress, counts["strength"])
 
         builtins.activated_bonds = sweep  # PyRunner commands run in __main__/builtins scope
-        counts["first"] = activation(O, stress, counts["strength"])
         runner = PyRunner(command="activated_bonds()", iterPeriod=period, label="activation")
         O.engines = [*O.engines[:-1], runner, O.engines[-1]]  # before the integrator
-        return counts["first"]
+        return activation(O, stress, counts["strength"])
 
     return bond_now
 
@@ -109,7 +107,7 @@ def main() -> None:
         refuse(f"bad parameter document: activated bonds run a repose or simple-shear test, not {test!r}")
     sys.argv.pop(1)
     script = __import__("repose" if test == "repose" else "simple_shear")
-    counts = {"first": 0, "activated": 0, "strength": 0.0}
+    counts = {"activated": 0, "strength": 0.0}
     bonds.bond_now = activated(stress, period, counts)
 
     def run(ns, doc):
