@@ -11,7 +11,8 @@ the first ``--pours`` of them pour through the standard funnel (the reference's 
 and ``--smoke-pours`` seeds through the smoke funnel.
 
 Usage: .venv/bin/python bench/activated_joint.py [--activation 1e5] [--friction-scales 0.9 1 1.1]
-       [--strengths 3e5 4e5 5e5] [--pours 3] [--smoke-pours 0] [--out results/activated-bonds]
+       [--strengths 3e5 4e5 5e5] [--pours 3 | --pour-seeds 40 ...] [--smoke-pours 0]
+       [--out results/activated-bonds]
 """
 
 import argparse
@@ -58,6 +59,8 @@ def main() -> None:
     ap.add_argument("--friction-scales", type=float, nargs=3, default=[0.9, 1.0, 1.1])
     ap.add_argument("--strengths", type=float, nargs=3, default=[3e5, 4e5, 5e5])
     ap.add_argument("--pours", type=int, default=3, help="standard pours at the calibrated point (its first seeds)")
+    ap.add_argument("--pour-seeds", type=int, nargs="+", help="standard pours on these seeds instead (e.g. 40, "
+                    "the seed of the reference's pour)")
     ap.add_argument("--smoke-pours", type=int, default=0, help="smoke pours at the calibrated point (seeds 1..N)")
     ap.add_argument("--out", default="results/activated-bonds")
     a = ap.parse_args()
@@ -88,7 +91,7 @@ def main() -> None:
         f, s = res.point["friction_soil"], res.point["bond_strength_Pa"]
         conf = [(f"simple-shear-standard-seed{d['seed']}-{tag}-joint", point(d, f, s)) for d in shear]
         conf += [(f"repose-standard-seed{seed}-{tag}-joint", point({**funnel, "seed": seed}, f, s))
-                 for seed in (seeds[:a.pours] if funnel else [])]
+                 for seed in ((a.pour_seeds or seeds[:a.pours]) if funnel else [])]
         conf += [(f"repose-smoke-seed{seed}-{tag}-joint", smoke_doc("repose", seed, point(shear[0], f, s)))
                  for seed in range(1, a.smoke_pours + 1)]
         done = under_load(conf, a.activation, out)
