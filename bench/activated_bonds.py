@@ -10,6 +10,9 @@ also runs at the smoke level on seeds 1..K, at rest and at each activation. Prin
 activation, the Mohr-Coulomb fit of each shear run's peaks (mean and seed sd of c and phi, and the
 change from the same seed at rest) and each pour's angle or the grains it left in the funnel.
 
+A run is stored in ``--out``, under its name, with the versions of the files it executed
+(``versions.json``); a stored run is reused only while those files are unchanged.
+
 Usage: .venv/bin/python bench/activated_bonds.py [--study results/default]
        [--reference repose-8d6e33d063999925] [--activation 1e5] [--pours 1] [--smoke-seeds 0]
        [--standard-seeds S ...] [--period N] [--soil KEY=VALUE ...] [--out results/activated-bonds]
@@ -17,6 +20,7 @@ Usage: .venv/bin/python bench/activated_bonds.py [--study results/default]
 
 import argparse
 import concurrent.futures
+import hashlib
 import json
 import statistics
 import subprocess
@@ -28,6 +32,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from soilstudy import measured, mohr_coulomb, simulate  # noqa: E402
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "yade_scripts"
+# the result's script_hash of earlier versions of activated_bonds.py that run the same simulation at
+# the default period as the current one: they added the period to the command line (136e248) and
+# moved the first sweep after the PyRunner is built (c97b6c1). Checked by running the stored smoke
+# documents of seed 1 (funnel and cell, 1e5 Pa, stored by 72ff747) again under the current script:
+# the same steps and metrics, to the last digit; 136e248 differs from c97b6c1 in the second change.
+SAME_SIMULATION = {"15cb4cd92b104ccd": "72ff747", "fcd6a194dc72eeb6": "136e248"}
 
 
 def references(study: Path, reference: str, pours: int) -> list[tuple[str, dict, dict]]:
@@ -59,22 +69,63 @@ def changed_soil(doc: dict, changed: dict) -> dict:
     return doc
 
 
+def versions(doc: dict, activation: float | None, period: int | None) -> dict:
+    """What a run of ``doc`` executes: the version of the test's files (``simulate.script_version``:
+    its script, the modules it imports and its schema) and, under load, of ``activated_bonds.py`` and
+    the reading period."""
+    out = {"test": simulate.script_version(doc["test"])}
+    if activation is not None:
+        out.update(activated_bonds=_sha(SCRIPTS / "activated_bonds.py"), period=period)
+    return out
+
+
+def _sha(*paths: Path) -> str:
+    h = hashlib.sha256()
+    for path in paths:
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _stored_matches(folder: Path, script: Path, activation: float | None) -> bool:
+    """For a folder stored before ``versions.json``: do the hashes its result carries (the script run,
+    ``contact.py`` and ``params.py``, or under load an earlier activated_bonds.py of the same
+    simulation; under load also the test's script and ``bonds.py``) match the files now? They do not
+    cover the schema, nor ``bonds.py`` at rest: none of those has changed since the first of these
+    runs (git log yade_scripts)."""
+    res = json.loads((folder / "result.json").read_text())
+    stored, now = res.get("script_hash"), _sha(script, SCRIPTS / "contact.py", SCRIPTS / "params.py")
+    if activation is None:
+        return stored == now
+    if stored != now and stored not in SAME_SIMULATION:
+        return False
+    test = SCRIPTS / ("simple_shear.py" if res["params"]["test"] == "simple-shear" else "repose.py")
+    # the first version (72ff747) did not hash the test's files; they have not changed since it ran
+    return res["metrics"].get("test_script_hash", _sha(test, SCRIPTS / "bonds.py")) == _sha(test, SCRIPTS / "bonds.py")
+
+
 def run(doc: dict, activation: float | None, out: Path, name: str, period: int | None = None) -> dict:
-    """The result of ``doc`` in ``out/name`` (run unless stored): bonds at rest (``activation``
-    None: the test's own script) or made under load, the forces read every ``period`` steps (None:
-    the script's default)."""
+    """The result of ``doc`` in ``out/name``, run unless stored under the same files (``versions``):
+    bonds at rest (``activation`` None: the test's own script) or made under load, the forces read
+    every ``period`` steps (None: the script's default). A stored run of other files is run again."""
     folder = out / name
-    res = folder / "result.json"
-    if res.exists():
-        return json.loads(res.read_text())
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / "params.json").write_text(json.dumps(doc, indent=2))
+    res, key = folder / "result.json", folder / "versions.json"
     script = SCRIPTS / ("simple_shear.py" if doc["test"] == "simple-shear" else "repose.py")
     argv = [str(script)] if activation is None else \
         [str(SCRIPTS / "activated_bonds.py"), repr(activation), *([str(period)] if period else [])]
+    now = versions(doc, activation, period)
+    if res.exists():
+        if key.exists() and json.loads(key.read_text()) == now:
+            return json.loads(res.read_text())
+        if not key.exists() and _stored_matches(folder, Path(argv[0]), activation):
+            key.write_text(json.dumps(now, indent=2) + "\n")
+            return json.loads(res.read_text())
+        print(f"{name}: stored under other scripts; running it again", file=sys.stderr)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "params.json").write_text(json.dumps(doc, indent=2))
     with open(folder / "yade.log", "w") as log:
         subprocess.run([simulate.YADE_PYTHON, *argv, str(folder / "params.json"), str(res)], stdout=log,
                        stderr=log, timeout=7200)
+    key.write_text(json.dumps(now, indent=2) + "\n")
     return json.loads(res.read_text())
 
 

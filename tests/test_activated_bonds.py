@@ -74,3 +74,29 @@ def test_a_bad_activation_stress_is_refused_in_one_line_and_recorded(tmp_path):
     proc = subprocess.run([simulate.YADE_PYTHON, str(SCRIPT), "1e5", str(ridge), str(r)], capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 2 and "not 'ridge'" in json.loads(r.read_text())["reason"]
+
+
+def test_a_stored_bench_run_is_reused_only_while_the_files_it_ran_are_unchanged(tmp_path):
+    import shutil
+    import sys
+
+    sys.path.insert(0, str(simulate.SCRIPTS.parent / "bench"))
+    import activated_bonds as bench
+
+    stored = simulate.SCRIPTS.parent / "results" / "activated-bonds"
+    rest, loaded = tmp_path / "rest", tmp_path / "loaded"
+    shutil.copytree(stored / "repose-smoke-seed1-at-rest", rest)
+    shutil.copytree(stored / "repose-smoke-seed1-activated-100000", loaded)
+    shear, funnel = bench.SCRIPTS / "simple_shear.py", bench.SCRIPTS / "repose.py"
+    wrapper = bench.SCRIPTS / "activated_bonds.py"
+    assert bench._stored_matches(rest, funnel, None)
+    assert not bench._stored_matches(rest, shear, None)  # another script than the one that ran
+    assert bench._stored_matches(loaded, wrapper, 1e5)  # an earlier wrapper of the same simulation
+    res = json.loads((loaded / "result.json").read_text())
+    for key, value in (("script_hash", "0" * 16), ("test_script_hash", "1" * 16)):
+        changed = json.loads(json.dumps(res))
+        (changed if key == "script_hash" else changed["metrics"])[key] = value
+        (loaded / "result.json").write_text(json.dumps(changed))
+        assert not bench._stored_matches(loaded, wrapper, 1e5), key
+    doc = json.loads((rest / "params.json").read_text())
+    assert bench.versions(doc, None, None) != bench.versions(doc, 1e5, 20) != bench.versions(doc, 1e5, 5)
