@@ -32,12 +32,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from soilstudy import measured, mohr_coulomb, simulate  # noqa: E402
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "yade_scripts"
-# the result's script_hash of earlier versions of activated_bonds.py that run the same simulation at
-# the default period as the current one: they added the period to the command line (136e248) and
-# moved the first sweep after the PyRunner is built (c97b6c1). Checked by running the stored smoke
-# documents of seed 1 (funnel and cell, 1e5 Pa, stored by 72ff747) again under the current script:
-# the same steps and metrics, to the last digit; 136e248 differs from c97b6c1 in the second change.
-SAME_SIMULATION = {"15cb4cd92b104ccd": "72ff747", "fcd6a194dc72eeb6": "136e248"}
+# the result's script_hash of earlier versions of activated_bonds.py that run the same simulation of a
+# funnel or a cell at the default period as the current one: later versions added the period to the
+# command line (136e248), moved the first sweep after the PyRunner is built (c97b6c1) and accepted the
+# ring and the ridge (their module imported by name). Checked by running the stored smoke documents of
+# seed 1 (funnel and cell, 1e5 Pa, stored by 72ff747) again under c97b6c1's: the same steps and
+# metrics, to the last digit.
+SAME_SIMULATION = {"15cb4cd92b104ccd": "72ff747", "fcd6a194dc72eeb6": "136e248", "4693a5df99294248": "c97b6c1"}
 
 
 def references(study: Path, reference: str, pours: int) -> list[tuple[str, dict, dict]]:

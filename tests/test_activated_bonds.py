@@ -68,12 +68,12 @@ def test_a_bad_activation_stress_is_refused_in_one_line_and_recorded(tmp_path):
     proc = subprocess.run([simulate.YADE_PYTHON, str(SCRIPT), "1e5", "0", str(doc), str(r)], capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 2 and "bad period '0'" in json.loads(r.read_text())["reason"]
-    r = tmp_path / "ridge.json"
-    ridge = tmp_path / "ridge-doc.json"
-    ridge.write_text(json.dumps(simulate.build_params("ridge", "smoke", 1)))
-    proc = subprocess.run([simulate.YADE_PYTHON, str(SCRIPT), "1e5", str(ridge), str(r)], capture_output=True,
+    r = tmp_path / "other.json"
+    other = tmp_path / "other-doc.json"
+    other.write_text(json.dumps({**json.loads(doc.read_text()), "test": "triaxial"}))
+    proc = subprocess.run([simulate.YADE_PYTHON, str(SCRIPT), "1e5", str(other), str(r)], capture_output=True,
                           text=True, timeout=120)
-    assert proc.returncode == 2 and "not 'ridge'" in json.loads(r.read_text())["reason"]
+    assert proc.returncode == 2 and "not 'triaxial'" in json.loads(r.read_text())["reason"]
 
 
 def test_a_stored_bench_run_is_reused_only_while_the_files_it_ran_are_unchanged(tmp_path):

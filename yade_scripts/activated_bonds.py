@@ -1,6 +1,6 @@
-"""Bonds that a contact earns under load: the funnel or the periodic shear test of a bonded soil
-whose contacts bond only once they have carried a normal force of ``activation_Pa`` times the
-smaller radius squared.
+"""Bonds that a contact earns under load: a test of a bonded soil (the funnel, the periodic shear
+test, the split ring or the ridge) whose contacts bond only once they have carried a normal force
+of ``activation_Pa`` times the smaller radius squared.
 
 The brittle bonds of ``bonds.py`` are made at rest on every contact of the placed soil. Made so,
 a strength that carries the lab's cohesion at 100-400 kPa also holds a loose charge in the
@@ -22,8 +22,13 @@ every step: a collision shorter than that may pass unseen. The result's metrics 
 activation stress, the period, the bonds made after the first (``bonds_activated``, summed over
 every load of a shear run) and the hash of the test's own files (``test_script_hash``).
 
+In the ridge (``ridge.py``) the moulded aggregates' contacts are read when the mould is full and
+from then on; a contact between two grains of one aggregate is no contact (a clump's members do
+not interact).
+
 Usage: /usr/bin/python3 activated_bonds.py ACTIVATION_PA [PERIOD] PARAMS.json RESULT.json, with
-PARAMS the document of a bonded ``repose`` or ``simple-shear`` run.
+PARAMS the document of a bonded ``repose``, ``simple-shear``, ``shear`` (the split ring) or
+``ridge`` run.
 """
 
 import builtins
@@ -36,6 +41,7 @@ import bonds  # noqa: E402
 import contact  # noqa: E402
 
 PERIOD = 20  # steps between two readings of the contact forces
+TESTS = ("repose", "simple-shear", "shear", "ridge")  # the tests whose script bonds by bonds.bond_now
 BONDED = 1.0  # CohFrictPhys.creep_viscosity of a contact that has bonded (unused by a law without creep)
 
 
@@ -103,10 +109,10 @@ def main() -> None:
             test = json.load(fh)["test"]
     except (OSError, ValueError, KeyError, TypeError) as exc:
         refuse(f"bad parameter document: {exc}")
-    if test not in ("repose", "simple-shear"):
-        refuse(f"bad parameter document: activated bonds run a repose or simple-shear test, not {test!r}")
+    if test not in TESTS:
+        refuse(f"bad parameter document: activated bonds run a {', '.join(TESTS)} test, not {test!r}")
     sys.argv.pop(1)
-    script = __import__("repose" if test == "repose" else "simple_shear")
+    script = __import__(test.replace("-", "_"))
     counts = {"activated": 0, "strength": 0.0}
     bonds.bond_now = activated(stress, period, counts)
 
