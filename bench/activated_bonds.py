@@ -8,14 +8,17 @@ reference run (bonds made at rest on every contact, ``bonds.py``). Each of them 
 only where a contact has carried that stress times r_min^2. With ``--smoke-seeds K`` the same soil
 also runs at the smoke level on seeds 1..K, at rest and at each activation. Prints, per test and
 activation, the Mohr-Coulomb fit of each shear run's peaks (mean and seed sd of c and phi, and the
-change from the same seed at rest) and each pour's angle or the grains it left in the funnel.
+change from the same seed at rest) and each pour's angle or the grains it left in the funnel. With
+``--ridge-seeds K`` the soil also moulds the ridge models' smoke ridge (periodic, 1.2 m) on seeds
+1..K, at rest, under load and, as the reference, in the linear law without bonds.
 
 A run is stored in ``--out``, under its name, with the versions of the files it executed
 (``versions.json``); a stored run is reused only while those files are unchanged.
 
 Usage: .venv/bin/python bench/activated_bonds.py [--study results/default]
        [--reference repose-8d6e33d063999925] [--activation 1e5] [--pours 1] [--smoke-seeds 0]
-       [--standard-seeds S ...] [--period N] [--soil KEY=VALUE ...] [--out results/activated-bonds]
+       [--standard-seeds S ...] [--ridge-seeds 0] [--period N] [--soil KEY=VALUE ...]
+       [--out results/activated-bonds]
 """
 
 import argparse
@@ -32,6 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from soilstudy import measured, mohr_coulomb, simulate  # noqa: E402
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "yade_scripts"
+LINEAR_Pa = 1e-6  # the linear law without bonds: a strength no bond is given (soilstudy.extension)
 # the result's script_hash of earlier versions of activated_bonds.py that run the same simulation of a
 # funnel or a cell at the default period as the current one: later versions added the period to the
 # command line (136e248), moved the first sweep after the PyRunner is built (c97b6c1) and accepted the
@@ -70,6 +74,10 @@ def changed_soil(doc: dict, changed: dict) -> dict:
     return doc
 
 
+def _script(test: str) -> Path:
+    return SCRIPTS / f"{test.replace('-', '_')}.py"
+
+
 def versions(doc: dict, activation: float | None, period: int | None) -> dict:
     """What a run of ``doc`` executes: the version of the test's files (``simulate.script_version``:
     its script, the modules it imports and its schema) and, under load, of ``activated_bonds.py`` and
@@ -99,7 +107,7 @@ def _stored_matches(folder: Path, script: Path, activation: float | None) -> boo
         return stored == now
     if stored != now and stored not in SAME_SIMULATION:
         return False
-    test = SCRIPTS / ("simple_shear.py" if res["params"]["test"] == "simple-shear" else "repose.py")
+    test = _script(res["params"]["test"])
     # the first version (72ff747) did not hash the test's files; they have not changed since it ran
     return res["metrics"].get("test_script_hash", _sha(test, SCRIPTS / "bonds.py")) == _sha(test, SCRIPTS / "bonds.py")
 
@@ -110,7 +118,7 @@ def run(doc: dict, activation: float | None, out: Path, name: str, period: int |
     every ``period`` steps (None: the script's default). A stored run of other files is run again."""
     folder = out / name
     res, key = folder / "result.json", folder / "versions.json"
-    script = SCRIPTS / ("simple_shear.py" if doc["test"] == "simple-shear" else "repose.py")
+    script = _script(doc["test"])
     argv = [str(script)] if activation is None else \
         [str(SCRIPTS / "activated_bonds.py"), repr(activation), *([str(period)] if period else [])]
     now = versions(doc, activation, period)
@@ -136,6 +144,18 @@ def smoke_doc(test: str, seed: int, soil: dict) -> dict:
                                  overrides={f"bonds.{k}": v for k, v in soil["bonds"].items()})
 
 
+RIDGE = {"geometry.periodic": True, "geometry.length_m": 1.2, "geometry.anchored_base": True}  # the ridge
+# models' smoke ridge (study.toml [extension] ridge): 1.2 m of a row, periodic along it, its base held
+
+
+def ridge_doc(seed: int, soil: dict, bond_strength_Pa: float | None = None) -> dict:
+    """The smoke ridge of the ridge models on seed ``seed`` with the contact and bonds of ``soil`` (its
+    bond strength replaced by ``bond_strength_Pa`` if given)."""
+    bonds = {**soil["bonds"], **({} if bond_strength_Pa is None else {"bond_strength_Pa": bond_strength_Pa})}
+    return simulate.build_params("ridge", "smoke", seed, contact=soil["contact"],
+                                 overrides={**RIDGE, **{f"bonds.{k}": v for k, v in bonds.items()}})
+
+
 def evaluate(todo: list[tuple[str, dict, float | None]], out: Path, period: int | None = None) -> list[dict]:
     """The results of ``todo`` ((name, document, activation: None for bonds at rest) each), in order."""
     with concurrent.futures.ThreadPoolExecutor(2) as pool:  # two single-thread YADE processes
@@ -149,6 +169,15 @@ def envelope(result: dict) -> tuple[float, float] | None:
     loads = result["metrics"]["loads"]
     fit = mohr_coulomb.fit([x["normal_stress_kPa"] for x in loads], [x["peak_shear_stress_kPa"] for x in loads])
     return fit.cohesion_kPa, fit.friction_angle_deg
+
+
+def heights(result: dict) -> str:
+    m = result["metrics"]
+    if result["status"] != "ok":
+        return "failed: " + result["reason"]
+    return (f"moulded {m['height_moulded_m']:.3f} m, before the scraper {m['height_before_m']:.3f} m, after "
+            f"{m['height_after_m']:.3f} m ({m['bonds_made']} bonds made, {m['bonds_before_scraper']} before the "
+            f"scraper, {m['bonds_at_end']} at the end)")
 
 
 def pour(result: dict) -> str:
@@ -171,6 +200,8 @@ def main() -> None:
     ap.add_argument("--pours", type=int, default=1, help="reference pours run again (the first, by folder)")
     ap.add_argument("--smoke-seeds", type=int, default=0)
     ap.add_argument("--standard-seeds", type=int, nargs="*", help="only these seeds' standard runs (default: all)")
+    ap.add_argument("--ridge-seeds", type=int, default=0, help="smoke periodic ridges (the ridge models') on "
+                    "seeds 1..N, at rest, under load and in the linear law without bonds")
     ap.add_argument("--period", type=int, help="steps between two readings of the forces (default: the script's)")
     ap.add_argument("--soil", nargs="*", default=[], metavar="KEY=VALUE",
                     help="contact or bond parameters changed from the reference's (e.g. rolling_soil=0.3): every "
@@ -189,7 +220,11 @@ def main() -> None:
     for seed in range(1, a.smoke_seeds + 1):
         for test in ("simple-shear", "repose"):
             jobs.append((f"{test}-smoke-seed{seed}{tag}", smoke_doc(test, seed, soil), None))
-    todo = [(f"{key}-at-rest", doc, None) for key, doc, res in jobs if res is None]
+    ridges = [(f"ridge-smoke-seed{seed}{tag}", ridge_doc(seed, soil)) for seed in range(1, a.ridge_seeds + 1)]
+    jobs += [(key, doc, None) for key, doc in ridges]
+    linear = [(f"ridge-smoke-seed{seed}{tag}-linear", ridge_doc(seed, soil, LINEAR_Pa), None)
+              for seed in range(1, a.ridge_seeds + 1)]
+    todo = [(f"{key}-at-rest", doc, None) for key, doc, res in jobs if res is None] + linear
     every = f"-every{a.period}" if a.period else ""
     modes = [f"activated-{x:g}{every}" for x in a.activation]
     todo += [(f"{key}-{mode}", doc, x) for x, mode in zip(a.activation, modes, strict=True) for key, doc, _ in jobs]
@@ -215,6 +250,10 @@ def main() -> None:
             for k in keys:
                 if k.startswith("repose"):
                     print(f"  {k}: {pour(done[f'{k}-{mode}'])}")
+                if k.startswith("ridge"):
+                    print(f"  {k}: {heights(done[f'{k}-{mode}'])}")
+    for key, _, _ in linear:
+        print(f"linear law without bonds, {key}: {heights(done[key])}")
 
 
 def _lab():
