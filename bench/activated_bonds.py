@@ -23,7 +23,6 @@ Usage: .venv/bin/python bench/activated_bonds.py [--study results/default]
 
 import argparse
 import concurrent.futures
-import hashlib
 import json
 import statistics
 import subprocess
@@ -32,10 +31,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from soilstudy import measured, mohr_coulomb, simulate  # noqa: E402
+from soilstudy import extension, measured, mohr_coulomb, ridge_models, simulate, study  # noqa: E402
 
-SCRIPTS = Path(__file__).resolve().parent.parent / "yade_scripts"
-LINEAR_Pa = 1e-6  # the linear law without bonds: a strength no bond is given (soilstudy.extension)
+SCRIPTS = simulate.SCRIPTS
+CONTACT = simulate.load_script("contact")  # its script_hash, which the scripts write into their results
 # the result's script_hash of earlier versions of activated_bonds.py that run the same simulation of a
 # funnel or a cell at the default period as the current one: later versions added the period to the
 # command line (136e248), moved the first sweep after the PyRunner is built (c97b6c1) and accepted the
@@ -75,7 +74,7 @@ def changed_soil(doc: dict, changed: dict) -> dict:
 
 
 def _script(test: str) -> Path:
-    return SCRIPTS / f"{test.replace('-', '_')}.py"
+    return SCRIPTS / simulate.script_files(test)[0]
 
 
 def versions(doc: dict, activation: float | None, period: int | None) -> dict:
@@ -89,10 +88,7 @@ def versions(doc: dict, activation: float | None, period: int | None) -> dict:
 
 
 def _sha(*paths: Path) -> str:
-    h = hashlib.sha256()
-    for path in paths:
-        h.update(path.read_bytes())
-    return h.hexdigest()[:16]
+    return CONTACT.script_hash(paths)
 
 
 def _stored_matches(folder: Path, script: Path, activation: float | None) -> bool:
@@ -107,9 +103,9 @@ def _stored_matches(folder: Path, script: Path, activation: float | None) -> boo
         return stored == now
     if stored != now and stored not in SAME_SIMULATION:
         return False
-    test = _script(res["params"]["test"])
+    test_now = _sha(_script(res["params"]["test"]), SCRIPTS / "bonds.py")
     # the first version (72ff747) did not hash the test's files; they have not changed since it ran
-    return res["metrics"].get("test_script_hash", _sha(test, SCRIPTS / "bonds.py")) == _sha(test, SCRIPTS / "bonds.py")
+    return res["metrics"].get("test_script_hash", test_now) == test_now
 
 
 def run(doc: dict, activation: float | None, out: Path, name: str, period: int | None = None) -> dict:
@@ -144,16 +140,14 @@ def smoke_doc(test: str, seed: int, soil: dict) -> dict:
                                  overrides={f"bonds.{k}": v for k, v in soil["bonds"].items()})
 
 
-RIDGE = {"geometry.periodic": True, "geometry.length_m": 1.2, "geometry.anchored_base": True}  # the ridge
-# models' smoke ridge (study.toml [extension] ridge): 1.2 m of a row, periodic along it, its base held
-
-
 def ridge_doc(seed: int, soil: dict, bond_strength_Pa: float | None = None) -> dict:
-    """The smoke ridge of the ridge models on seed ``seed`` with the contact and bonds of ``soil`` (its
-    bond strength replaced by ``bond_strength_Pa`` if given)."""
-    bonds = {**soil["bonds"], **({} if bond_strength_Pa is None else {"bond_strength_Pa": bond_strength_Pa})}
-    return simulate.build_params("ridge", "smoke", seed, contact=soil["contact"],
-                                 overrides={**RIDGE, **{f"bonds.{k}": v for k, v in bonds.items()}})
+    """The ridge of the ridge models (study.toml's ``[extension] ridge``: its fidelity and overrides,
+    and the extension's held base) on seed ``seed`` with the contact, bond strength and damping of
+    ``soil`` (its bond strength replaced by ``bond_strength_Pa`` if given)."""
+    ext = study.load_config(Path("study.toml")).extension
+    strength = soil["bonds"]["bond_strength_Pa"] if bond_strength_Pa is None else bond_strength_Pa
+    extra = ridge_models.overrides(ext.ridge, strength, soil["bonds"]["numerical_damping"], ext.anchored_base)
+    return simulate.build_params("ridge", ext.ridge.fidelity, seed, contact=soil["contact"], overrides=extra)
 
 
 def evaluate(todo: list[tuple[str, dict, float | None]], out: Path, period: int | None = None) -> list[dict]:
@@ -222,7 +216,7 @@ def main() -> None:
             jobs.append((f"{test}-smoke-seed{seed}{tag}", smoke_doc(test, seed, soil), None))
     ridges = [(f"ridge-smoke-seed{seed}{tag}", ridge_doc(seed, soil)) for seed in range(1, a.ridge_seeds + 1)]
     jobs += [(key, doc, None) for key, doc in ridges]
-    linear = [(f"ridge-smoke-seed{seed}{tag}-linear", ridge_doc(seed, soil, LINEAR_Pa), None)
+    linear = [(f"ridge-smoke-seed{seed}{tag}-linear", ridge_doc(seed, soil, extension.LINEAR_BASELINE_Pa), None)
               for seed in range(1, a.ridge_seeds + 1)]
     todo = [(f"{key}-at-rest", doc, None) for key, doc, res in jobs if res is None] + linear
     every = f"-every{a.period}" if a.period else ""
