@@ -129,7 +129,7 @@ def run(doc: dict, activation: float | None, out: Path, name: str, period: int |
     (folder / "params.json").write_text(json.dumps(doc, indent=2))
     with open(folder / "yade.log", "w") as log:
         subprocess.run([simulate.YADE_PYTHON, *argv, str(folder / "params.json"), str(res)], stdout=log,
-                       stderr=log, timeout=7200)
+                       stderr=log, timeout=6 * 3600)  # a standard bonded pour: up to 2 h of a core
     key.write_text(json.dumps(now, indent=2) + "\n")
     return json.loads(res.read_text())
 

@@ -11,7 +11,7 @@ the first ``--pours`` of them pour through the standard funnel (the reference's 
 and ``--smoke-pours`` seeds through the smoke funnel.
 
 Usage: .venv/bin/python bench/activated_joint.py [--activation 1e5] [--friction-scales 0.9 1 1.1]
-       [--strengths 3e5 4e5 5e5] [--pours 3 | --pour-seeds 40 ...] [--smoke-pours 0]
+       [--strengths 3e5 4e5 5e5] [--pours 3 | --pour-seeds 40 ...] [--smoke-pours 0] [--max-sim-time 7]
        [--out results/activated-bonds]
 """
 
@@ -31,6 +31,15 @@ from soilstudy import joint_calibration, measured, study  # noqa: E402
 
 def point(doc: dict, friction: float, strength: float) -> dict:
     return changed_soil(doc, {"friction_soil": friction, "bond_strength_Pa": strength})
+
+
+def poured(funnel: dict, seed: int, friction: float, strength: float, max_sim_time: float | None) -> dict:
+    """The reference's standard funnel on ``seed`` at the point, its limit of simulated time
+    ``max_sim_time`` (None: the reference's)."""
+    doc = point({**funnel, "seed": seed}, friction, strength)
+    if max_sim_time is not None:
+        doc["control"]["max_sim_time_s"] = max_sim_time
+    return doc
 
 
 def rows(results: list[tuple[dict, dict]]) -> pd.DataFrame:
@@ -62,6 +71,8 @@ def main() -> None:
     ap.add_argument("--pour-seeds", type=int, nargs="+", help="standard pours on these seeds instead (e.g. 40, "
                     "the seed of the reference's pour)")
     ap.add_argument("--smoke-pours", type=int, default=0, help="smoke pours at the calibrated point (seeds 1..N)")
+    ap.add_argument("--max-sim-time", type=float, help="the standard pours' limit of simulated time in s (default: "
+                    "the reference's, 5 s); a pour with another limit is its own run, named for it")
     ap.add_argument("--out", default="results/activated-bonds")
     a = ap.parse_args()
     out = Path(a.out)
@@ -75,6 +86,7 @@ def main() -> None:
     fs, ss = a.friction_scales, a.strengths
     corners = [(fs[i], ss[j]) for i in (0, 2) for j in (0, 2)] + [(fs[1], ss[1])]
     tag = f"activated-{a.activation:g}"
+    limit = "" if a.max_sim_time is None else f"-limit{a.max_sim_time:g}s"
     jobs = [(f"simple-shear-standard-seed{d['seed']}-{tag}-mu{mu0 * f:.5g}-sb{s:g}", point(d, mu0 * f, s))
             for f, s in corners for d in shear]
     table = rows(under_load(jobs, a.activation, out))
@@ -90,7 +102,7 @@ def main() -> None:
     if res.failed is None:
         f, s = res.point["friction_soil"], res.point["bond_strength_Pa"]
         conf = [(f"simple-shear-standard-seed{d['seed']}-{tag}-joint", point(d, f, s)) for d in shear]
-        conf += [(f"repose-standard-seed{seed}-{tag}-joint", point({**funnel, "seed": seed}, f, s))
+        conf += [(f"repose-standard-seed{seed}-{tag}-joint{limit}", poured(funnel, seed, f, s, a.max_sim_time))
                  for seed in ((a.pour_seeds or seeds[:a.pours]) if funnel else [])]
         conf += [(f"repose-smoke-seed{seed}-{tag}-joint", smoke_doc("repose", seed, point(shear[0], f, s)))
                  for seed in range(1, a.smoke_pours + 1)]
