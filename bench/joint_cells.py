@@ -58,7 +58,7 @@ def main(argv=None) -> int:
                 pours.append(simulate.load_result(d))
         if pours:
             res.repose = extension.repose_record(res.point["bond_strength_Pa"], [r.params["seed"] for r in pours],
-                                                 pours, cfg.targets["repose_angle_deg"].value, a.folder)
+                                                 pours, cfg.targets["repose_angle_deg"], a.folder)
     print("\n".join(joint_calibration.lines(res)))
     print(joint_calibration.answer_line(res))
     return 0

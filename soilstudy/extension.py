@@ -409,18 +409,27 @@ def pour(runner, contact: dict, strength: float, damping: float, seeds: list[int
     results = runner.results(stage, docs)
     for r in results:
         runner.note_warnings(stage, "bonded repose", "repose", r)
-    return repose_record(strength, seeds, results, target.value, runner.folder)
+    return repose_record(strength, seeds, results, target, runner.folder)
 
 
-def repose_record(strength: float, seeds: list[int], results, target_deg: float, folder: Path) -> dict:
+def repose_record(strength: float, seeds: list[int], results, target, folder: Path) -> dict:
     """The record of a bonded soil's funnel runs (``results``, one per seed): each run's angle, or why
-    it has none (a bonded charge may hold in the funnel), and their mean against the lab's angle."""
+    it has none (a bonded charge may hold in the funnel), and its warnings; their mean against the lab's
+    angle (``target``: its value and se), and whether the lab's angle lies within the 95 % interval of
+    the difference (the pours' seed scatter of the mean and the lab's se together, t on n - 1 df; None
+    below two angles). ``all_poured`` says whether every run gave an angle: a soil that holds in the
+    funnel on one seed does not pour reliably, whatever the others give."""
     runs = [{"seed": seed, "status": r.status, "repose_angle_deg": r.metrics.get("repose_angle_deg") if r.ok else None,
-             "reason": "" if r.ok else r.reason, "run": os.path.relpath(r.run_dir, folder) if r.run_dir else ""}
+             "reason": "" if r.ok else r.reason, "warnings": list(r.warnings) if r.ok else [],
+             "run": os.path.relpath(r.run_dir, folder) if r.run_dir else ""}
             for seed, r in zip(seeds, results, strict=True)]
     angles = [x["repose_angle_deg"] for x in runs if x["repose_angle_deg"] is not None]
     mean = float(np.mean(angles)) if angles else None
+    sd = float(np.std(angles, ddof=1)) if len(angles) > 1 else None
+    half = None if sd is None else float(stats.t.ppf(0.975, len(angles) - 1) * math.hypot(sd / math.sqrt(len(angles)),
+                                                                                        target.se))
     return {"bond_strength_Pa": strength, "seeds": list(seeds), "runs": runs, "measured": len(angles),
-            "repose_angle_deg_mean": mean,
-            "repose_angle_deg_sd": float(np.std(angles, ddof=1)) if len(angles) > 1 else None,
-            "target_deg": target_deg, "error_pct": 100 * (mean - target_deg) / target_deg if mean is not None else None}
+            "all_poured": len(angles) == len(runs), "repose_angle_deg_mean": mean, "repose_angle_deg_sd": sd,
+            "target_deg": target.value, "target_se_deg": target.se,
+            "error_pct": 100 * (mean - target.value) / target.value if mean is not None else None,
+            "half_width_deg": half, "meets": None if half is None else bool(abs(mean - target.value) <= half)}

@@ -129,16 +129,22 @@ def answer_lines(res) -> list[str]:
                 f"{cfg.targets['friction_angle_deg'].value:.2f} deg).")
         L += [f"Brittle bonds between the grains, of the strength calibrated on the lab's cohesion, sigma_b = "
               f"{b['bond_strength_Pa']:.4g} Pa ({ci_text(b['ci95_Pa'])}; the {b['chosen_by']}, section 7)." + near]
+        L += [""] + ridge_report.answer_lines(ex)
         rb = ex.get("ridge", {})
         ref = ex.get(REFERENCE_RIDGE, {})
+        held = _held(ex)
+        caveat = (" (its ends held, which keep the middle between the blades' paths standing: any strength that "
+                  "holds the ridge passes, so this ridge cannot fail a bonded soil; docs/findings.md)"
+                  if ex.get("anchored_ends") else "")
         if rb.get("status") == "ok" and res.ridge.get("status") == "ok":
-            L += ["", f"On the ridge the bonded soil keeps {rb['height_after_m']:.3f} m after the scraper: an error of "
+            L += [f"On the paper's ridge{caveat}, the soil calibrated on the cohesion alone keeps "
+                  f"{rb['height_after_m']:.3f} m after the scraper: an error of "
                   f"{rb['relative_error_pct']:.1f} % instead of {res.ridge['relative_error_pct']:.1f} % "
-                  f"{_gain(res.ridge, rb, ref, _held(ex))}. Each ridge is one run on one seed: its seed-to-seed "
-                  "scatter is not measured."]
+                  f"{_gain(res.ridge, rb, ref, held)}. Each of these ridges is one run on one seed: its seed-to-seed "
+                  "scatter is not measured.", ""]
         elif rb:
-            L += ["", f"The bonded ridge did not run to the end: {rb.get('reason', '')}."]
-        L += ["", bonded_angle_text(ex.get("repose")), ""] + ridge_report.answer_lines(ex)
+            L += [f"The bonded ridge did not run to the end: {rb.get('reason', '')}.", ""]
+        L += [bonded_angle_text(ex.get("repose")), ""]
     return L
 
 
@@ -149,13 +155,8 @@ def bonded_angle_text(rep: dict | None) -> str:
         return (f"Not simulated with the bonds: the angle of repose, and {untried}. The bonded soil's confirmation "
                 "on the angles is the next run to make.")
     n = len(rep["runs"])
-    if rep["measured"]:
-        return (f"Poured through the funnel with the bonds ({n} run{'s' * (n > 1)}, section 7), the bonded soil's angle "
-                f"of repose is {rep['repose_angle_deg_mean']:.2f}° against the lab's {rep['target_deg']:.2f}° "
-                f"({rep['error_pct']:+.1f} %). Not simulated: {untried}.")
-    return (f"Poured through the funnel with the bonds ({n} run{'s' * (n > 1)}, section 7), the bonded soil gives **no "
-            f"angle of repose** against the lab's {rep['target_deg']:.2f}°: at this strength it does not pour, so "
-            f"the calibration on the cohesion fails the repose test. Not simulated: {untried}.")
+    return (f"Poured through the funnel with the bonds ({n} run{'s' * (n > 1)}, section 7), the bonded soil calibrated "
+            f"on the cohesion alone: {report_text.pour_verdict(rep)}. Not simulated: {untried}.")
 
 
 def specimens_text(ex: dict) -> str:
@@ -175,14 +176,7 @@ def bonded_repose_lines(rep: dict | None) -> list[str]:
     seeds = f"seed{'s' if len(rep['seeds']) > 1 else ''} {', '.join(str(s) for s in rep['seeds'])}"
     L = [f"The bonded soil in the funnel at sigma_b = {rep['bond_strength_Pa']:.4g} Pa (its charge bonded at rest "
          f"behind the closed outlet, then released), {seeds}: "]
-    if rep["measured"]:
-        sd = f" ± {rep['repose_angle_deg_sd']:.2f}" if rep["repose_angle_deg_sd"] is not None else ""
-        L[0] += (f"angle of repose {rep['repose_angle_deg_mean']:.2f}{sd}° on {rep['measured']} of {len(rep['runs'])} "
-                 f"runs, against the lab's {rep['target_deg']:.2f}° ({rep['error_pct']:+.1f} %).")
-    else:
-        where = f" on any of its {len(rep['runs'])} runs" if len(rep["runs"]) > 1 else ""
-        L[0] += (f"**no angle of repose**{where}, against the lab's "
-                 f"{rep['target_deg']:.2f}°: the calibration on the cohesion gives a soil that this test cannot pour.")
+    L[0] += report_text.pour_verdict(rep) + "."
     table = pd.DataFrame([{"seed": r["seed"], "angle (deg)": r["repose_angle_deg"], "why none": r["reason"] or ""}
                           for r in rep["runs"]])
     return L + ["", report_text.md_table(table.astype({"angle (deg)": float}), floatfmt=".2f"), ""]

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from soilstudy import extension, joint
+from soilstudy import extension, joint, report_text
 from soilstudy.errors import AnalysisError, ConfigError
 from soilstudy.points import Point
 
@@ -266,18 +266,9 @@ def lines(jr: JointResult | None) -> list[str]:
             meets = "–" if v["meets"] is None else ("yes" if v["meets"] else "**no**")
             L.append(f"| {r} | {t:.2f} | {_pm(v['mean'], v['sd'], '.2f')} ({v['n']} seeds) | {err} | {meets} |")
         L.append("")
-    rep = jr.repose
-    if rep:
-        n = len(rep["runs"])
-        if rep["measured"]:
-            L += [f"Poured through the funnel ({n} run{'s' * (n > 1)}), the calibrated soil's angle of repose is "
-                  f"{_pm(rep['repose_angle_deg_mean'], rep['repose_angle_deg_sd'], '.2f')}° against the lab's "
-                  f"{rep['target_deg']:.2f}° ({rep['error_pct']:+.1f} %); {n - rep['measured']} run(s) gave none.", ""]
-        else:
-            L += [f"Poured through the funnel ({n} run{'s' * (n > 1)}), the calibrated soil gives **no angle of "
-                  "repose** "
-                  f"against the lab's {rep['target_deg']:.2f}°: " + "; ".join(
-                      f"seed {x['seed']}: {x['reason']}" for x in rep["runs"]) + ".", ""]
+    if jr.repose:
+        L += ["Poured through the funnel, the calibrated soil's angle of repose (a target it was not calibrated on): "
+              + report_text.pour_verdict(jr.repose) + ".", ""]
     return L + ["Every run: `joint_runs.csv`, `joint_confirmation.csv`.", ""]
 
 
@@ -293,8 +284,9 @@ def answer_line(jr: JointResult) -> str:
     rep = jr.repose
     pour = ""
     if rep:
-        pour = (f"; through the funnel, {rep['repose_angle_deg_mean']:.2f}° ({rep['error_pct']:+.1f} %)" if rep["measured"]
-                else "; through the funnel, **no angle of repose** (it does not pour)")
+        pour = "; through the funnel, " + report_text.pour_verdict(rep)
+        if rep.get("meets") is False or not rep.get("all_poured", bool(rep["measured"])):
+            missed.append("repose_angle_deg")
     return (head + f"soil friction {jr.point['friction_soil']:.4g}, sigma_b {jr.point['bond_strength_Pa']:.4g} Pa"
             + ("" if jr.inside else " (outside the design)") + (f"; on the extension's seeds {got}" if got else "")
             + pour + (f". It misses the lab on {', '.join(missed)}." if missed else "."))

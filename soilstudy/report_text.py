@@ -82,3 +82,33 @@ def html_page(text: str, title: str, folder: Path) -> str:
         body = f"<pre>{_h.escape(text)}</pre>"
     return (f"<!doctype html><meta charset='utf-8'><title>{title}</title>{HTML_STYLE}"
             + embed_images(body, folder))
+
+
+def pour_verdict(rep: dict) -> str:
+    """A bonded soil's pours (``extension.repose_record``) against the lab's angle, as a clause: the
+    mean and seed sd on the seeds that poured, whether the lab's angle lies within the 95 % interval
+    of the difference, the seeds that gave no angle and the warnings of those that did."""
+    n, k = len(rep["runs"]), rep["measured"]
+    se = rep.get("target_se_deg")  # records written before it carried the lab's se have none
+    lab = f"the lab's {rep['target_deg']:.2f}{'' if se is None else f' ± {se:.2f}'}°"
+    if not k:
+        where = "on its one pour" if n == 1 else f"on any of its {n} pours"
+        return (f"**no angle of repose** {where}, against {lab}: "
+                + "; ".join(f"seed {x['seed']}, {x['reason']}" for x in rep["runs"]))
+    sd = "" if rep["repose_angle_deg_sd"] is None else f" ± {rep['repose_angle_deg_sd']:.2f}"
+    text = f"{rep['repose_angle_deg_mean']:.2f}{sd}° on {k} of {n} seeds, against {lab} ({rep['error_pct']:+.1f} %)"
+    if "meets" not in rep:  # a record written before it judged the difference
+        pass
+    elif rep["meets"] is None:
+        text += "; one angle measures no seed scatter, so no interval is given"
+    else:
+        text += (f"; the lab's angle lies {'within' if rep['meets'] else '**outside**'} the 95 % interval of the "
+                 f"difference (± {rep['half_width_deg']:.2f}°)")
+    none = [x for x in rep["runs"] if x["repose_angle_deg"] is None]
+    if none:
+        text += "; **no angle** on " + "; ".join(f"seed {x['seed']} ({x['reason']})" for x in none) + \
+            ": the soil does not pour on every seed"
+    warned = [x for x in rep["runs"] if x.get("warnings")]
+    if warned:
+        text += "; warned: " + "; ".join(f"seed {x['seed']}, {', '.join(x['warnings'])}" for x in warned)
+    return text

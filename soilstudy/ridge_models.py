@@ -150,9 +150,11 @@ class RidgeModels:
     # and after the scraper, with the areas under them (``sections``); None without section series
     sections: dict | None = None
     convergence: list[dict] | None = None  # the grain-size check (``convergence``), None when not run
+    # the bonded soil verified: what it was calibrated on, its soil friction and bond strength
+    soil: dict | None = None
 
     def record(self) -> dict:
-        return {"ridge_models": self.models, "ridge_sensitivity": self.sensitivity, "ridge_shares": self.shares,
+        return {"ridge_soil": self.soil, "ridge_models": self.models, "ridge_sensitivity": self.sensitivity, "ridge_shares": self.shares,
                 "ridge_same_specimens": self.same_specimens, "ridge_verdict": self.verdict,
                 "ridge_measured_m": self.measured_m, "ridge_sections": self.sections,
                 "ridge_convergence": self.convergence}
@@ -312,8 +314,10 @@ def documents(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linea
 
 
 def run(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linear_Pa: float, damping: float,
-        anchored_base: bool, seeds: list[int], measured_m: float) -> RidgeModels:
-    """Run the models and the sweep on ``seeds`` (all at ``damping``, held as ``anchored_base`` says)."""
+        anchored_base: bool, seeds: list[int], measured_m: float, calibrated_on: str = "the cohesion") -> RidgeModels:
+    """Run the models and the sweep on ``seeds`` (all at ``damping``, held as ``anchored_base`` says): the
+    bonded soil of ``contact`` and ``strength_Pa`` (``calibrated_on`` says on what), its references at the
+    same soil friction."""
     plan, checks, docs = documents(cfg, runner, contact, strength_Pa, linear_Pa, damping, anchored_base, seeds)
     rows, profiles = [], {}
     for p, r in zip(plan + checks, runner.results(STAGE, docs), strict=True):
@@ -332,4 +336,5 @@ def run(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linear_Pa: 
     if checks:
         res.convergence = convergence(table.iloc[:len(plan)], table.iloc[len(plan):], docs[0]["fidelity"],
                                       cfg.check["fidelity"])
+    res.soil = {"calibrated_on": calibrated_on, "friction_soil": contact["friction_soil"], "bond_strength_Pa": strength_Pa}
     return res

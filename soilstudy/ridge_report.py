@@ -27,8 +27,16 @@ def answer_lines(ex: dict) -> list[str]:
                      f"{m['seeds']} seeds)" for m in ex["ridge_models"])
     same = ("the same moulded ridge for every model of a seed" if ex["ridge_same_specimens"] else
             "**not the same moulded ridge for every model of a seed**")
-    return [f"On the ridge that could fail ({same}; section 7), the error of the remaining height is: {errs}. "
-            f"The strength sweep: {ex['ridge_verdict']}.", ""]
+    return [f"On the ridge that could fail ({same}; section 7), {soil_text(ex.get('ridge_soil'))}, the error of "
+            f"the remaining height is: {errs}. The strength sweep: {ex['ridge_verdict']}.", ""]
+
+
+def soil_text(soil: dict | None) -> str:
+    """Which bonded soil the ridge models verify: "the bonded soil calibrated on ... (soil friction ..., sigma_b ...)"."""
+    if not soil:
+        return "the bonded soil at its calibrated strength"
+    return (f"the bonded soil calibrated on {soil['calibrated_on']} (soil friction {soil['friction_soil']:.4g}, "
+            f"sigma_b {soil['bond_strength_Pa']:.4g} Pa; its references at the same soil friction)")
 
 
 def section_lines(ex: dict) -> list[str]:
@@ -41,7 +49,8 @@ def section_lines(ex: dict) -> list[str]:
             "**not every run of a seed started from the same moulded ridge** (the specimen hashes differ)")
     L = ["### The ridge that could fail: three models and a strength sweep", "",
          f"Each model differs from the next in one thing: Hertz-Mindlin and the linear law without bonds at the "
-         f"extension's damping, then the bonds at the calibrated strength; {same}. Against the field's "
+         f"extension's damping, then the bonds at the calibrated strength; {same}. The bonded soil is "
+         f"{soil_text(ex.get('ridge_soil')).removeprefix('the bonded soil ')}. Against the field's "
          f"{field_m:.4f} m after the scraper:", "",
          "| model | seeds | after the scraper (m) | seed sd (m) | error | 95 % interval of the error |",
          "|---|---|---|---|---|---|"]

@@ -273,16 +273,28 @@ def _bonded_repose(r: _Route) -> bool:
     return True
 
 
+def _bonded_soil(r: _Route) -> tuple[dict, float, str]:
+    """The bonded soil the ridge verifies, as (contact, sigma_b, what it was calibrated on): the joint
+    calibration's, whose friction and sigma_b meet phi and c together, where it gave one; else the
+    extension's, sigma_b from the cohesion alone at the optimum's friction (which misses phi)."""
+    jr = r.res.joint
+    if jr is not None and jr.failed is None and jr.point:
+        return ({**r.opt_contact, "friction_soil": jr.point["friction_soil"]}, jr.point["bond_strength_Pa"],
+                "φ and c together (section 12)")
+    return r.opt_contact, r.res.extension["calibration"]["chosen_strength_Pa"], "the cohesion alone"
+
+
 def _ridge_models(r: _Route) -> bool:
     """10. The ridge that could fail: Hertz-Mindlin, the linear law and the bonded soil on the same ridge
-    of each seed, and a sweep over the bond strength (soilstudy.ridge_models)."""
+    of each seed, and a sweep over the bond strength (soilstudy.ridge_models), for the jointly calibrated
+    soil where there is one (``_bonded_soil``)."""
     ext = r.cfg.extension
     if r.bonded is None or ext.ridge is None:
         return True
     r.stage(ridge_models.STAGE)
-    rm = ridge_models.run(ext.ridge, r.runner, r.opt_contact, r.res.extension["calibration"]["chosen_strength_Pa"],
-                          extension.LINEAR_BASELINE_Pa, ext.numerical_damping, ext.anchored_base,
-                          r.seeds(ext.ridge.seeds), r.ridge_data["remaining_height"])
+    contact, strength, on = _bonded_soil(r)
+    rm = ridge_models.run(ext.ridge, r.runner, contact, strength, extension.LINEAR_BASELINE_Pa, ext.numerical_damping,
+                          ext.anchored_base, r.seeds(ext.ridge.seeds), r.ridge_data["remaining_height"], on)
     r.res.extension.update(rm.record())
     r.res.tables["extension_ridges"] = rm.runs
     return True

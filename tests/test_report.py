@@ -17,6 +17,7 @@ from soilstudy import (
     confirmation,
     doe,
     doe_report,
+    extension,
     extension_report,
     plots,
     report,
@@ -295,7 +296,7 @@ def test_the_lead_says_what_the_bonded_funnel_gave():
         assert "Not simulated with the bonds: the angle of repose" not in text
         assert "32.28°" in text and "shear test at sigma_b" in text
     assert "**no angle of repose**" in extension_report.bonded_angle_text(jammed)
-    assert "35.00°" in extension_report.bonded_angle_text(poured) and "+8.4 %" in extension_report.bonded_angle_text(poured)
+    assert "35.00 ± 1.00°" in extension_report.bonded_angle_text(poured) and "+8.4 %" in extension_report.bonded_angle_text(poured)
     for none in (None, {**jammed, "runs": []}):  # the stage did not run
         assert extension_report.bonded_angle_text(none).startswith("Not simulated with the bonds: the angle of repose")
 
@@ -305,12 +306,13 @@ def test_the_bonded_funnel_says_what_each_run_gave_without_an_empty_column():
     one = {"bond_strength_Pa": 5.7e5, "seeds": [38], "runs": [failed], "measured": 0, "target_deg": 32.28,
            "repose_angle_deg_mean": None, "repose_angle_deg_sd": None, "error_pct": None}
     text = "\n".join(extension_report.bonded_repose_lines(one))
-    assert "seed 38: **no angle of repose**, against the lab's 32.28°" in text
+    assert "seed 38: **no angle of repose** on its one pour, against the lab's 32.28°: seed 38, RuntimeError" in text
     assert "| seed | why none |" in text and "angle (deg)" not in text  # no column of empty cells
     two = {**one, "seeds": [38, 39], "measured": 1, "repose_angle_deg_mean": 30.5, "error_pct": -5.5,
            "runs": [failed, {"seed": 39, "repose_angle_deg": 30.5, "reason": None}]}
     text = "\n".join(extension_report.bonded_repose_lines(two))
-    assert "seeds 38, 39: angle of repose 30.50° on 1 of 2 runs" in text
+    assert "seeds 38, 39: 30.50° on 1 of 2 seeds" in text
+    assert "**no angle** on seed 38 (RuntimeError: the heap has no measurable flank): the soil does not pour" in text
     assert "| 39 | 30.50 |  |" in text and "None" not in text
 
 
@@ -349,3 +351,29 @@ def test_section_7_gives_the_ridge_models_sections_and_grain_size_check(tmp_path
     assert "| Hertz-Mindlin | grain size | smoke | 3 | 0.220 | 0.010 | standard | 2 | 0.213 |" in text
     assert "![the ridge models' cross-sections](figures/ridge_model_sections.png)" in text
     assert (tmp_path / "figures" / "ridge_model_sections.png").stat().st_size > 10_000
+
+
+def test_a_bonded_soils_pours_meet_the_lab_only_within_the_interval_of_their_difference(tmp_path):
+    from soilstudy.measured import Target
+    from soilstudy.simulate import SimResult
+
+    lab = Target("repose_angle_deg", 32.28, 0.61, (31.0, 33.6), "deg", 4, "repose.csv")
+
+    def pours(*angles, warn=()):
+        return [SimResult("ok", "", {"repose_angle_deg": a}, list(warn) if i == 0 else [], {}, 1.0)
+                if a is not None else SimResult("failed", "5929 of 6000 grains left in the funnel", {}, [], {}, 1.0)
+                for i, a in enumerate(angles)]
+
+    # 32.17 ± 0.76 on 3 seeds: t(0.975, 2) = 4.303 times hypot(0.76 / sqrt 3, 0.61) = 3.24 > 0.11: within
+    near = extension.repose_record(1e5, [39, 40, 41], pours(32.0, 33.0, 31.5), lab, tmp_path)
+    assert near["meets"] is True and near["all_poured"] and 3.1 < near["half_width_deg"] < 3.4
+    # 36.5 ± 0.5: 4.303 times hypot(0.29, 0.61) = 2.90 < 4.22: outside
+    far = extension.repose_record(1e5, [39, 40, 41], pours(36.0, 37.0, 36.5), lab, tmp_path)
+    assert far["meets"] is False and "**outside** the 95 % interval" in report_text.pour_verdict(far)
+    one = extension.repose_record(1e5, [40], pours(32.65, warn=["not settled: stopped at max_sim_time_s"]), lab,
+                                  tmp_path)
+    text = report_text.pour_verdict(one)
+    assert one["meets"] is None and "no interval" in text and "seed 40, not settled" in text
+    jam = extension.repose_record(1e5, [39, 40, 41], pours(32.0, None, 31.5), lab, tmp_path)
+    assert jam["measured"] == 2 and not jam["all_poured"]
+    assert "**no angle** on seed 40 (5929 of 6000" in report_text.pour_verdict(jam)

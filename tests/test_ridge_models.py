@@ -2,12 +2,14 @@
 must read back, and the config's errors."""
 
 
+from types import SimpleNamespace
+
 import numpy as np
 import pandas as pd
 import pytest
 from conftest import config_text
 
-from soilstudy import ridge_models
+from soilstudy import ridge_models, ridge_report, study
 from soilstudy.errors import ConfigError
 
 FIELD = 0.5695
@@ -295,3 +297,20 @@ def test_the_modulus_check_runs_the_stage_level_ten_times_stiffer_and_says_what_
     row = next(r for r in ridge_models.convergence(failed, check, "smoke", "standard")
                if r["variant"] == "10 G" and r["model"] == "bonded")
     assert row["paired_seeds"] == 1 and row["change_m"] == pytest.approx(0.575 - 0.55)
+
+
+def test_the_ridge_verifies_the_jointly_calibrated_soil_and_the_cohesion_alone_only_without_one():
+    opt = {"friction_soil": 0.19, "rolling_soil": 0.1}
+    joint = SimpleNamespace(failed=None, point={"friction_soil": 0.159, "bond_strength_Pa": 6.66e5})
+    route = SimpleNamespace(opt_contact=opt, res=SimpleNamespace(
+        joint=joint, extension={"calibration": {"chosen_strength_Pa": 7.44e5}}))
+    contact, strength, on = study._bonded_soil(route)
+    assert contact == {"friction_soil": 0.159, "rolling_soil": 0.1} and strength == 6.66e5 and "φ and c" in on
+    assert opt["friction_soil"] == 0.19  # the optimum's contact is left as it was
+    for none in (None, SimpleNamespace(failed="outside", point={})):
+        route.res.joint = none
+        assert study._bonded_soil(route) == (opt, 7.44e5, "the cohesion alone")
+    res = ridge_models.analyse(_table(lambda m, k: 0.5), FIELD, SIGMA)
+    res.soil = {"calibrated_on": "φ and c together", "friction_soil": 0.159, "bond_strength_Pa": 6.66e5}
+    text = "\n".join(ridge_report.answer_lines(res.record()) + ridge_report.section_lines(res.record()))
+    assert text.count("calibrated on φ and c together (soil friction 0.159, sigma_b 6.66e+05 Pa") == 2
