@@ -82,3 +82,41 @@ def test_what_the_data_cannot_support_is_refused():
         joint.calibrate(runs[~((runs["seed"] == 0) & (runs["strength"] != -1))], ["friction", "strength"], t)
     with pytest.raises(AnalysisError, match="lack column"):
         joint.calibrate(runs, ["friction", "moisture"], t)
+
+
+# the study's own case (study.toml [joint]): a 3 x 4 grid of soil friction and sigma_b in coded units, the
+# two targets phi and c that fix the two parameters exactly (no misfit left to test), five seeds with a
+# seed effect (an offset per response and, for the cohesion, a slope in the strength) and unequal
+# scatter; the slopes as the standard runs gave them (phi falls 15 deg from 1.0 to 0.5 times the
+# optimum's friction, c rises 30 kPa from 7e5 to 1e6 Pa), the lab's se of the targets
+GRID = [(x1, x2) for x1 in (-1.0, 0.0, 1.0) for x2 in (-1.0, -0.2, 0.4, 1.0)]
+TWO = {"friction_angle_deg": (26.0, 7.5, -2.3), "cohesion_kPa": (35.0, -15.0, 25.0)}
+TWO_SEED_SD = {"friction_angle_deg": 1.0, "cohesion_kPa": 4.0}
+TWO_NOISE = {"friction_angle_deg": 0.6, "cohesion_kPa": 3.0}
+TWO_SE = {"friction_angle_deg": 0.35, "cohesion_kPa": 2.0}
+
+
+@pytest.mark.parametrize("x_true", [(0.34, -0.34), (0.34, -1.23)], ids=["inside", "beyond the lowest strength"])
+def test_on_the_studys_grid_two_targets_cover_the_planted_point_inside_and_just_beyond_the_design(x_true):
+    rng = np.random.default_rng(7)
+    scale = rng.uniform(0.5, 3.0, len(GRID))  # the scatter differs sixfold between points
+    n, hits = 400, np.zeros(2)
+    for _ in range(n):
+        rows = []
+        for s in range(5):
+            u = {r: rng.normal(0, TWO_SEED_SD[r]) for r in TWO}
+            slope = rng.normal(0, 2.0)
+            for (x1, x2), k in zip(GRID, scale, strict=True):
+                row = {"friction": x1, "strength": x2, "seed": s}
+                for r, (a, b1, b2) in TWO.items():
+                    row[r] = (a + b1 * x1 + b2 * x2 + u[r] + (slope * x2 if r == "cohesion_kPa" else 0.0)
+                              + rng.normal(0, TWO_NOISE[r] * k))
+                rows.append(row)
+        lab = {r: (a + b1 * x_true[0] + b2 * x_true[1] + rng.normal(0, TWO_SE[r]), TWO_SE[r])
+               for r, (a, b1, b2) in TWO.items()}
+        cal = joint.calibrate(pd.DataFrame(rows), ["friction", "strength"], lab, draws=2000, rng=rng)
+        for j, f in enumerate(("friction", "strength")):
+            lo, hi = cal.interval[f]
+            hits[j] += lo <= x_true[j] <= hi
+    # measured 0.9675 and 0.9725 inside, 0.9675 and 0.9525 beyond (friction, strength)
+    assert np.all(hits / n >= 0.93) and np.all(hits / n <= 0.985), hits / n
