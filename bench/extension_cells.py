@@ -72,7 +72,7 @@ def main(argv=None) -> int:
     table = t.assign(model=kind)
     target = measured.targets()["cohesion_kPa"]
     on = extension.line_points(table)
-    cal = extension.calibrate(on["strength_Pa"], on["cohesion_kPa"], target.value, target.se)
+    cal = extension.calibrate(on["strength_Pa"], on["cohesion_kPa"], target.value, target.se, on["seed"])
     lof = cal.lack_of_fit or {}
     print(f"\nline: c = {cal.intercept_kPa:.2f} kPa + {cal.slope_kPa_per_Pa:.3g} sigma_b (R² {cal.r2:.3f}); meets "
           f"{target.value:.2f} kPa at {cal.strength_Pa:.4g} Pa; lack of fit F = {lof.get('F', float('nan')):.3g} on "

@@ -14,7 +14,7 @@ the rest the bonds'. The line c = a + b sigma_b (least squares) runs through the
 its lack of fit against the replicates' pure error is significant (the cohesion bends), sigma_b is
 read instead off the broken line through the mean cohesions, between the two strengths that bracket
 the lab's, with the interval of strengths at which the broken line is not told from the lab's
-cohesion (by the pure error and the lab's se). The ridge is then simulated with that sigma_b, on
+cohesion (by the seeds' own broken lines, paired, and the lab's se). The ridge is then simulated with that sigma_b, on
 the same seed as the Hertz-Mindlin ridge, and the two remaining heights are set against the field's.
 """
 
@@ -119,8 +119,9 @@ class Calibration:
     chosen_by: str = "line"
     # the mean cohesion at each strength simulated, [(sigma_b in Pa, kPa), ...]: the broken line's vertices
     strength_means_kPa: list[tuple[float, float]] | None = None
-    # 95 % interval for the broken line's sigma_b (``_broken_line_interval``): (low, high), an end None where
-    # the set reaches the strengths simulated; None without a bracket or a pure error to measure the scatter by
+    # 95 % interval for the broken line's sigma_b (``_broken_line_interval``, its scatter the seeds' where
+    # ``calibrate`` was given them): (low, high), an end None where the set reaches the strengths simulated;
+    # None without a bracket or a pure error to measure the scatter by
     bracketed_ci95_Pa: tuple[float | None, float | None] | None = None
 
     def summary(self) -> str:
@@ -144,10 +145,14 @@ def interval_text(ci: tuple[float | None, float | None]) -> str:
     return f"{lo} to {hi}"
 
 
-def calibrate(strengths, cohesions, target_kPa: float, target_se_kPa: float = 0.0) -> Calibration:
-    """The bond strength whose cohesion, on the least-squares line c = a + b sigma_b, is ``target_kPa``."""
+def calibrate(strengths, cohesions, target_kPa: float, target_se_kPa: float = 0.0, seeds=None) -> Calibration:
+    """The bond strength whose cohesion, on the least-squares line c = a + b sigma_b, is ``target_kPa``.
+    With ``seeds`` (each run's), the broken line's interval takes its scatter from the seeds, paired
+    (``_broken_line_interval``): a specimen shared by a seed's strengths and a scatter that differs
+    between strengths are then in it."""
     x, y = np.asarray(strengths, float), np.asarray(cohesions, float)
     ok = np.isfinite(x) & np.isfinite(y)
+    sd = None if seeds is None else np.asarray(seeds)[ok]
     x, y = x[ok], y[ok]
     if len(np.unique(x)) < 2:
         raise ValueError(f"the cohesion is known at {len(np.unique(x))} bond strength(s); a line needs two")
@@ -164,9 +169,11 @@ def calibrate(strengths, cohesions, target_kPa: float, target_se_kPa: float = 0.
     broken, bracket = _bracketed(levels, means, target_kPa)
     lof = _lack_of_fit(x, y, fit)
     bent = lof is not None and lof["p"] < LACK_OF_FIT_ALPHA and broken is not None
+    by_seed = None if sd is None else pd.DataFrame({"seed": sd, "x": x, "y": y}).pivot_table(
+        index="seed", columns="x", values="y", aggfunc="mean").reindex(columns=levels).to_numpy(float)
     bci = None if broken is None or lof is None else _broken_line_interval(
         levels, means, np.array([(x == v).sum() for v in levels]), lof["ss_pure_error"] / lof["df_pure_error"],
-        lof["df_pure_error"], broken, target_kPa, target_se_kPa)
+        lof["df_pure_error"], broken, target_kPa, target_se_kPa, by_seed=by_seed)
     return Calibration(a, b, float(fit.rsquared), int(len(x)), float(s), float(math.sqrt(max(var, 0.0))),
                        bool(x.min() <= s <= x.max()), broken, ci, bracket, lof,
                        broken if bent else float(s), "broken line" if bent else "line",
@@ -218,18 +225,34 @@ def _bracketed(xs: np.ndarray, means: np.ndarray, target_kPa: float):
 
 def _broken_line_interval(xs: np.ndarray, means: np.ndarray, counts: np.ndarray, s2: float, df: int,
                           estimate: float, target: float, target_se: float, level: float = 0.95,
-                          per_segment: int = 4001):
+                          per_segment: int = 4001, by_seed: np.ndarray | None = None):
     """The strengths around ``estimate`` at which the broken line through ``means`` is not told from the
     target at ``level``: (m(x) - target)^2 <= t^2 var(m(x)), with m(x) = (1 - w) m_i + w m_{i+1} between
-    neighbours, var = (1 - w)^2 s2 / n_i + w^2 s2 / n_{i+1} + target_se^2 (``s2`` the pooled pure error on
-    ``df``). Fieller's test inverted, segment by segment, on a grid of ``per_segment`` points each; the
+    neighbours. Without ``by_seed``, var = (1 - w)^2 s2 / n_i + w^2 s2 / n_{i+1} + target_se^2 (``s2``
+    the pooled pure error on ``df``): right for independent runs of one scatter. With ``by_seed`` (seeds
+    x strengths, NaN where a seed did not run), each seed's own broken line m_s(x) between the
+    neighbours it ran at, var = var_s(m_s(x)) / k + target_se^2 on k - 1 df (k such seeds): a seed's
+    specimen, shared by its strengths, and a scatter that differs between strengths then count as
+    they are (on planted data the pooled form covered 0.8 with a seed effect: tests/test_extension.py).
+    Fieller's test inverted, segment by segment, on a grid of ``per_segment`` points each; the
     connected set holding the estimate, an end None where it reaches the first or last strength."""
-    t2 = stats.t.ppf(0.5 + level / 2, df) ** 2
     w = np.linspace(0.0, 1.0, per_segment)
     grid, inside = [], []
     for i in range(len(xs) - 1):
         m = (1 - w) * means[i] + w * means[i + 1]
-        var = s2 * ((1 - w) ** 2 / counts[i] + w ** 2 / counts[i + 1]) + target_se ** 2
+        if by_seed is None:
+            t2 = stats.t.ppf(0.5 + level / 2, df) ** 2
+            var = s2 * ((1 - w) ** 2 / counts[i] + w ** 2 / counts[i + 1]) + target_se ** 2
+        else:
+            pair = by_seed[:, [i, i + 1]]
+            pair = pair[np.isfinite(pair).all(axis=1)]
+            k = len(pair)
+            if k < 2:  # no seed scatter to measure this segment by: nothing in it is told from the target
+                t2, var = 1.0, np.full_like(w, np.inf)
+            else:
+                t2 = stats.t.ppf(0.5 + level / 2, k - 1) ** 2
+                ms = (1 - w)[None, :] * pair[:, :1] + w[None, :] * pair[:, 1:]
+                var = ms.var(axis=0, ddof=1) / k + target_se ** 2
         grid.append(xs[i] + w * (xs[i + 1] - xs[i]))
         inside.append((m - target) ** 2 <= t2 * var)
     grid, inside = np.concatenate(grid), np.concatenate(inside)
@@ -326,7 +349,7 @@ def calibrate_on_shear(ext: ExtensionConfig, runner, points: list, contact: dict
            "same_specimens": same_specimens(table)}
     on_line = line_points(table)
     try:
-        cal = calibrate(on_line["strength_Pa"], on_line["cohesion_kPa"], target.value, target.se)
+        cal = calibrate(on_line["strength_Pa"], on_line["cohesion_kPa"], target.value, target.se, on_line["seed"])
     except ValueError as exc:
         rec["calibration_failed"] = str(exc)
         return rec, table, None

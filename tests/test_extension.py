@@ -393,3 +393,29 @@ def test_the_report_says_same_specimens_only_where_each_seeds_runs_share_one():
     same = extension_report.specimens_text({"seeds": [1, 2], "same_specimens": True})
     other = extension_report.specimens_text({"seeds": [1, 2], "same_specimens": False})
     assert same.startswith("on the same specimens") and "not on the same specimens" in other
+
+
+@pytest.mark.parametrize("offset_sd, pooled_at_most", [(0.0, None), (10.0, 0.9)], ids=["no seed effect", "seed effect"])
+def test_the_seeds_broken_lines_cover_the_planted_strength_with_unequal_scatter_and_any_seed_effect(offset_sd,
+                                                                                                  pooled_at_most):
+    # the study's strengths and five seeds, the cohesion bending as the standard cells gave it and meeting the
+    # lab's 32.3 kPa (drawn with its se, 1.13 kPa) at 7.88e5 Pa; the scatter 1 to 12 kPa from strength to
+    # strength and, with a seed effect, an offset shared by a seed's strengths. The pooled pure error takes
+    # that offset for independent scatter at both ends of a segment and undercovers (measured 0.83); the
+    # seeds' own broken lines hold their level (measured 0.99 and 0.96)
+    rng = np.random.default_rng(5)
+    levels = np.array([0.0, 1e5, 2e5, 3e5, 5e5, 7e5, 8.5e5, 1e6, 2e6])
+    mean = np.array([4.6, 4.2, 4.5, 5.5, 12.7, 28.5, 41.5, 58.8, 144.2])
+    noise = np.array([1.0, 1.0, 1.5, 2.0, 2.0, 3.0, 7.0, 4.0, 12.0])
+    truth = 7e5 + (32.3 - 28.5) / (41.5 - 28.5) * 1.5e5
+    seeds, s = np.repeat(np.arange(5), len(levels)), np.tile(levels, 5)
+    held, n = {"pooled": 0, "seeds": 0}, 400
+    for _ in range(n):
+        c = np.tile(mean, 5) + np.repeat(rng.normal(0, offset_sd, 5), len(levels)) + rng.normal(0, np.tile(noise, 5))
+        lab = 32.3 + rng.normal(0, 1.13)
+        for how, by in (("pooled", None), ("seeds", seeds)):
+            ci = extension.calibrate(s, c, lab, 1.13, seeds=by).bracketed_ci95_Pa
+            held[how] += ci is not None and (ci[0] is None or ci[0] <= truth) and (ci[1] is None or truth <= ci[1])
+    assert 0.93 <= held["seeds"] / n <= 0.995, held
+    if pooled_at_most is not None:
+        assert held["pooled"] / n < pooled_at_most, held
