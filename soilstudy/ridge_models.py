@@ -235,7 +235,10 @@ def analyse(table: pd.DataFrame, measured_m: float, strength_Pa: float, profiles
         h = ok[ok["key"] == m]["height_after_m"]
         mean, sd, hw = _interval(h)
         err = 100 * (mean - measured_m) / measured_m
-        models.append({"model": m, "seeds": int(len(h)), "height_after_m_mean": mean, "height_after_m_sd": sd,
+        rows = ok[ok["key"] == m]
+        before = {f"{c}_mean": float(rows[c].mean()) if c in rows and rows[c].notna().any() else None
+                  for c in ("height_moulded_m", "height_before_m")}  # what the scraper met, and what was moulded
+        models.append({"model": m, "seeds": int(len(h)), **before, "height_after_m_mean": mean, "height_after_m_sd": sd,
                        "error_pct": err, "error_pct_ci95": None if hw is None else
                        [100 * (mean - hw - measured_m) / measured_m, 100 * (mean + hw - measured_m) / measured_m]})
     sens = []

@@ -52,9 +52,10 @@ def section_lines(ex: dict) -> list[str]:
          f"extension's damping, then the bonds at the calibrated strength; {same}. The bonded soil is "
          f"{soil_text(ex.get('ridge_soil')).removeprefix('the bonded soil ')}. Against the field's "
          f"{field_m:.4f} m after the scraper:", "",
-         "| model | seeds | after the scraper (m) | seed sd (m) | error | 95 % interval of the error |",
-         "|---|---|---|---|---|---|"]
-    L += [f"| {NAMES[m['model']]} | {m['seeds']} | {_num(m['height_after_m_mean'])} | {_num(m['height_after_m_sd'])} | "
+         "| model | seeds | moulded (m) | before the scraper (m) | after the scraper (m) | seed sd (m) | error | "
+         "95 % interval of the error |", "|---|---|---|---|---|---|---|---|"]
+    L += [f"| {NAMES[m['model']]} | {m['seeds']} | {_num(m.get('height_moulded_m_mean'))} | "
+          f"{_num(m.get('height_before_m_mean'))} | {_num(m['height_after_m_mean'])} | {_num(m['height_after_m_sd'])} | "
           f"{_num(m['error_pct'], '+.1f')} % | {_ci(m['error_pct_ci95'])} |" for m in ex["ridge_models"]]
     L += ["", "The change from one model to the next, seed by seed:", "",
           "| share | from | to | seeds | change of the height (m) | 95 % interval (m) |", "|---|---|---|---|---|---|"]

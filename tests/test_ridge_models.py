@@ -134,7 +134,7 @@ def test_the_report_gives_the_models_the_sweep_and_the_verdict():
     rec = ridge_models.analyse(_table(_steep, noise=0.005, rng_seed=1), FIELD, SIGMA).record()
     section = "\n".join(ridge_report.section_lines(rec))
     assert rec["ridge_verdict"] in section
-    assert "| bonded | 3 | 0.57" in section and "| 0.25 | 2.5e+05 | 3 | 0.35" in section and "| no | -0.2" in section
+    assert "| bonded | 3 | n/a | n/a | 0.57" in section and "| 0.25 | 2.5e+05 | 3 | 0.35" in section and "| no | -0.2" in section
     assert "| bonds | linear law, no bonds | bonded | 3 | +0.319" in section
     answer = "\n".join(ridge_report.answer_lines(rec))
     assert "Hertz-Mindlin -64.9 %" in answer and "3 seeds" in answer
@@ -310,7 +310,9 @@ def test_the_ridge_verifies_the_jointly_calibrated_soil_and_the_cohesion_alone_o
     for none in (None, SimpleNamespace(failed="outside", point={})):
         route.res.joint = none
         assert study._bonded_soil(route) == (opt, 7.44e5, "the cohesion alone")
-    res = ridge_models.analyse(_table(lambda m, k: 0.5), FIELD, SIGMA)
+    planted = _table(lambda m, k: 0.5).assign(height_moulded_m=0.608, height_before_m=0.55)
+    res = ridge_models.analyse(planted, FIELD, SIGMA)
     res.soil = {"calibrated_on": "φ and c together", "friction_soil": 0.159, "bond_strength_Pa": 6.66e5}
     text = "\n".join(ridge_report.answer_lines(res.record()) + ridge_report.section_lines(res.record()))
     assert text.count("calibrated on φ and c together (soil friction 0.159, sigma_b 6.66e+05 Pa") == 2
+    assert "| bonded | 3 | 0.608 | 0.550 | 0.500 |" in text.replace("bonded soil", "bonded")  # moulded, met, left
