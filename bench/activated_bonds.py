@@ -35,13 +35,16 @@ from soilstudy import extension, measured, mohr_coulomb, ridge_models, simulate,
 
 SCRIPTS = simulate.SCRIPTS
 CONTACT = simulate.load_script("contact")  # its script_hash, which the scripts write into their results
-# the result's script_hash of earlier versions of activated_bonds.py that run the same simulation of a
-# funnel or a cell at the default period as the current one: later versions added the period to the
-# command line (136e248), moved the first sweep after the PyRunner is built (c97b6c1) and accepted the
-# ring and the ridge (their module imported by name). Checked by running the stored smoke documents of
-# seed 1 (funnel and cell, 1e5 Pa, stored by 72ff747) again under c97b6c1's: the same steps and
-# metrics, to the last digit.
-SAME_SIMULATION = {"15cb4cd92b104ccd": "72ff747", "fcd6a194dc72eeb6": "136e248", "4693a5df99294248": "c97b6c1"}
+# earlier versions (``versions.json``'s entries) of the files of the same simulation as now: the tests' files
+# before params.py learnt the optional activation section (4a9a76f; a change of the validation alone, which
+# ``soilstudy rekey`` carries over), and activated_bonds.py before it read that section from the document
+# (4a9a76f; checked by running the stored smoke documents of seed 1, cell and funnel at 1e5 Pa, again under
+# the new one, by the command line and by the section: the same steps and metrics, to the last digit).
+# Every stored run has its versions.json (runs stored before it were given theirs at 4a9a76f, where their
+# results' hashes matched the files of then; earlier wrappers of the same simulation: 72ff747, 136e248, c97b6c1)
+EARLIER = {"test": {"22e4aeaf05e58fcf": "repose", "ffe7113011735ded": "simple-shear", "a40a26645f8b7853": "shear",
+                    "553d289ead6ec6ed": "ridge"},
+           "activated_bonds": {"20cae934bd99db0a": "4a9a76f"}}
 
 
 def references(study: Path, reference: str, pours: int) -> list[tuple[str, dict, dict]]:
@@ -87,25 +90,17 @@ def versions(doc: dict, activation: float | None, period: int | None) -> dict:
     return out
 
 
+def _same(stored: dict, now: dict, test: str) -> bool:
+    """Whether a run stored under the versions ``stored`` is the simulation ``now`` would run: every entry
+    the same, or an ``EARLIER`` version of it (of this test's files, for the test's entry)."""
+    def same(k):
+        v, earlier = stored.get(k), EARLIER.get(k, {})
+        return v == now.get(k) or (v in earlier and (k != "test" or earlier[v] == test))
+    return set(stored) == set(now) and all(same(k) for k in now)
+
+
 def _sha(*paths: Path) -> str:
     return CONTACT.script_hash(paths)
-
-
-def _stored_matches(folder: Path, script: Path, activation: float | None) -> bool:
-    """For a folder stored before ``versions.json``: do the hashes its result carries (the script run,
-    ``contact.py`` and ``params.py``, or under load an earlier activated_bonds.py of the same
-    simulation; under load also the test's script and ``bonds.py``) match the files now? They do not
-    cover the schema, nor ``bonds.py`` at rest: none of those has changed since the first of these
-    runs (git log yade_scripts)."""
-    res = json.loads((folder / "result.json").read_text())
-    stored, now = res.get("script_hash"), _sha(script, SCRIPTS / "contact.py", SCRIPTS / "params.py")
-    if activation is None:
-        return stored == now
-    if stored != now and stored not in SAME_SIMULATION:
-        return False
-    test_now = _sha(_script(res["params"]["test"]), SCRIPTS / "bonds.py")
-    # the first version (72ff747) did not hash the test's files; they have not changed since it ran
-    return res["metrics"].get("test_script_hash", test_now) == test_now
 
 
 def run(doc: dict, activation: float | None, out: Path, name: str, period: int | None = None) -> dict:
@@ -119,10 +114,8 @@ def run(doc: dict, activation: float | None, out: Path, name: str, period: int |
         [str(SCRIPTS / "activated_bonds.py"), repr(activation), *([str(period)] if period else [])]
     now = versions(doc, activation, period)
     if res.exists():
-        if key.exists() and json.loads(key.read_text()) == now:
-            return json.loads(res.read_text())
-        if not key.exists() and _stored_matches(folder, Path(argv[0]), activation):
-            key.write_text(json.dumps(now, indent=2) + "\n")
+        if key.exists() and _same(json.loads(key.read_text()), now, doc["test"]):
+            key.write_text(json.dumps(now, indent=2) + "\n")  # an earlier version's is carried over
             return json.loads(res.read_text())
         print(f"{name}: stored under other scripts; running it again", file=sys.stderr)
     folder.mkdir(parents=True, exist_ok=True)

@@ -54,6 +54,8 @@ def load_script(name: str):
 
 
 PARAMS = load_script("params")
+PARAMS.ACTIVATION_RUNNER = True  # a document with bonds made under load is run by activated_bonds.py (``run``)
+ACTIVATED = "activated_bonds"  # the script that runs a document with an ``activation`` section
 
 # Particle solids density: quartz. The sample's bulk density (1655 kg/m3 measured) then
 # fixes its porosity, 1 - 1655/2650 = 0.375; the shear cell is filled with the mass that
@@ -188,7 +190,7 @@ def short_keys() -> dict[str, tuple[str, str]]:
 
 
 ALIASES = {"friction": "friction_soil", "rolling": "rolling_soil", "restitution": "restitution_soil",
-           "surface_energy": "surface_energy_J_m2"}
+           "surface_energy": "surface_energy_J_m2", "activation_Pa": "activation.stress_Pa"}
 
 
 def apply_overrides(doc: dict, overrides: dict) -> dict:
@@ -207,6 +209,8 @@ def apply_overrides(doc: dict, overrides: dict) -> dict:
         if sec in ("test", "fidelity", "seed"):
             doc[sec] = value
             continue
+        if sec == "activation" and sec not in doc and doc.get("test") in PARAMS.ACTIVATION_TESTS:
+            doc[sec] = {"stress_Pa": None, "period_steps": PARAMS.ACTIVATION_PERIOD_STEPS}  # bonds made under load
         if sec not in doc or not isinstance(doc[sec], dict) or k not in doc[sec]:
             known = doc[sec] if isinstance(doc.get(sec), dict) else doc
             raise ParameterError(f"unknown parameter {sec}.{k}{did_you_mean(k if sec in doc else sec, known)}")
@@ -265,16 +269,17 @@ def params_hash(doc: dict, scripts: Path = SCRIPTS) -> str:
     an older copy of them) and the package's version."""
     from soilstudy import __version__
 
-    text = json.dumps(doc, sort_keys=True) + script_version(doc["test"], scripts) + __version__
+    text = json.dumps(doc, sort_keys=True) + script_version(doc["test"], scripts, "activation" in doc) + __version__
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def script_version(test: str, scripts: Path = SCRIPTS) -> str:
+def script_version(test: str, scripts: Path = SCRIPTS, activated: bool = False) -> str:
     """Hash of the files a ``test`` run executes: its script, the modules of ``scripts`` it imports
-    (and they import), and its schema. A change elsewhere (another test's script or schema) leaves
-    the version, and so the keys of the stored runs, of this test alone."""
+    (and they import), and its schema; ``activated`` (bonds made under load), ``activated_bonds.py``
+    first. A change elsewhere (another test's script or schema) leaves the version, and so the keys of
+    the stored runs, of this test alone."""
     h = hashlib.sha256()
-    for name in script_files(test, scripts):
+    for name in ([f"{ACTIVATED}.py"] if activated else []) + script_files(test, scripts):
         h.update((scripts / name).read_bytes())
     return h.hexdigest()[:16]
 
@@ -440,7 +445,8 @@ def run(test: str, params: dict | None = None, fidelity: str = "smoke", seed: in
     env.pop(FILL_DIR_ENV, None)
     if fill_dir is not None:
         env[FILL_DIR_ENV] = str(Path(fill_dir).resolve())
-    cmd = _PDEATH + [YADE_PYTHON, str(SCRIPTS / f"{_script_name(test)}.py"), str(pfile), str(rfile)]
+    script = ACTIVATED if "activation" in doc else _script_name(test)  # the wrapper runs the test's own script
+    cmd = _PDEATH + [YADE_PYTHON, str(SCRIPTS / f"{script}.py"), str(pfile), str(rfile)]
     with open(log, "w") as lf:
         with _LIVE_LOCK:
             if _STOPPING.is_set():

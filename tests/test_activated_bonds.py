@@ -30,9 +30,14 @@ def envelope(res):
 @needs_yade
 def test_bonds_made_under_load_give_the_cell_a_cohesion_and_none_form_below_the_activation(tmp_path):
     _, never = run(tmp_path, "simple-shear", 1e12)  # no contact of the cell carries 1e12 r^2
-    _, loaded = run(tmp_path, "simple-shear", 1e5)
+    # the study's way: the stress in the document's activation section, which simulate runs by the wrapper
+    doc = simulate.build_params("simple-shear", "smoke", 1, contact=SOIL, overrides={**BONDS, "activation_Pa": 1e5})
+    assert simulate.params_hash(doc) != simulate.params_hash({k: v for k, v in doc.items() if k != "activation"})
+    sim = simulate.run("simple-shear", doc, run_dir=tmp_path / "loaded")
+    loaded = {"status": sim.status, "reason": sim.reason, "metrics": sim.metrics}
     assert never["status"] == loaded["status"] == "ok", (never["reason"], loaded["reason"])
     n, m = never["metrics"], loaded["metrics"]
+    assert (m["activation_Pa"], m["activation_period_steps"], n["activation_Pa"]) == (1e5, 20, 1e12)
     assert n["specimen_hash"] == m["specimen_hash"]  # the same grains at the same places
     assert n["bonds_made"] == n["bonds_activated"] == 0
     assert all(x["bonds_at_end"] == 0 for x in n["loads"])
@@ -68,6 +73,17 @@ def test_a_bad_activation_stress_is_refused_in_one_line_and_recorded(tmp_path):
     proc = subprocess.run([simulate.YADE_PYTHON, str(SCRIPT), "1e5", "0", str(doc), str(r)], capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 2 and "bad period '0'" in json.loads(r.read_text())["reason"]
+    # a document with bonds made under load: its own script refuses it (it would bond at rest); the wrapper
+    # takes the stress from the section or from the command line, not from both
+    sectioned = tmp_path / "sectioned.json"
+    sectioned.write_text(json.dumps({**json.loads(doc.read_text()), "activation": {"stress_Pa": 1e5, "period_steps": 20}}))
+    for argv, words in (([str(simulate.SCRIPTS / "simple_shear.py"), str(sectioned)], "run by activated_bonds.py"),
+                        ([str(SCRIPT), "1e5", str(sectioned)], "give no stress on the command line"),
+                        ([str(SCRIPT), str(doc)], "no activation section")):
+        r = tmp_path / "refused.json"
+        proc = subprocess.run([simulate.YADE_PYTHON, *argv, str(r)], capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2 and words in json.loads(r.read_text())["reason"], (argv, proc.stderr[-300:])
+        assert "Traceback" not in proc.stderr
     r = tmp_path / "other.json"
     other = tmp_path / "other-doc.json"
     other.write_text(json.dumps({**json.loads(doc.read_text()), "test": "triaxial"}))
@@ -87,16 +103,20 @@ def test_a_stored_bench_run_is_reused_only_while_the_files_it_ran_are_unchanged(
     rest, loaded = tmp_path / "rest", tmp_path / "loaded"
     shutil.copytree(stored / "repose-smoke-seed1-at-rest", rest)
     shutil.copytree(stored / "repose-smoke-seed1-activated-100000", loaded)
-    shear, funnel = bench.SCRIPTS / "simple_shear.py", bench.SCRIPTS / "repose.py"
-    wrapper = bench.SCRIPTS / "activated_bonds.py"
-    assert bench._stored_matches(rest, funnel, None)
-    assert not bench._stored_matches(rest, shear, None)  # another script than the one that ran
-    assert bench._stored_matches(loaded, wrapper, 1e5)  # an earlier wrapper of the same simulation
-    res = json.loads((loaded / "result.json").read_text())
-    for key, value in (("script_hash", "0" * 16), ("test_script_hash", "1" * 16)):
-        changed = json.loads(json.dumps(res))
-        (changed if key == "script_hash" else changed["metrics"])[key] = value
-        (loaded / "result.json").write_text(json.dumps(changed))
-        assert not bench._stored_matches(loaded, wrapper, 1e5), key
+    for folder, activation in ((rest, None), (loaded, 1e5)):
+        doc = json.loads((folder / "params.json").read_text())
+        kept, now = json.loads((folder / "versions.json").read_text()), bench.versions(doc, activation, None)
+        assert bench._same(kept, now, "repose")  # its own versions, or earlier ones of the same simulation
+        for k in kept:
+            assert not bench._same({**kept, k: "0" * 16}, now, "repose"), k  # another file, another period
+    earlier = next(v for v, test in bench.EARLIER["test"].items() if test == "repose")
+    now = bench.versions(doc, 1e5, None)
+    assert bench._same({**now, "test": earlier}, now, "repose")
+    assert not bench._same({**now, "test": earlier}, now, "simple-shear")  # an earlier version of another test's files
+    assert not bench._same({**now, "period": 5}, now, "repose")
+    assert bench.run(json.loads((loaded / "params.json").read_text()), 1e5, tmp_path, "loaded") == \
+        json.loads((stored / "repose-smoke-seed1-activated-100000" / "result.json").read_text())  # reused, not run
+    assert json.loads((loaded / "versions.json").read_text()) == bench.versions(
+        json.loads((loaded / "params.json").read_text()), 1e5, None)  # carried over to the files of now
     doc = json.loads((rest / "params.json").read_text())
     assert bench.versions(doc, None, None) != bench.versions(doc, 1e5, 20) != bench.versions(doc, 1e5, 5)

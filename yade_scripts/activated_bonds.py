@@ -26,9 +26,11 @@ In the ridge (``ridge.py``) the moulded aggregates' contacts are read when the m
 from then on; a contact between two grains of one aggregate is no contact (a clump's members do
 not interact).
 
-Usage: /usr/bin/python3 activated_bonds.py ACTIVATION_PA [PERIOD] PARAMS.json RESULT.json, with
-PARAMS the document of a bonded ``repose``, ``simple-shear``, ``shear`` (the split ring) or
-``ridge`` run.
+Usage: /usr/bin/python3 activated_bonds.py PARAMS.json RESULT.json, with PARAMS the document of a
+bonded ``repose``, ``simple-shear``, ``shear`` (the split ring) or ``ridge`` run whose ``activation``
+section gives the stress and the period (``params.py``; ``soilstudy simulate`` runs such a document
+so); or ``activated_bonds.py ACTIVATION_PA [PERIOD] PARAMS.json RESULT.json`` with a document
+without that section, the stress and the period on the command line.
 """
 
 import builtins
@@ -39,8 +41,9 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import bonds  # noqa: E402
 import contact  # noqa: E402
+import params  # noqa: E402
 
-PERIOD = 20  # steps between two readings of the contact forces
+PERIOD = params.ACTIVATION_PERIOD_STEPS  # steps between two readings of the contact forces
 TESTS = ("repose", "simple-shear", "shear", "ridge")  # the tests whose script bonds by bonds.bond_now
 BONDED = 1.0  # CohFrictPhys.creep_viscosity of a contact that has bonded (unused by a law without creep)
 
@@ -83,35 +86,45 @@ def activated(stress: float, period: int, counts: dict):
 def refuse(reason: str) -> None:
     """A bad command line: the reason on stderr and in a failed result (if one was named), exit 2."""
     print(reason, file=sys.stderr)
-    if len(sys.argv) in (4, 5):
+    if len(sys.argv) in (3, 4, 5):
         contact._atomic_write(sys.argv[-1], json.dumps({"status": "failed", "reason": reason, "metrics": {},
                                                        "warnings": [], "script": os.path.basename(__file__)}))
     sys.exit(2)
 
 
 def main() -> None:
-    if len(sys.argv) not in (4, 5):
-        refuse("usage: activated_bonds.py ACTIVATION_PA [PERIOD] PARAMS.json RESULT.json")
+    if len(sys.argv) not in (3, 4, 5):
+        refuse("usage: activated_bonds.py [ACTIVATION_PA [PERIOD]] PARAMS.json RESULT.json")
     try:
-        stress = float(sys.argv[1])
-    except ValueError:
-        stress = -1.0
-    if not stress >= 0:
-        refuse(f"bad activation stress {sys.argv[1]!r}: give a stress >= 0 in Pa")
-    period = PERIOD
-    if len(sys.argv) == 5:
-        period = int(sys.argv[2]) if sys.argv[2].isdigit() else 0
-        if period < 1:
-            refuse(f"bad period {sys.argv[2]!r}: give the steps between two readings, a whole number >= 1")
-        sys.argv.pop(2)
-    try:
-        with open(sys.argv[2], encoding="utf-8") as fh:
-            test = json.load(fh)["test"]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+        with open(sys.argv[-2], encoding="utf-8") as fh:
+            raw = json.load(fh)
+        test, section = raw["test"], raw.get("activation")
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         refuse(f"bad parameter document: {exc}")
+    if len(sys.argv) == 3:  # the document's own activation section
+        if not isinstance(section, dict) or not {"stress_Pa", "period_steps"} <= set(section):
+            refuse("bad parameter document: no activation section (stress_Pa, period_steps): give the stress on "
+                   "the command line, or the section in the document")
+        stress, period = section["stress_Pa"], section["period_steps"]
+    else:
+        if section is not None:
+            refuse("bad parameter document: it has an activation section; give no stress on the command line")
+        try:
+            stress = float(sys.argv[1])
+        except ValueError:
+            stress = -1.0
+        if not stress >= 0:
+            refuse(f"bad activation stress {sys.argv[1]!r}: give a stress >= 0 in Pa")
+        period = PERIOD
+        if len(sys.argv) == 5:
+            period = int(sys.argv[2]) if sys.argv[2].isdigit() else 0
+            if period < 1:
+                refuse(f"bad period {sys.argv[2]!r}: give the steps between two readings, a whole number >= 1")
+            sys.argv.pop(2)
+        sys.argv.pop(1)
     if test not in TESTS:
         refuse(f"bad parameter document: activated bonds run a {', '.join(TESTS)} test, not {test!r}")
-    sys.argv.pop(1)
+    params.ACTIVATION_RUNNER = True  # the document's activation section (if any) is this script's to run
     script = __import__(test.replace("-", "_"))
     counts = {"activated": 0, "strength": 0.0}
     bonds.bond_now = activated(stress, period, counts)

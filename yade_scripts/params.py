@@ -12,7 +12,8 @@ A document is a JSON object::
 
 material, contact and control are every test's sections (here); geometry, and any other
 section of one test, are in that test's ``schema_<test>.py``. Every key of every section
-is required; nothing has a hidden default.
+is required; nothing has a hidden default. One section is optional, ``activation`` (bonds made
+under load, below): without it a bonded soil bonds at rest.
 """
 
 from __future__ import annotations
@@ -58,6 +59,15 @@ CONTROL = {
     "vtk_period_s": ("float", 1e-6, 1e4),
 }
 SECTIONS = {"material": MATERIAL, "contact": CONTACT, "control": CONTROL}  # every test's
+# The one optional section: bonds made under load (``activated_bonds.py``). A bonded soil whose contacts
+# bond once pressed by ``stress_Pa`` r_min^2, read every ``period_steps`` steps; without the section the
+# bonds are made at rest (``bonds.py``). Such a document is run by ``activated_bonds.py``, which sets
+# ``ACTIVATION_RUNNER`` (as ``soilstudy.simulate`` does for the documents it will run so); a test's own
+# script refuses it, since run alone it would bond at rest.
+ACTIVATION = {"stress_Pa": ("float", 0.0, 1e9), "period_steps": ("int", 1, 100_000)}
+ACTIVATION_TESTS = ("repose", "simple-shear", "shear", "ridge")
+ACTIVATION_PERIOD_STEPS = 20  # the reading period where none is given
+ACTIVATION_RUNNER = False
 _SCHEMAS: dict = {}
 
 
@@ -140,9 +150,10 @@ def validate(doc) -> dict:
         raise ParameterError(f"test must be one of {', '.join(TESTS)}, not {test!r}")
     sections = test_sections(test)
     top = {"test", "fidelity", "seed", *sections}
-    unknown = sorted(set(doc) - top)
+    optional = {"activation"} if test in ACTIVATION_TESTS else set()
+    unknown = sorted(set(doc) - top - optional)
     if unknown:
-        raise ParameterError(f"unknown top-level key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(top))}")
+        raise ParameterError(f"unknown top-level key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(top | optional))}")
     missing = sorted(top - set(doc))
     if missing:
         raise ParameterError(f"missing top-level key(s) {', '.join(missing)}")
@@ -151,6 +162,13 @@ def validate(doc) -> dict:
     _check("top", "seed", doc["seed"], ("int", 0, 2**31 - 1))
     for section, schema in sections.items():
         _check_section(doc, section, schema)
+    if "activation" in doc:
+        if not ACTIVATION_RUNNER:
+            raise ParameterError("activation: bonds made under load are run by activated_bonds.py (soilstudy "
+                                 "simulate runs it); this test's own script would bond at rest")
+        _check_section(doc, "activation", ACTIVATION)
+        if not doc["bonds"]["bond_strength_Pa"] > 0:
+            raise ParameterError("activation: the document has no bonds (bonds.bond_strength_Pa = 0) to make")
     m = doc["material"]
     if len(m["psd_diameters_m"]) != len(m["psd_cumulative"]):
         raise ParameterError("material.psd_diameters_m and material.psd_cumulative must have equal length")
