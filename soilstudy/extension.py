@@ -424,10 +424,12 @@ def run_repose(rec: dict, runner, contact: dict, seeds: list[int], target) -> di
     return rec["repose"]
 
 
-def pour(runner, contact: dict, strength: float, damping: float, seeds: list[int], target, stage: str) -> dict:
-    """A bonded soil (``contact``, bonds of ``strength``) poured through the funnel on ``seeds``, counted
-    under ``stage``: ``repose_record`` of its runs."""
-    extra = {"bond_strength_Pa": strength, "numerical_damping": damping}
+def pour(runner, contact: dict, strength: float, damping: float, seeds: list[int], target, stage: str,
+         activation_Pa: float | None = None) -> dict:
+    """A bonded soil (``contact``, bonds of ``strength``, made under ``activation_Pa`` where given, else at
+    rest) poured through the funnel on ``seeds``, counted under ``stage``: ``repose_record`` of its runs."""
+    extra = {"bond_strength_Pa": strength, "numerical_damping": damping,
+             **({} if activation_Pa is None else {"activation_Pa": activation_Pa})}
     docs = [runner.doc("repose", contact, s, extra) for s in seeds]
     results = runner.results(stage, docs)
     for r in results:

@@ -26,26 +26,50 @@ STAGE = "joint calibration"
 RESPONSES = ("friction_angle_deg", "cohesion_kPa")
 CODED = {"friction_soil": "x_friction", "bond_strength_Pa": "x_strength"}  # each factor's coded column
 KEYS = {"friction_scales", "bond_strengths_Pa"}
+ACTIVATED_KEYS = KEYS | {"stress_Pa"}
 
 
 @dataclass(frozen=True)
 class JointConfig:
     friction_scales: tuple[float, ...]  # multiples of the optimum's soil friction
     bond_strengths_Pa: tuple[float, ...]
+    # bonds made under load (yade_scripts/activated_bonds.py): every contact bonds once pressed by this
+    # stress times r_min^2; None: bonds made at rest
+    activation_Pa: float | None = None
+    activated: JointConfig | None = None  # the same calibration with bonds made under load, after this one
 
 
-def parse(table, where: str) -> JointConfig:
-    """``[joint]``: ``friction_scales`` and ``bond_strengths_Pa``; a ConfigError names the key to fix."""
-    if not isinstance(table, dict) or set(table) != KEYS:
-        raise ConfigError(f"{where}: [joint] must be a table of {', '.join(sorted(KEYS))} and nothing else "
-                          f"(got {table!r})")
-    for k in sorted(KEYS):
+def _levels(table: dict, where: str, keys) -> None:
+    for k in sorted(keys):
         v = table[k]
         if not isinstance(v, list) or len(v) < 2 or not all(isinstance(x, int | float) and not isinstance(x, bool)
                                                             and x > 0 for x in v) or sorted(set(v)) != list(v):
             raise ConfigError(f"{where}: [joint] {k} must list at least two positive values, ascending, "
                               f"none twice (got {v!r})")
-    return JointConfig(tuple(map(float, table["friction_scales"])), tuple(map(float, table["bond_strengths_Pa"])))
+
+
+def parse(table, where: str) -> JointConfig:
+    """``[joint]``: ``friction_scales`` and ``bond_strengths_Pa``, and optionally ``activated = { stress_Pa,
+    friction_scales, bond_strengths_Pa }`` (the calibration again with bonds made under load); a
+    ConfigError names the key to fix."""
+    if not isinstance(table, dict) or not KEYS <= set(table) <= KEYS | {"activated"}:
+        raise ConfigError(f"{where}: [joint] must be a table of {', '.join(sorted(KEYS))} and, optional, "
+                          f"activated, and nothing else (got {table!r})")
+    _levels(table, where, KEYS)
+    act = table.get("activated")
+    activated = None
+    if act is not None:
+        if not isinstance(act, dict) or set(act) != ACTIVATED_KEYS:
+            raise ConfigError(f"{where}: [joint] activated must be a table of {', '.join(sorted(ACTIVATED_KEYS))} "
+                              f"(got {act!r})")
+        sa = act["stress_Pa"]
+        if isinstance(sa, bool) or not isinstance(sa, int | float) or not sa >= 0:
+            raise ConfigError(f"{where}: [joint] activated.stress_Pa must be a stress >= 0 in Pa (got {sa!r})")
+        _levels(act, f"{where}: activated", KEYS)
+        activated = JointConfig(tuple(map(float, act["friction_scales"])), tuple(map(float, act["bond_strengths_Pa"])),
+                                float(sa))
+    return JointConfig(tuple(map(float, table["friction_scales"])), tuple(map(float, table["bond_strengths_Pa"])),
+                       activated=activated)
 
 
 def _coder(levels) -> tuple[float, float]:
@@ -60,11 +84,18 @@ def coders(jc: JointConfig, mu0: float) -> dict:
             "bond_strength_Pa": _coder(jc.bond_strengths_Pa)}
 
 
+def bonds_extra(jc: JointConfig, damping: float, strength: float) -> dict:
+    """A point's bonds: the strength, the extension's damping and, under load, the activation stress."""
+    return {"numerical_damping": damping, "bond_strength_Pa": strength,
+            **({} if jc.activation_Pa is None else {"activation_Pa": jc.activation_Pa})}
+
+
 def design(jc: JointConfig, contact: dict, seeds: list[int], damping: float) -> list[Point]:
     """Every friction and strength of the design on every seed, the extension's damping."""
     mu0 = contact["friction_soil"]
-    return [Point(f"friction x{s:g}, sigma_b {b:g} Pa", {**contact, "friction_soil": mu0 * s}, seed,
-                  {"numerical_damping": damping, "bond_strength_Pa": b})
+    under = "" if jc.activation_Pa is None else f", made under {jc.activation_Pa:.3g} Pa"
+    return [Point(f"friction x{s:g}, sigma_b {b:g} Pa{under}", {**contact, "friction_soil": mu0 * s}, seed,
+                  bonds_extra(jc, damping, b))
             for s in jc.friction_scales for b in jc.bond_strengths_Pa for seed in seeds]
 
 
@@ -209,12 +240,13 @@ def run(jc: JointConfig, runner, contact: dict, seeds: list[int], damping: float
                   rng=seeds[0])
     if res.failed is None:
         at = {**contact, "friction_soil": res.point["friction_soil"]}
-        extra = {"numerical_damping": damping, "bond_strength_Pa": res.point["bond_strength_Pa"]}
-        cpts = [Point("joint optimum", at, seed, extra) for seed in seeds]
+        extra = bonds_extra(jc, damping, res.point["bond_strength_Pa"])
+        label = "joint optimum" + ("" if jc.activation_Pa is None else ", bonds made under load")
+        cpts = [Point(label, at, seed, extra) for seed in seeds]
         res.confirmation = table(runner.evaluate(STAGE, cpts, tests=(shear_test,)))
         if repose_seeds:
             res.repose = extension.pour(runner, at, res.point["bond_strength_Pa"], damping, list(repose_seeds),
-                                        targets["repose_angle_deg"], STAGE)
+                                        targets["repose_angle_deg"], STAGE, jc.activation_Pa)
     return res
 
 
@@ -232,14 +264,21 @@ def lines(jr: JointResult | None) -> list[str]:
     same = one_specimen_per_seed(jr.runs, jr.confirmation)
     specimens = {True: "every run of a seed on the same prepared packing, confirmation included",
                  False: "**not** one packing per seed", None: "the shear test reports no packing to compare"}[same]
-    L = ["## 12. The extended soil calibrated on φ and c together", "",
-         f"The extension's sigma_b was calibrated on the cohesion alone, at the optimum's soil friction. Here the "
-         f"soil friction (x {', '.join(f'{s:g}' for s in c.friction_scales)} the optimum's) and sigma_b "
-         f"({', '.join(f'{b:.4g}' for b in c.bond_strengths_Pa)} Pa) vary together, on the extension's seeds "
-         f"{', '.join(map(str, jr.seeds))} ({specimens}), and both are calibrated on the lab's friction "
-         "angle and cohesion with the specimen as a random effect: each seed's own linear surface, the seeds' "
-         "coefficients a sample (`soilstudy.joint`).", "",
-         "| soil friction | sigma_b (Pa) | φ (°), mean ± sd | c (kPa), mean ± sd | runs |", "|---|---|---|---|---|"]
+    if c.activation_Pa is None:
+        L = ["## 12. The extended soil calibrated on φ and c together", "",
+             "The extension's sigma_b was calibrated on the cohesion alone, at the optimum's soil friction. Here the "]
+    else:
+        L = [f"### Bonds made under load (σ_a = {c.activation_Pa:.3g} Pa)", "",
+             "Bonds made at rest on every contact hold a loose funnel charge that the lab's soil lets flow. Here "
+             f"a contact bonds only once pressed by {c.activation_Pa:.3g} Pa r_min² (`yade_scripts/activated_bonds.py`, "
+             "the test's own script but for the moment it bonds; a pair that parts bonds again when pressed), and "
+             "the same calibration is run again: the "]
+    L[-1] += (f"soil friction (x {', '.join(f'{s:g}' for s in c.friction_scales)} the optimum's) and sigma_b "
+              f"({', '.join(f'{b:.4g}' for b in c.bond_strengths_Pa)} Pa) vary together, on the extension's seeds "
+              f"{', '.join(map(str, jr.seeds))} ({specimens}), and both are calibrated on the lab's friction "
+              "angle and cohesion with the specimen as a random effect: each seed's own linear surface, the seeds' "
+              "coefficients a sample (`soilstudy.joint`).")
+    L += ["", "| soil friction | sigma_b (Pa) | φ (°), mean ± sd | c (kPa), mean ± sd | runs |", "|---|---|---|---|---|"]
     for (mu, sb), g in jr.runs.groupby(["friction_soil", "bond_strength_Pa"]):
         L.append(f"| {mu:.4g} | {sb:.4g} | {_pm(g[RESPONSES[0]].mean(), g[RESPONSES[0]].std())} | "
                  f"{_pm(g[RESPONSES[1]].mean(), g[RESPONSES[1]].std())} | "
@@ -269,12 +308,15 @@ def lines(jr: JointResult | None) -> list[str]:
     if jr.repose:
         L += ["Poured through the funnel, the calibrated soil's angle of repose (a target it was not calibrated on): "
               + report_text.pour_verdict(jr.repose) + ".", ""]
-    return L + ["Every run: `joint_runs.csv`, `joint_confirmation.csv`.", ""]
+    tables = "joint_runs.csv`, `joint_confirmation.csv" if c.activation_Pa is None else \
+        "joint_activated_runs.csv`, `joint_activated_confirmation.csv"
+    return L + [f"Every run: `{tables}`.", ""]
 
 
 def answer_line(jr: JointResult) -> str:
     """The joint calibration in a sentence, for the report's answer: the soil and what its runs gave."""
-    head = "**The bonded soil calibrated on φ and c together** (section 12): "
+    head = ("**The bonded soil calibrated on φ and c together** (section 12): " if jr.config.activation_Pa is None else
+            f"**The same with bonds made under load** (σ_a = {jr.config.activation_Pa:.3g} Pa, section 12): ")
     if jr.failed:
         return head + f"none ({jr.failed})."
     conf = jr.confirmed()

@@ -72,6 +72,7 @@ def study_report(res) -> Path:
     L += convergence_lines(getattr(res, "convergence", None))
     L += critical_state.lines(getattr(res, "critical_state", None))
     L += joint_calibration.lines(getattr(res, "joint", None))
+    L += joint_calibration.lines(getattr(res, "joint_activated", None))
     L += warnings_block(res)
     L += _accounting_block(res)
     return _write_study(res, out, L)
@@ -265,6 +266,8 @@ def answer_section(res, out: Path, fig: Path) -> list[str]:
         L += [critical_state.answer_line(res.critical_state), ""]
     if getattr(res, "joint", None) is not None:
         L += [joint_calibration.answer_line(res.joint), ""]
+    if getattr(res, "joint_activated", None) is not None:
+        L += [joint_calibration.answer_line(res.joint_activated), ""]
     stages = {"confirmation": "the confirmation", "ridge": "the ridge",
               RIDGE_STAGE: "the extension's ridges", ridge_models.STAGE: "the ridge models"}
     if "confirmation" in res.tables or res.ridge:

@@ -301,27 +301,36 @@ def overrides(cfg: RidgeConfig, strength_Pa: float, damping: float, anchored_bas
 
 
 def documents(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linear_Pa: float, damping: float,
-              anchored_base: bool, seeds: list[int]) -> tuple[list[dict], list[dict], list[dict]]:
+              anchored_base: bool, seeds: list[int], activation_Pa: float | None = None
+              ) -> tuple[list[dict], list[dict], list[dict]]:
     """The stage's runs, the check's runs and the documents of both, in that order: the check's grain-size
-    runs at its level, its modulus runs at the stage's level with its shear modulus times their factor."""
+    runs at its level, its modulus runs at the stage's level with its shear modulus times their factor.
+    With ``activation_Pa`` the bonded soil's bonds (the calibrated strength's and the sweep's) are made
+    under that load; the references' are not (Hertz-Mindlin has none, the linear law's hold nothing)."""
     plan, checks = runs(cfg, strength_Pa, linear_Pa, seeds), check_runs(cfg, strength_Pa, seeds)
-    docs = [runner.doc("ridge", contact, p["seed"], extra=overrides(cfg, p["bond_strength_Pa"], damping, anchored_base),
-                       fidelity=cfg.fidelity) for p in plan]
+
+    def extra(p):
+        under = activation_Pa is not None and p["model"] in ("bonded", "sweep")
+        return {**overrides(cfg, p["bond_strength_Pa"], damping, anchored_base),
+                **({"activation_Pa": activation_Pa} if under else {})}
+
+    docs = [runner.doc("ridge", contact, p["seed"], extra=extra(p), fidelity=cfg.fidelity) for p in plan]
     g = docs[0]["material"]["shear_modulus_Pa"] if docs else None
     for p in checks:
         stiffer = {"material.shear_modulus_Pa": g * p["modulus_factor"]} if p["variant"] != GRAIN_SIZE else {}
-        docs.append(runner.doc("ridge", contact, p["seed"],
-                               extra={**overrides(cfg, p["bond_strength_Pa"], damping, anchored_base), **stiffer},
+        docs.append(runner.doc("ridge", contact, p["seed"], extra={**extra(p), **stiffer},
                                fidelity=cfg.check["fidelity"] if p["variant"] == GRAIN_SIZE else cfg.fidelity))
     return plan, checks, docs
 
 
 def run(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linear_Pa: float, damping: float,
-        anchored_base: bool, seeds: list[int], measured_m: float, calibrated_on: str = "the cohesion") -> RidgeModels:
+        anchored_base: bool, seeds: list[int], measured_m: float, calibrated_on: str = "the cohesion",
+        activation_Pa: float | None = None) -> RidgeModels:
     """Run the models and the sweep on ``seeds`` (all at ``damping``, held as ``anchored_base`` says): the
-    bonded soil of ``contact`` and ``strength_Pa`` (``calibrated_on`` says on what), its references at the
-    same soil friction."""
-    plan, checks, docs = documents(cfg, runner, contact, strength_Pa, linear_Pa, damping, anchored_base, seeds)
+    bonded soil of ``contact`` and ``strength_Pa`` (``calibrated_on`` says on what; its bonds made under
+    ``activation_Pa`` where given), its references at the same soil friction."""
+    plan, checks, docs = documents(cfg, runner, contact, strength_Pa, linear_Pa, damping, anchored_base, seeds,
+                                   activation_Pa)
     rows, profiles = [], {}
     for p, r in zip(plan + checks, runner.results(STAGE, docs), strict=True):
         runner.note_warnings(STAGE, f"{p['model']} ridge", "ridge", r)
@@ -339,5 +348,6 @@ def run(cfg: RidgeConfig, runner, contact: dict, strength_Pa: float, linear_Pa: 
     if checks:
         res.convergence = convergence(table.iloc[:len(plan)], table.iloc[len(plan):], docs[0]["fidelity"],
                                       cfg.check["fidelity"])
-    res.soil = {"calibrated_on": calibrated_on, "friction_soil": contact["friction_soil"], "bond_strength_Pa": strength_Pa}
+    res.soil = {"calibrated_on": calibrated_on, "friction_soil": contact["friction_soil"], "bond_strength_Pa": strength_Pa,
+                "activation_Pa": activation_Pa}
     return res

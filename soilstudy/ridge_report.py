@@ -35,8 +35,9 @@ def soil_text(soil: dict | None) -> str:
     """Which bonded soil the ridge models verify: "the bonded soil calibrated on ... (soil friction ..., sigma_b ...)"."""
     if not soil:
         return "the bonded soil at its calibrated strength"
+    under = "" if soil.get("activation_Pa") is None else f", bonds made under {soil['activation_Pa']:.3g} Pa"
     return (f"the bonded soil calibrated on {soil['calibrated_on']} (soil friction {soil['friction_soil']:.4g}, "
-            f"sigma_b {soil['bond_strength_Pa']:.4g} Pa; its references at the same soil friction)")
+            f"sigma_b {soil['bond_strength_Pa']:.4g} Pa{under}; its references at the same soil friction)")
 
 
 def section_lines(ex: dict) -> list[str]:

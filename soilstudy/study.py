@@ -83,6 +83,7 @@ class StudyResult:
     convergence: object = None  # soilstudy.convergence.Convergence
     critical_state: object = None  # soilstudy.critical_state.CriticalState
     joint: object = None  # soilstudy.joint_calibration.JointResult
+    joint_activated: object = None  # the same, bonds made under load ([joint] activated)
     # the posterior over the surface's factors from its fitted surfaces (soilstudy.posterior), by goal set
     posterior: dict = field(default_factory=dict)
     missing: list = field(default_factory=list)
@@ -229,6 +230,14 @@ def _joint(r: _Route) -> bool:
     r.res.tables["joint_runs"] = jr.runs
     if jr.confirmation is not None:
         r.res.tables["joint_confirmation"] = jr.confirmation
+    if r.cfg.joint.activated is not None:  # the same calibration with bonds made under load
+        ja = r.res.joint_activated = joint_calibration.run(
+            r.cfg.joint.activated, r.runner, r.opt_contact, seeds, ext.numerical_damping, r.cfg.targets,
+            r.cfg.shear_test, seeds[:ext.repose_seeds])
+        r.res.extension["joint_activated"] = ja.to_dict()
+        r.res.tables["joint_activated_runs"] = ja.runs
+        if ja.confirmation is not None:
+            r.res.tables["joint_activated_confirmation"] = ja.confirmation
     return True
 
 
@@ -273,15 +282,17 @@ def _bonded_repose(r: _Route) -> bool:
     return True
 
 
-def _bonded_soil(r: _Route) -> tuple[dict, float, str]:
-    """The bonded soil the ridge verifies, as (contact, sigma_b, what it was calibrated on): the joint
-    calibration's, whose friction and sigma_b meet phi and c together, where it gave one; else the
-    extension's, sigma_b from the cohesion alone at the optimum's friction (which misses phi)."""
-    jr = r.res.joint
-    if jr is not None and jr.failed is None and jr.point:
-        return ({**r.opt_contact, "friction_soil": jr.point["friction_soil"]}, jr.point["bond_strength_Pa"],
-                "φ and c together (section 12)")
-    return r.opt_contact, r.res.extension["calibration"]["chosen_strength_Pa"], "the cohesion alone"
+def _bonded_soil(r: _Route) -> tuple[dict, float, str, float | None]:
+    """The bonded soil the ridge verifies, as (contact, sigma_b, what it was calibrated on, the activation
+    stress of bonds made under load or None): the joint calibration's with bonds made under load, whose
+    funnel can pour, where it gave one; else the joint calibration's with bonds made at rest, whose friction
+    and sigma_b meet phi and c together; else the extension's, sigma_b from the cohesion alone at the
+    optimum's friction (which misses phi)."""
+    for jr in (r.res.joint_activated, r.res.joint):
+        if jr is not None and jr.failed is None and jr.point:
+            return ({**r.opt_contact, "friction_soil": jr.point["friction_soil"]}, jr.point["bond_strength_Pa"],
+                    "φ and c together (section 12)", jr.config.activation_Pa)
+    return r.opt_contact, r.res.extension["calibration"]["chosen_strength_Pa"], "the cohesion alone", None
 
 
 def _ridge_models(r: _Route) -> bool:
@@ -292,9 +303,10 @@ def _ridge_models(r: _Route) -> bool:
     if r.bonded is None or ext.ridge is None:
         return True
     r.stage(ridge_models.STAGE)
-    contact, strength, on = _bonded_soil(r)
+    contact, strength, on, activation = _bonded_soil(r)
     rm = ridge_models.run(ext.ridge, r.runner, contact, strength, extension.LINEAR_BASELINE_Pa, ext.numerical_damping,
-                          ext.anchored_base, r.seeds(ext.ridge.seeds), r.ridge_data["remaining_height"], on)
+                          ext.anchored_base, r.seeds(ext.ridge.seeds), r.ridge_data["remaining_height"], on,
+                          activation)
     r.res.extension.update(rm.record())
     r.res.tables["extension_ridges"] = rm.runs
     return True

@@ -114,13 +114,42 @@ def test_the_design_at_the_optimums_friction_is_the_extensions_own_runs(tmp_path
     shared = [d for d in docs if d in ext_docs]
     # the strengths the two share, at the optimum's friction, on both seeds; nothing else
     assert len(shared) == 4 and {d["contact"]["friction_soil"] for d in shared} == {contact["friction_soil"]}
+    # bonds made under load: the same design, every document with its activation section, none of them shared
+    under = joint_calibration.JointConfig(JC.friction_scales, JC.bond_strengths_Pa, 1e5)
+    adocs = runner.docs(joint_calibration.design(under, contact, seeds, 0.2), (cfg.shear_test,))
+    assert all(d["activation"] == {"stress_Pa": 1e5, "period_steps": 20} for d in adocs)
+    assert [{k: v for k, v in d.items() if k != "activation"} for d in adocs] == docs
+    assert not {runner._run_dir(d) for d in adocs} & {runner._run_dir(d) for d in docs}
     runner.close()
+
+
+def test_the_activated_joint_section_is_read_and_reported_as_its_own():
+    cfg = joint_calibration.parse({"friction_scales": [0.5, 1.0], "bond_strengths_Pa": [5e5, 1e6],
+                                   "activated": {"stress_Pa": 1e5, "friction_scales": [0.65, 0.85],
+                                                 "bond_strengths_Pa": [4e5, 6e5]}}, "cfg")
+    assert cfg.activation_Pa is None and cfg.activated.activation_Pa == 1e5
+    assert cfg.activated.friction_scales == (0.65, 0.85) and cfg.activated.bond_strengths_Pa == (4e5, 6e5)
+    rng = np.random.default_rng(3)
+    targets = {"friction_angle_deg": (28.0, 0.3), "cohesion_kPa": (30.0, 1.0)}
+    res = joint_calibration.analyse(_planted(rng), CODERS, targets, [1, 2, 3, 4, 5],
+                                    joint_calibration.JointConfig(JC.friction_scales, JC.bond_strengths_Pa, 1e5), rng=1)
+    text = "\n".join(joint_calibration.lines(res))
+    assert text.startswith("### Bonds made under load (σ_a = 1e+05 Pa)") and "joint_activated_runs.csv" in text
+    assert joint_calibration.answer_line(res).startswith("**The same with bonds made under load** (σ_a = 1e+05 Pa")
 
 
 @pytest.mark.parametrize("text, message", [
     ("friction_scales = [1.0]\nbond_strengths_Pa = [5e5, 1e6]", "friction_scales must list at least two"),
     ("friction_scales = [1.0, 0.5]\nbond_strengths_Pa = [5e5, 1e6]", "ascending"),
     ("friction_scales = [0.5, 1.0]\nbond_strength_Pa = [5e5, 1e6]", "[joint] must be a table of"),
+    ("friction_scales = [0.5, 1.0]\nbond_strengths_Pa = [5e5, 1e6]\n"
+     "activated = { stress_Pa = -1, friction_scales = [0.5, 1.0], bond_strengths_Pa = [5e5, 1e6] }",
+     "activated.stress_Pa must be a stress >= 0"),
+    ("friction_scales = [0.5, 1.0]\nbond_strengths_Pa = [5e5, 1e6]\n"
+     "activated = { stress_Pa = 1e5, friction_scales = [0.5, 1.0] }", "activated must be a table of"),
+    ("friction_scales = [0.5, 1.0]\nbond_strengths_Pa = [5e5, 1e6]\n"
+     "activated = { stress_Pa = 1e5, friction_scales = [1.0], bond_strengths_Pa = [5e5, 1e6] }",
+     "friction_scales must list at least two"),
 ])
 def test_a_bad_joint_section_names_what_to_fix(tmp_path, text, message):
     (tmp_path / "cfg.toml").write_text(config_text() + "\n[joint]\n" + text + "\n")

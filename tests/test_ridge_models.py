@@ -301,18 +301,42 @@ def test_the_modulus_check_runs_the_stage_level_ten_times_stiffer_and_says_what_
 
 def test_the_ridge_verifies_the_jointly_calibrated_soil_and_the_cohesion_alone_only_without_one():
     opt = {"friction_soil": 0.19, "rolling_soil": 0.1}
-    joint = SimpleNamespace(failed=None, point={"friction_soil": 0.159, "bond_strength_Pa": 6.66e5})
+    joint = SimpleNamespace(failed=None, point={"friction_soil": 0.159, "bond_strength_Pa": 6.66e5},
+                            config=SimpleNamespace(activation_Pa=None))
     route = SimpleNamespace(opt_contact=opt, res=SimpleNamespace(
         joint=joint, extension={"calibration": {"chosen_strength_Pa": 7.44e5}}))
-    contact, strength, on = study._bonded_soil(route)
+    route.res.joint_activated = None
+    contact, strength, on, under = study._bonded_soil(route)
     assert contact == {"friction_soil": 0.159, "rolling_soil": 0.1} and strength == 6.66e5 and "φ and c" in on
-    assert opt["friction_soil"] == 0.19  # the optimum's contact is left as it was
+    assert under is None and opt["friction_soil"] == 0.19  # the optimum's contact is left as it was
+    # bonds made under load, where that calibration gave a soil: it is the one verified
+    route.res.joint_activated = SimpleNamespace(failed=None, point={"friction_soil": 0.144, "bond_strength_Pa": 5e5},
+                                                config=SimpleNamespace(activation_Pa=1e5))
+    assert study._bonded_soil(route)[1:] == (5e5, on, 1e5)
+    route.res.joint_activated = SimpleNamespace(failed="outside", point={}, config=SimpleNamespace(activation_Pa=1e5))
+    assert study._bonded_soil(route)[1] == 6.66e5
     for none in (None, SimpleNamespace(failed="outside", point={})):
         route.res.joint = none
-        assert study._bonded_soil(route) == (opt, 7.44e5, "the cohesion alone")
+        assert study._bonded_soil(route) == (opt, 7.44e5, "the cohesion alone", None)
     planted = _table(lambda m, k: 0.5).assign(height_moulded_m=0.608, height_before_m=0.55)
     res = ridge_models.analyse(planted, FIELD, SIGMA)
     res.soil = {"calibrated_on": "φ and c together", "friction_soil": 0.159, "bond_strength_Pa": 6.66e5}
     text = "\n".join(ridge_report.answer_lines(res.record()) + ridge_report.section_lines(res.record()))
     assert text.count("calibrated on φ and c together (soil friction 0.159, sigma_b 6.66e+05 Pa") == 2
     assert "| bonded | 3 | 0.608 | 0.550 | 0.500 |" in text.replace("bonded soil", "bonded")  # moulded, met, left
+
+
+def test_under_load_only_the_bonded_soils_ridges_bond_so(tmp_path):
+    (tmp_path / "cfg.toml").write_text(config_text())
+    cfg = study.load_config(tmp_path / "cfg.toml")
+    runner = study.Runner(cfg, tmp_path / "s")
+    rc = ridge_models.RidgeConfig(seeds=2, multiples=[0.0, 1.0, 2.0], check={"fidelity": "smoke", "seeds": 2})
+    plan, checks, docs = ridge_models.documents(rc, runner, study._contact(cfg, {}), 5e5, 1e-6, 0.2, True, [1, 2],
+                                                activation_Pa=1e5)
+    under = {(p["model"], p["multiple"]) for p, d in zip(plan + checks, docs, strict=True) if "activation" in d}
+    assert under == {("bonded", 1.0), ("sweep", 2.0)}
+    assert all(d["activation"]["stress_Pa"] == 1e5 for d in docs if "activation" in d)
+    _, _, at_rest = ridge_models.documents(rc, runner, study._contact(cfg, {}), 5e5, 1e-6, 0.2, True, [1, 2])
+    assert not any("activation" in d for d in at_rest)
+    assert [{k: v for k, v in d.items() if k != "activation"} for d in docs] == at_rest  # nothing else differs
+    runner.close()
