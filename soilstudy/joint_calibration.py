@@ -250,6 +250,19 @@ def run(jc: JointConfig, runner, contact: dict, seeds: list[int], damping: float
     return res
 
 
+def final(*results: JointResult | None) -> JointResult | None:
+    """The first of ``results`` (most preferred first) that calibrated a soil; None if none did."""
+    return next((jr for jr in results if jr is not None and jr.failed is None and jr.point), None)
+
+
+def soil(jr: JointResult) -> dict:
+    """A calibrated soil as the material card and the ridge models name it."""
+    return {"calibrated_on": "φ and c together (section 12)", "friction_soil": jr.point["friction_soil"],
+            "bond_strength_Pa": jr.point["bond_strength_Pa"], "activation_Pa": jr.config.activation_Pa,
+            "friction_soil_ci95": list(jr.interval["friction_soil"]),
+            "bond_strength_ci95_Pa": list(jr.interval["bond_strength_Pa"])}
+
+
 def _pm(m, s, fmt=".1f") -> str:
     if m is None or not np.isfinite(m):
         return "–"

@@ -101,6 +101,20 @@ def card(summary: dict, measured_dir: Path, constants=engine_constants) -> dict:
                  "shear_to_normal_stiffness": BOND_SHEAR_TO_NORMAL, "rolling_stiffness_factor": BOND_ROLLING_STIFFNESS,
                  # a bond breaks once its normal stress reaches s, at a stretch of about s / E of the radius
                  "stretch_to_failure": {test: s / t["young_Pa"] for test, t in tests.items()}}
+    handed = mat.get("bonded_soil")  # calibrated on phi and c together: its own friction, and perhaps bonds under load
+    if handed:
+        s = handed["bond_strength_Pa"]
+        bonds = {**(bonds or {"law": "YADE CohFrictMat, Ip2_CohFrictMat_CohFrictMat_CohFrictPhys, "
+                                    "Law2_ScGeom6D_CohFrictPhys_CohesionMoment: linear springs, brittle bonds",
+                              "numerical_damping": mat.get("numerical_damping"),
+                              "shear_to_normal_stiffness": BOND_SHEAR_TO_NORMAL,
+                              "rolling_stiffness_factor": BOND_ROLLING_STIFFNESS}),
+                 "strength_Pa": s, "chosen_by": handed["calibrated_on"], "strength_ci95_Pa": handed["bond_strength_ci95_Pa"],
+                 "soil_friction": handed["friction_soil"], "soil_friction_ci95": handed["friction_soil_ci95"],
+                 # None: bonds made at rest on every contact; else a contact bonds once pressed by this times r_min^2,
+                 # as yade_scripts/activated_bonds.py makes them
+                 "activation_Pa": handed["activation_Pa"],
+                 "stretch_to_failure": {test: s / t["young_Pa"] for test, t in tests.items()}}
     return {
         "format": FORMAT, "study": summary.get("study"), "fidelity": summary.get("fidelity"),
         "contact_law": "Hertz-Mindlin (no slip), YADE Ip2_FrictMat_FrictMat_MindlinPhys + "

@@ -8,7 +8,7 @@ import json
 import math
 from pathlib import Path
 
-from soilstudy import confirmation, doe_report, extension_report
+from soilstudy import confirmation, doe_report, extension_report, joint_calibration
 from soilstudy.desirability import GOAL_SET_D
 
 
@@ -115,13 +115,26 @@ def material(res, out: Path) -> dict | None:
     fixed = {k: v for k, v in res.cfg.fixed.items() if k not in res.optimum.natural}
     contact = next((d["contact"] for t, d in docs.items() if t != "ridge"), None)
     bonds = extension_report.chosen_strength(res)
+    final = joint_calibration.final(getattr(res, "joint_activated", None), getattr(res, "joint", None))
     return {"calibrated": dict(res.optimum.natural), "fixed": fixed, "contact": contact,
+            # the bonded soil the study hands over: calibrated on phi and c together (its own soil friction, and
+            # bonds made under load where that calibration ran), which the ridge models verify
+            "bonded_soil": joint_calibration.soil(final) if final else None,
             "bond_strength_Pa": bonds["bond_strength_Pa"] if bonds else None,
             "bond_strength_chosen_by": bonds["chosen_by"] if bonds else None,
             "bond_strength_ci95_Pa": bonds["ci95_Pa"] if bonds else None,
             "numerical_damping": bonds["numerical_damping"] if bonds else None,
             "by_test": {t: d.get("material") for t, d in docs.items()},
             "read_from": {t: d["_from"] for t, d in docs.items()}}
+
+
+def handed_row(js: dict) -> str:
+    """The material table's row of the bonded soil handed over (``joint_calibration.soil``)."""
+    under = "" if js["activation_Pa"] is None else f", bonds made under {js['activation_Pa']:.3g} Pa r_min²"
+    ci_f, ci_b = js["friction_soil_ci95"], js["bond_strength_ci95_Pa"]
+    return (f"| the bonded soil handed over{under}: soil friction, sigma_b | **{js['friction_soil']:.4g}**, "
+            f"**{js['bond_strength_Pa']:.4g} Pa** | -, Pa | calibrated on {js['calibrated_on']}; the ridge models "
+            f"verify it | {ci_f[0]:.3g} to {ci_f[1]:.3g}; {ci_b[0]:.3g} to {ci_b[1]:.3g} Pa |")
 
 
 def _named(name: str, description: str) -> str:
@@ -186,7 +199,10 @@ def lines(res, out: Path) -> list[str]:
                  f"{extension_report.ci_text(b['ci95_Pa'])} |")
         L.append(f"| numerical damping (bonded soil) | {b['numerical_damping']:g} | - | fixed (`[extension]`): a linear "
                  "bond has no viscous damping | - |")
-    elif ex:
+    final = joint_calibration.final(getattr(res, "joint_activated", None), getattr(res, "joint", None))
+    if final:
+        L.append(handed_row(joint_calibration.soil(final)))
+    if not b and ex:
         L.append(f"| bond strength sigma_b (bonded soil) | none | Pa | not calibrated: "
                  f"{ex.get('calibration_failed', 'no calibration')} | - |")
     mkeys = list(dict.fromkeys(k for d in docs.values() for k in d.get("material", {})))

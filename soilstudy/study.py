@@ -288,10 +288,11 @@ def _bonded_soil(r: _Route) -> tuple[dict, float, str, float | None]:
     funnel can pour, where it gave one; else the joint calibration's with bonds made at rest, whose friction
     and sigma_b meet phi and c together; else the extension's, sigma_b from the cohesion alone at the
     optimum's friction (which misses phi)."""
-    for jr in (r.res.joint_activated, r.res.joint):
-        if jr is not None and jr.failed is None and jr.point:
-            return ({**r.opt_contact, "friction_soil": jr.point["friction_soil"]}, jr.point["bond_strength_Pa"],
-                    "φ and c together (section 12)", jr.config.activation_Pa)
+    jr = joint_calibration.final(r.res.joint_activated, r.res.joint)
+    if jr is not None:
+        s = joint_calibration.soil(jr)
+        return ({**r.opt_contact, "friction_soil": s["friction_soil"]}, s["bond_strength_Pa"], s["calibrated_on"],
+                s["activation_Pa"])
     return r.opt_contact, r.res.extension["calibration"]["chosen_strength_Pa"], "the cohesion alone", None
 
 

@@ -194,3 +194,20 @@ def test_only_a_run_that_changed_its_grains_density_gets_a_simulated_one():
     ring = material({"particle_density_kg_m3": 2797.6})
     assert ring == {"particle_density_kg_m3": 2650.0, "simulated_particle_density_kg_m3": 2797.6}
     assert params == {"material": {"particle_density_kg_m3": 2650.0}}  # the run's own document is left as it was
+
+
+def test_the_card_hands_over_the_jointly_calibrated_bonded_soil_where_there_is_one():
+    summary = json.loads((RECORD / "summary.json").read_text())
+    handed = {"calibrated_on": "φ and c together (section 12)", "friction_soil": 0.144, "bond_strength_Pa": 4.97e5,
+              "activation_Pa": 1e5, "friction_soil_ci95": [0.139, 0.148], "bond_strength_ci95_Pa": [4.52e5, 5.53e5]}
+    summary["material"]["bonded_soil"] = handed
+    b = material.card(summary, ROOT / "data" / "measured", constants=None)["bonds"]
+    assert (b["strength_Pa"], b["soil_friction"], b["activation_Pa"]) == (4.97e5, 0.144, 1e5)
+    assert b["strength_ci95_Pa"] == [4.52e5, 5.53e5] and b["chosen_by"].startswith("φ and c together")
+    young = material.card(summary, ROOT / "data" / "measured", constants=None)["tests"]["ridge"]["young_Pa"]
+    assert b["stretch_to_failure"]["ridge"] == pytest.approx(4.97e5 / young)  # of the strength handed over
+    from soilstudy import material_report
+    row = material_report.handed_row(handed)
+    assert row.startswith("| the bonded soil handed over, bonds made under 1e+05 Pa r_min²: soil friction, sigma_b")
+    assert "**0.144**, **4.97e+05 Pa**" in row and "0.139 to 0.148; 4.52e+05 to 5.53e+05 Pa |" in row
+    assert ", bonds made under" not in material_report.handed_row({**handed, "activation_Pa": None})

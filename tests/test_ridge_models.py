@@ -302,7 +302,8 @@ def test_the_modulus_check_runs_the_stage_level_ten_times_stiffer_and_says_what_
 def test_the_ridge_verifies_the_jointly_calibrated_soil_and_the_cohesion_alone_only_without_one():
     opt = {"friction_soil": 0.19, "rolling_soil": 0.1}
     joint = SimpleNamespace(failed=None, point={"friction_soil": 0.159, "bond_strength_Pa": 6.66e5},
-                            config=SimpleNamespace(activation_Pa=None))
+                            config=SimpleNamespace(activation_Pa=None),
+                            interval={"friction_soil": (0.155, 0.165), "bond_strength_Pa": (6.0e5, 7.2e5)})
     route = SimpleNamespace(opt_contact=opt, res=SimpleNamespace(
         joint=joint, extension={"calibration": {"chosen_strength_Pa": 7.44e5}}))
     route.res.joint_activated = None
@@ -311,7 +312,8 @@ def test_the_ridge_verifies_the_jointly_calibrated_soil_and_the_cohesion_alone_o
     assert under is None and opt["friction_soil"] == 0.19  # the optimum's contact is left as it was
     # bonds made under load, where that calibration gave a soil: it is the one verified
     route.res.joint_activated = SimpleNamespace(failed=None, point={"friction_soil": 0.144, "bond_strength_Pa": 5e5},
-                                                config=SimpleNamespace(activation_Pa=1e5))
+                                                config=SimpleNamespace(activation_Pa=1e5),
+                                                interval={"friction_soil": (0.14, 0.15), "bond_strength_Pa": (4.5e5, 5.5e5)})
     assert study._bonded_soil(route)[1:] == (5e5, on, 1e5)
     route.res.joint_activated = SimpleNamespace(failed="outside", point={}, config=SimpleNamespace(activation_Pa=1e5))
     assert study._bonded_soil(route)[1] == 6.66e5
