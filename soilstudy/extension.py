@@ -425,11 +425,13 @@ def run_repose(rec: dict, runner, contact: dict, seeds: list[int], target) -> di
 
 
 def pour(runner, contact: dict, strength: float, damping: float, seeds: list[int], target, stage: str,
-         activation_Pa: float | None = None) -> dict:
+         activation_Pa: float | None = None, max_sim_time_s: float | None = None) -> dict:
     """A bonded soil (``contact``, bonds of ``strength``, made under ``activation_Pa`` where given, else at
-    rest) poured through the funnel on ``seeds``, counted under ``stage``: ``repose_record`` of its runs."""
+    rest) poured through the funnel on ``seeds`` (at most ``max_sim_time_s`` of flow where given, else the
+    study's), counted under ``stage``: ``repose_record`` of its runs."""
     extra = {"bond_strength_Pa": strength, "numerical_damping": damping,
-             **({} if activation_Pa is None else {"activation_Pa": activation_Pa})}
+             **({} if activation_Pa is None else {"activation_Pa": activation_Pa}),
+             **({} if max_sim_time_s is None else {"max_sim_time_s": max_sim_time_s})}
     docs = [runner.doc("repose", contact, s, extra) for s in seeds]
     results = runner.results(stage, docs)
     for r in results:

@@ -37,6 +37,9 @@ class JointConfig:
     # stress times r_min^2; None: bonds made at rest
     activation_Pa: float | None = None
     activated: JointConfig | None = None  # the same calibration with bonds made under load, after this one
+    # the pours' limit of simulated time (control.max_sim_time_s), None: the study's. Bonds made under load
+    # slow the hopper's discharge: seed 40's standard charge took 4.8 s to run out and was still creeping at 5 s
+    pour_max_sim_time_s: float | None = None
 
 
 def _levels(table: dict, where: str, keys) -> None:
@@ -59,15 +62,19 @@ def parse(table, where: str) -> JointConfig:
     act = table.get("activated")
     activated = None
     if act is not None:
-        if not isinstance(act, dict) or set(act) != ACTIVATED_KEYS:
+        if not isinstance(act, dict) or not ACTIVATED_KEYS <= set(act) <= ACTIVATED_KEYS | {"pour_max_sim_time_s"}:
             raise ConfigError(f"{where}: [joint] activated must be a table of {', '.join(sorted(ACTIVATED_KEYS))} "
-                              f"(got {act!r})")
+                              f"and, optional, pour_max_sim_time_s (got {act!r})")
+        limit = act.get("pour_max_sim_time_s")
+        if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int | float) or not 0 < limit <= 100):
+            raise ConfigError(f"{where}: [joint] activated.pour_max_sim_time_s must be a time in s, above 0 and at "
+                              f"most 100 (got {limit!r})")
         sa = act["stress_Pa"]
         if isinstance(sa, bool) or not isinstance(sa, int | float) or not sa >= 0:
             raise ConfigError(f"{where}: [joint] activated.stress_Pa must be a stress >= 0 in Pa (got {sa!r})")
         _levels(act, f"{where}: activated", KEYS)
         activated = JointConfig(tuple(map(float, act["friction_scales"])), tuple(map(float, act["bond_strengths_Pa"])),
-                                float(sa))
+                                float(sa), pour_max_sim_time_s=None if limit is None else float(limit))
     return JointConfig(tuple(map(float, table["friction_scales"])), tuple(map(float, table["bond_strengths_Pa"])),
                        activated=activated)
 
@@ -246,7 +253,7 @@ def run(jc: JointConfig, runner, contact: dict, seeds: list[int], damping: float
         res.confirmation = table(runner.evaluate(STAGE, cpts, tests=(shear_test,)))
         if repose_seeds:
             res.repose = extension.pour(runner, at, res.point["bond_strength_Pa"], damping, list(repose_seeds),
-                                        targets["repose_angle_deg"], STAGE, jc.activation_Pa)
+                                        targets["repose_angle_deg"], STAGE, jc.activation_Pa, jc.pour_max_sim_time_s)
     return res
 
 

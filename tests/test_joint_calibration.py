@@ -129,6 +129,11 @@ def test_the_activated_joint_section_is_read_and_reported_as_its_own():
                                                  "bond_strengths_Pa": [4e5, 6e5]}}, "cfg")
     assert cfg.activation_Pa is None and cfg.activated.activation_Pa == 1e5
     assert cfg.activated.friction_scales == (0.65, 0.85) and cfg.activated.bond_strengths_Pa == (4e5, 6e5)
+    assert cfg.activated.pour_max_sim_time_s is None  # the study's limit
+    longer = joint_calibration.parse({"friction_scales": [0.5, 1.0], "bond_strengths_Pa": [5e5, 1e6], "activated": {
+        "stress_Pa": 1e5, "friction_scales": [0.65, 0.85], "bond_strengths_Pa": [4e5, 6e5], "pour_max_sim_time_s": 8}},
+        "cfg")
+    assert longer.activated.pour_max_sim_time_s == 8.0
     rng = np.random.default_rng(3)
     targets = {"friction_angle_deg": (28.0, 0.3), "cohesion_kPa": (30.0, 1.0)}
     res = joint_calibration.analyse(_planted(rng), CODERS, targets, [1, 2, 3, 4, 5],
@@ -150,6 +155,9 @@ def test_the_activated_joint_section_is_read_and_reported_as_its_own():
     ("friction_scales = [0.5, 1.0]\nbond_strengths_Pa = [5e5, 1e6]\n"
      "activated = { stress_Pa = 1e5, friction_scales = [1.0], bond_strengths_Pa = [5e5, 1e6] }",
      "friction_scales must list at least two"),
+    ("friction_scales = [0.5, 1.0]\nbond_strengths_Pa = [5e5, 1e6]\n"
+     "activated = { stress_Pa = 1e5, friction_scales = [0.5, 1.0], bond_strengths_Pa = [5e5, 1e6], "
+     "pour_max_sim_time_s = 0 }", "pour_max_sim_time_s must be a time in s"),
 ])
 def test_a_bad_joint_section_names_what_to_fix(tmp_path, text, message):
     (tmp_path / "cfg.toml").write_text(config_text() + "\n[joint]\n" + text + "\n")
