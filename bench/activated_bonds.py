@@ -16,7 +16,7 @@ A run is stored in ``--out``, under its name, with the versions of the files it 
 (``versions.json``); a stored run is reused only while those files are unchanged.
 
 Usage: .venv/bin/python bench/activated_bonds.py [--study results/default]
-       [--reference repose-8d6e33d063999925] [--activation 1e5] [--pours 1] [--smoke-seeds 0]
+       [--reference repose-1dbe1d204f55cf6a] [--activation 1e5] [--pours 1] [--smoke-seeds 0]
        [--standard-seeds S ...] [--ridge-seeds 0] [--period N] [--soil KEY=VALUE ...]
        [--out results/activated-bonds]
 """
@@ -49,14 +49,17 @@ EARLIER = {"test": {"22e4aeaf05e58fcf": "repose", "ffe7113011735ded": "simple-sh
 
 def references(study: Path, reference: str, pours: int) -> list[tuple[str, dict, dict]]:
     """(name, document, result) of the study's committed runs of the reference run's soil."""
+    if not (study / "runs" / reference / "params.json").exists():
+        sys.exit(f"--reference {reference}: no such run in {study / 'runs'} (a run's name changes with its key: "
+                 "`soilstudy rekey` renames the folders; name a bonded repose run of the study)")
     soil = json.loads((study / "runs" / reference / "params.json").read_text())
     found, poured = [], 0
     for d in sorted((study / "runs").iterdir()):
         if not (d / "result.json").exists() or not d.name.startswith(("simple-shear-", "repose-")):
             continue
         doc = json.loads((d / "params.json").read_text())
-        if doc["contact"] != soil["contact"] or doc.get("bonds") != soil["bonds"]:
-            continue
+        if doc["contact"] != soil["contact"] or doc.get("bonds") != soil["bonds"] or "activation" in doc:
+            continue  # another soil, or one whose bonds were made under load: not a reference at rest
         if doc["test"] == "repose":
             if poured >= pours:
                 continue
@@ -182,7 +185,7 @@ def mean_sd(xs: list[float]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--study", default="results/default")
-    ap.add_argument("--reference", default="repose-8d6e33d063999925")
+    ap.add_argument("--reference", default="repose-1dbe1d204f55cf6a")
     ap.add_argument("--activation", type=float, nargs="+", default=[1e5])
     ap.add_argument("--pours", type=int, default=1, help="reference pours run again (the first, by folder)")
     ap.add_argument("--smoke-seeds", type=int, default=0)

@@ -63,7 +63,7 @@ def under_load(jobs: list[tuple[str, dict]], activation: float, out: Path) -> li
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--study", default="results/default")
-    ap.add_argument("--reference", default="repose-8d6e33d063999925")
+    ap.add_argument("--reference", default="repose-1dbe1d204f55cf6a")
     ap.add_argument("--activation", type=float, default=1e5)
     ap.add_argument("--friction-scales", type=float, nargs=3, default=[0.9, 1.0, 1.1])
     ap.add_argument("--strengths", type=float, nargs=3, default=[3e5, 4e5, 5e5])

@@ -258,7 +258,8 @@ def run(jc: JointConfig, runner, contact: dict, seeds: list[int], damping: float
 
 
 def final(*results: JointResult | None) -> JointResult | None:
-    """The first of ``results`` (most preferred first) that calibrated a soil; None if none did."""
+    """The first of ``results`` (most preferred first) that calibrated a soil; None if none did. It does not
+    look at the confirmation or the pours: they are reported, and a choice made on them would hide a miss."""
     return next((jr for jr in results if jr is not None and jr.failed is None and jr.point), None)
 
 

@@ -284,10 +284,11 @@ def _bonded_repose(r: _Route) -> bool:
 
 def _bonded_soil(r: _Route) -> tuple[dict, float, str, float | None]:
     """The bonded soil the ridge verifies, as (contact, sigma_b, what it was calibrated on, the activation
-    stress of bonds made under load or None): the joint calibration's with bonds made under load, whose
-    funnel can pour, where it gave one; else the joint calibration's with bonds made at rest, whose friction
-    and sigma_b meet phi and c together; else the extension's, sigma_b from the cohesion alone at the
-    optimum's friction (which misses phi)."""
+    stress of bonds made under load or None), chosen by model, not by its results: the joint calibration's
+    with bonds made under load where it gave a soil (the model whose funnel can pour at all); else the joint
+    calibration's with bonds made at rest (friction and sigma_b from phi and c together); else the
+    extension's, sigma_b from the cohesion alone at the optimum's friction. Whether the chosen soil meets
+    the lab on phi, c and the angle of repose is reported beside it (section 12), not used to choose it."""
     jr = joint_calibration.final(r.res.joint_activated, r.res.joint)
     if jr is not None:
         s = joint_calibration.soil(jr)

@@ -38,6 +38,8 @@ def test_bonds_made_under_load_give_the_cell_a_cohesion_and_none_form_below_the_
     assert never["status"] == loaded["status"] == "ok", (never["reason"], loaded["reason"])
     n, m = never["metrics"], loaded["metrics"]
     assert (m["activation_Pa"], m["activation_period_steps"], n["activation_Pa"]) == (1e5, 20, 1e12)
+    _, by_argv = run(tmp_path, "simple-shear", 1e5)  # the same stress on the command line: the same simulation
+    assert by_argv["steps"] == sim.steps and by_argv["metrics"] == m
     assert n["specimen_hash"] == m["specimen_hash"]  # the same grains at the same places
     assert n["bonds_made"] == n["bonds_activated"] == 0
     assert all(x["bonds_at_end"] == 0 for x in n["loads"])
